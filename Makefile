@@ -1,0 +1,35 @@
+# Two commands: `make demo` (set up, build, run the simulator demo) and `make test` (set up, build, test).
+# Everything is installed into a local virtual environment from pinned requirements.
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV ?= .venv
+STAMP := $(VENV)/.installed
+ACTIVATE := source env.sh
+PKG_SOURCES := $(shell find src -type f \( -name '*.py' -o -name '*.yaml' -o -name '*.xml' -o -name '*.cfg' \) -not -path '*/__pycache__/*' 2>/dev/null)
+
+.PHONY: demo test build venv clean bench
+
+venv: $(STAMP)
+$(STAMP): requirements.txt constraints.txt
+	test -x $(VENV)/bin/python || $(PYTHON) -m venv $(VENV)
+	$(VENV)/bin/python -m pip install --quiet --upgrade pip==26.3
+	$(VENV)/bin/python -m pip install --quiet -r requirements.txt -c constraints.txt
+	touch $(STAMP)
+
+build: install/.built
+install/.built: $(STAMP) colcon.meta $(PKG_SOURCES)
+	source $(VENV)/bin/activate && colcon --log-base log build --base-paths src \
+	  --build-base build --install-base install --metas colcon.meta --event-handlers console_cohesion- summary+
+	touch install/.built
+
+demo: build
+	$(ACTIVATE) && pend-demo --out demo_out
+
+test: build
+	$(ACTIVATE) && python -m pytest
+
+bench: build
+	$(ACTIVATE) && for b in bench/*.py; do python $$b || exit 1; done
+
+clean:
+	rm -rf build install log demo_out

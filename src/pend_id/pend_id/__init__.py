@@ -1,0 +1,1 @@
+"""Identification of the cart-pole: excitation, rosbag2 recording, ARX/ARMAX, model-against-measurement diagnosis."""

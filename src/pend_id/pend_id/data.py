@@ -1,0 +1,275 @@
+"""Load identification runs: the thesis CSV files and rosbag2 recordings, into one `Run` type.
+
+Conventions of a `Run` (SI inside the project, REP 103), whatever the source:
+
+* ``t``: time, s, starting at 0, uniform steps ``Ts``;
+* ``u``: actuator command, **% of PWM duty** (-100...100 %, sign = direction). Percent is the plant's
+  input unit and it stays percent;
+* ``x``: cart position, m, from the rail's left end;
+* ``theta``: pole angle, rad, 0 upright, positive = pole top displaced toward +x, **unwrapped**
+  (a swing through the bottom keeps counting past +-pi);
+* ``setpoint``: cart set-point, m, or ``None``.
+
+Sources:
+
+* thesis CSV (``data/tcc_identification/``): columns ``t_ms, pwm_pct, x_pct, theta_pct`` and an
+  optional ``x_setpoint_pct``; percent converted with :mod:`pend_plant.units` (nowhere else);
+* rosbag2 (a bag directory with ``metadata.yaml``, MCAP or sqlite3 storage, or a single ``.mcap`` /
+  ``.db3`` file), topics ``joint_states`` (``sensor_msgs/JointState``, joints ``cart`` [m] and ``pole``
+  [rad]), ``pwm_cmd`` (``std_msgs/Float64``, %) and optionally ``setpoint`` (``std_msgs/Float64``, m).
+  The run is sampled at the joint_states header stamps (receive stamps if the header is zero);
+  pwm_cmd and setpoint are resampled by zero-order hold: ``u[k]`` is the latest command received
+  before state ``k + 1`` arrived, i.e. the command in force over the interval [t_k, t_k+1). A command
+  published in reply to state ``k`` is thus ``u[k]``, the convention of the thesis CSV files
+  (the firmware logs the command it computed from that row's measurement). States received before
+  any command get the first command.
+
+Every problem raises :class:`DataError` naming the file and what is wrong.
+"""
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from pend_plant.units import angle_pct_to_rad, cart_pct_to_m, unwrap_angle_pct
+
+CSV_COLUMNS = ('t_ms', 'pwm_pct', 'x_pct', 'theta_pct')
+"""Required columns of a thesis CSV run."""
+
+MIN_SAMPLES = 10
+"""Fewest samples a run must have to be loaded."""
+
+THESIS_ANGLE_LIMIT_PCT = 100.0 * math.acos(1.0 / 1.2) / math.pi
+"""The thesis' cut: acos(1/1.2) in % of 180 degrees = 18.64 % (33.6 deg), `Modelo_CaixaPreta.m`."""
+
+BAG_SUFFIXES = ('.mcap', '.db3')
+TIME_TOL = 0.05
+"""Allowed deviation of a time step from the nominal ``Ts``, as a fraction of ``Ts``."""
+
+
+class DataError(ValueError):
+    """A data file that cannot be used: the message names the file and what is wrong."""
+
+
+@dataclass
+class Run:
+    """One identification run (see the module docstring for units and conventions)."""
+
+    name: str
+    t: np.ndarray
+    u: np.ndarray
+    x: np.ndarray
+    theta: np.ndarray
+    setpoint: np.ndarray | None
+    Ts: float
+    source: str
+
+    def __len__(self):
+        return len(self.t)
+
+    def signal(self, name):
+        """The signal ``'u'`` (%), ``'x'`` (m), ``'theta'`` (rad) or ``'setpoint'`` (m) as an array."""
+        if name not in ('u', 'x', 'theta', 'setpoint'):
+            raise KeyError(f'unknown signal {name!r}: use u, x, theta or setpoint')
+        value = getattr(self, name)
+        if value is None:
+            raise KeyError(f'run {self.name} has no {name}')
+        return value
+
+    def head(self, n):
+        """The first ``n`` samples of the run, as a new Run."""
+        sp = None if self.setpoint is None else self.setpoint[:n]
+        return replace(self, t=self.t[:n], u=self.u[:n], x=self.x[:n], theta=self.theta[:n], setpoint=sp)
+
+
+def load_runs(path, *, kind=None) -> list[Run]:
+    """Load the runs in ``path``: a CSV file, a folder of CSV files, a bag directory or a bag file.
+
+    ``kind`` forces the format (``'csv'`` or ``'bag'``); by default it is guessed: a ``.csv`` file or a
+    folder of them is CSV, a folder with ``metadata.yaml`` or a ``.mcap``/``.db3`` file is a bag, a folder
+    of bags (sub-folders with ``metadata.yaml``) gives one run per bag. Runs come sorted by name.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise DataError(f'{path}: no such file or directory')
+    if kind not in (None, 'csv', 'bag'):
+        raise ValueError(f"kind must be None, 'csv' or 'bag', not {kind!r}")
+    if path.is_file():
+        if kind == 'csv' or (kind is None and path.suffix.lower() == '.csv'):
+            return [_load_csv(path)]
+        if kind == 'bag' or path.suffix.lower() in BAG_SUFFIXES:
+            return [_load_bag(path)]
+        raise DataError(f'{path}: unknown file type (expected .csv, .mcap or .db3)')
+    if (path / 'metadata.yaml').exists() and kind != 'csv':
+        return [_load_bag(path)]
+    runs = []
+    if kind in (None, 'csv'):
+        runs += [_load_csv(p) for p in sorted(path.glob('*.csv'))]
+    if kind in (None, 'bag') and not runs:
+        bags = sorted(p for p in path.iterdir() if (p.is_dir() and (p / 'metadata.yaml').exists())
+                      or (p.is_file() and p.suffix.lower() in BAG_SUFFIXES))
+        runs += [_load_bag(p) for p in bags]
+    if not runs:
+        raise DataError(f'{path}: no CSV files or rosbag2 bags in this folder')
+    return runs
+
+
+def select(runs, angle_limit_pct=THESIS_ANGLE_LIMIT_PCT, *, min_samples=MIN_SAMPLES):
+    """The thesis' data selection: cut each run before its first sample with |theta| > the limit.
+
+    ``angle_limit_pct`` is in % of 180 degrees (the thesis' unit; 18.64 % = 33.6 deg). Runs left with
+    fewer than ``min_samples`` samples are dropped. Returns new Run objects.
+    """
+    limit_rad = float(angle_pct_to_rad(angle_limit_pct))
+    out = []
+    for run in runs:
+        over = np.flatnonzero(np.abs(run.theta) > limit_rad)
+        n = int(over[0]) if over.size else len(run)
+        if n >= min_samples:
+            out.append(run.head(n))
+    return out
+
+
+# ---------------------------------------------------------------------------------------------- CSV
+
+def _load_csv(path):
+    with open(path, newline='') as f:
+        rows = list(csv.reader(f))
+    rows = [r for r in rows if any(c.strip() for c in r)]
+    if not rows:
+        raise DataError(f'{path}: empty file')
+    header = [h.strip() for h in rows[0]]
+    missing = [c for c in CSV_COLUMNS if c not in header]
+    if missing:
+        raise DataError(f'{path}: missing column(s) {", ".join(missing)} (header is {",".join(header)})')
+    names = list(CSV_COLUMNS) + (['x_setpoint_pct'] if 'x_setpoint_pct' in header else [])
+    cols = {n: np.empty(len(rows) - 1) for n in names}
+    for i, row in enumerate(rows[1:]):
+        for n in names:
+            j = header.index(n)
+            cell = row[j].strip() if j < len(row) else ''
+            try:
+                cols[n][i] = float(cell) if cell else math.nan
+            except ValueError:
+                raise DataError(f'{path}: column {n}, data row {i + 1} (line {i + 2}): '
+                                f'not a number: {cell!r}') from None
+    for n in names:
+        bad = np.flatnonzero(~np.isfinite(cols[n]))
+        if bad.size:
+            raise DataError(f'{path}: NaN/empty value in column {n} at data row {bad[0] + 1} '
+                            f'(line {bad[0] + 2}; {bad.size} such rows)')
+    t = cols['t_ms'] / 1000.0
+    _check_samples(path, t)
+    Ts = _check_uniform(path, t)
+    theta = angle_pct_to_rad(unwrap_angle_pct(cols['theta_pct']))
+    sp = cart_pct_to_m(cols['x_setpoint_pct']) if 'x_setpoint_pct' in cols else None
+    return Run(name=path.stem, t=t - t[0], u=cols['pwm_pct'], x=cart_pct_to_m(cols['x_pct']),
+               theta=theta, setpoint=sp, Ts=Ts, source=str(path))
+
+
+def _check_samples(path, t):
+    if len(t) < MIN_SAMPLES:
+        raise DataError(f'{path}: too few samples: {len(t)}, at least {MIN_SAMPLES} needed')
+
+
+def _check_uniform(path, t):
+    dt = np.diff(t)
+    Ts = float(np.median(dt))
+    if Ts <= 0:
+        raise DataError(f'{path}: time does not increase (median step {Ts} s)')
+    bad = np.flatnonzero(np.abs(dt - Ts) > TIME_TOL * Ts)
+    if bad.size:
+        k = bad[0]
+        raise DataError(f'{path}: non-uniform time: step {dt[k]:.6g} s between samples {k} and {k + 1} '
+                        f'(t = {t[k]:.6g} s -> {t[k + 1]:.6g} s), expected Ts = {Ts:.6g} s '
+                        f'({bad.size} irregular steps)')
+    return Ts
+
+
+# ---------------------------------------------------------------------------------------------- bags
+
+def _topic(conns, name):
+    return [c for c in conns if c.topic.lstrip('/') == name]
+
+
+def _load_bag(path):
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    try:
+        reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY))
+        reader.open()
+    except Exception as err:  # rosbags raises several unrelated types for unreadable bags
+        raise DataError(f'{path}: cannot open as a rosbag2 bag: {err}') from None
+    try:
+        conns = reader.connections
+        if not conns or sum(c.msgcount for c in conns) == 0:
+            raise DataError(f'{path}: empty bag (no messages)')
+        for topic in ('joint_states', 'pwm_cmd'):
+            if not _topic(conns, topic):
+                have = ', '.join(sorted({c.topic for c in conns}))
+                raise DataError(f'{path}: missing topic {topic} (bag has: {have})')
+        states, pwm, sp = [], [], []
+        wanted = _topic(conns, 'joint_states') + _topic(conns, 'pwm_cmd') + _topic(conns, 'setpoint')
+        for conn, stamp, raw in reader.messages(connections=wanted):
+            msg = reader.deserialize(raw, conn.msgtype)
+            topic = conn.topic.lstrip('/')
+            if topic == 'joint_states':
+                states.append(_joint_sample(path, msg, stamp))
+            elif topic == 'pwm_cmd':
+                pwm.append((stamp, float(msg.data)))
+            else:
+                sp.append((stamp, float(msg.data)))
+    finally:
+        reader.close()
+    if not states:
+        raise DataError(f'{path}: topic joint_states has no messages')
+    if not pwm:
+        raise DataError(f'{path}: topic pwm_cmd has no messages')
+    states.sort(key=lambda s: s[0])
+    t_ns = np.array([s[0] for s in states], dtype=np.int64)
+    recv_ns = np.array([s[3] for s in states], dtype=np.int64)
+    x = np.array([s[1] for s in states])
+    theta = np.unwrap(np.array([s[2] for s in states]))
+    t = (t_ns - t_ns[0]) * 1e-9
+    _check_samples(path, t)
+    for name, arr in (('cart position', x), ('pole position', theta)):
+        bad = np.flatnonzero(~np.isfinite(arr))
+        if bad.size:
+            raise DataError(f'{path}: NaN in joint_states {name} at sample {bad[0]}')
+    Ts = _check_uniform(path, t)
+    # interval ends: the receipt of the next state; the last state holds the last command
+    ends = np.append(recv_ns[1:], np.iinfo(np.int64).max)
+    u = _hold(path, 'pwm_cmd', pwm, ends)
+    setpoint = _hold(path, 'setpoint', sp, ends) if sp else None
+    return Run(name=path.stem if path.is_file() else path.name, t=t, u=u, x=x, theta=theta,
+               setpoint=setpoint, Ts=Ts, source=str(path))
+
+
+def _joint_sample(path, msg, recv_stamp):
+    names = list(msg.name)
+    for joint in ('cart', 'pole'):
+        if joint not in names:
+            raise DataError(f'{path}: joint_states without joint {joint!r} (names {names})')
+    stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+    if stamp == 0:
+        stamp = recv_stamp
+    return (stamp, float(msg.position[names.index('cart')]), float(msg.position[names.index('pole')]),
+            recv_stamp)
+
+
+def _hold(path, topic, samples, ends_ns):
+    """Zero-order hold: for each interval end, the latest (stamp, value) sample received strictly before."""
+    samples.sort(key=lambda s: s[0])
+    st = np.array([s[0] for s in samples], dtype=np.int64)
+    val = np.array([s[1] for s in samples])
+    bad = np.flatnonzero(~np.isfinite(val))
+    if bad.size:
+        raise DataError(f'{path}: NaN in {topic} at message {bad[0]}')
+    idx = np.searchsorted(st, ends_ns, side='left') - 1
+    # states received before the first command: hold the first command backwards
+    return val[np.clip(idx, 0, None)]

@@ -1,0 +1,27 @@
+import os
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = 'pend_id'
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
+        ('share/' + PACKAGE, ['package.xml']),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='pend maintainers',
+    maintainer_email='maintainers@pend.invalid',
+    description='Identification of the cart-pole: excitation, rosbag2 recording, ARX/ARMAX, model-against-measurement diagnosis.',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            
+        ],
+    },
+)

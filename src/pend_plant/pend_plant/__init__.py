@@ -1,0 +1,1 @@
+"""Cart-and-pole physics: nonlinear model, composable physical effects, simulator node."""

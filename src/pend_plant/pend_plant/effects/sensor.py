@@ -1,0 +1,43 @@
+"""Effects on what the encoders report: belt backlash and quantisation."""
+import math
+
+import numpy as np
+
+from .base import Effect, Param
+
+
+class BeltBacklash(Effect):
+    id = 'belt_backlash'
+    kind = 'output'
+    story = ('the cart is read through the belt and its pulley: after a direction reversal the reading '
+             'stands still until the belt slack is taken up')
+    params = (Param('gap', 'm', 1e-3, 0.0, 0.05, 'total play between cart and encoder pulley'),)
+
+    def measure(self, t, x, theta, state):
+        """Play (backlash) operator on the cart position; ``state`` keeps the pulley reading."""
+        half = 0.5 * self.values['gap']
+        y = np.empty_like(x)
+        last = state.get('belt_backlash', x[0] if len(x) else 0.0)
+        for i, xi in enumerate(x):
+            if xi - last > half:
+                last = xi - half
+            elif last - xi > half:
+                last = xi + half
+            y[i] = last
+        state['belt_backlash'] = last
+        return y, theta
+
+
+class EncoderQuantization(Effect):
+    id = 'encoder_quantization'
+    kind = 'output'
+    story = 'the encoders count whole steps: positions come in multiples of one count'
+    params = (Param('cart_counts_per_m', '1/m', 11547.0, 1.0, 1e8,
+                    'cart encoder counts per metre of travel (0.01 % of the 0.866 m rail by default)'),
+              Param('pole_counts_per_rev', '1/rev', 2400.0, 4.0, 1e8,
+                    'pole encoder counts per revolution (0.15 deg steps on the real plant)'))
+
+    def measure(self, t, x, theta, state):
+        qx = 1.0 / self.values['cart_counts_per_m']
+        qt = 2.0 * math.pi / self.values['pole_counts_per_rev']
+        return np.round(x / qx) * qx, np.round(theta / qt) * qt

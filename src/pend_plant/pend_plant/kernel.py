@@ -1,0 +1,250 @@
+"""The compiled integrator: cart-pole dynamics, composed effect laws, stick-slip friction.
+
+Conventions (SI, REP 103): state s = (x, xdot, theta, thetadot); x is the cart position along the
+rail in m (from the rail's left end, +x to the right), theta the pole angle in rad, 0 upright and
+positive when the pole's top leans toward +x. Equations of motion (Lagrange; SPEC section 1,
+eqs. 43-47, with the pole's centre of mass at distance l from the pivot and inertia I about it):
+
+    (M + m) xdd + m l cos(theta) thdd = F + Qx + m l sin(theta) thd^2
+    m l cos(theta) xdd + (I + m l^2) thdd = m g l sin(theta) + Qth
+
+F is the actuator force on the cart, Qx and Qth the effects' force and torque.
+
+Integration: classical Runge-Kutta 4 with a fixed step h (1 ms by default) inside each command
+period Ts, the command held (zero-order hold). Dry friction (Coulomb and Stribeck effects) is run as
+stick-slip, a Karnopp-type method resolved at the start of every step:
+
+* a body (cart or pole) whose rate is exactly zero is *stuck* while the drive that would move it,
+  computed with the stuck constraint in place, stays within the breakaway force (the sum of the dry
+  friction magnitudes at zero rate); a stuck body keeps rate 0 for the whole step;
+* otherwise it slides, and the direction of dry friction is frozen for the step (the sign of the
+  rate, or of the drive when breaking loose), so the law is smooth within each step;
+* a sliding rate that crosses zero inside a step is ended at exactly zero, where the next step's
+  stick test decides.
+
+No sign function is ever evaluated at zero, so there is no chattering and a cart pushed below its
+breakaway force does not creep.
+
+Plant vector (``plant`` arrays): M, m, l, I, g, rail length (m, 0 = no end stops), actuator gain
+(N per % PWM), saturation (% PWM). Effects: ``codes[j]`` names the law of effect j (see
+:mod:`pend_plant.effects`), ``P[j, :]`` its parameters in declaration order.
+"""
+import math
+
+from numba import njit, prange
+import numpy as np
+
+from .effects.friction import coulomb_kinetic, quadratic_drag_law, stribeck_kinetic, viscous_law
+
+NPLANT = 8
+NPAR = 4
+
+# law codes, mirrored by the effect classes' ``code``
+CART_VISCOUS, CART_COULOMB, CART_STRIBECK = 1, 2, 3
+POLE_VISCOUS, POLE_COULOMB, POLE_STRIBECK, POLE_AIR_DRAG = 4, 5, 6, 7
+CART_BIAS, MOTOR_BACK_EMF = 8, 9
+PWM_DEADBAND, ACTUATOR_LAG, INPUT_DELAY = 20, 21, 22
+
+
+@njit(cache=True)
+def _smooth(codes, P, v, om):
+    """Smooth generalised forces: (cart N, pole N*m)."""
+    qx = 0.0
+    qt = 0.0
+    for j in range(codes.shape[0]):
+        c = codes[j]
+        if c == CART_VISCOUS or c == MOTOR_BACK_EMF:
+            qx -= viscous_law(v, P[j])
+        elif c == CART_BIAS:
+            qx += P[j, 0]
+        elif c == POLE_VISCOUS:
+            qt -= viscous_law(om, P[j])
+        elif c == POLE_AIR_DRAG:
+            qt -= quadratic_drag_law(om, P[j])
+    return qx, qt
+
+
+@njit(cache=True)
+def _dry(codes, P, v, om):
+    """Dry-friction magnitudes (cart N, pole N*m) at the given rates; at zero rate the breakaway."""
+    kx = 0.0
+    kt = 0.0
+    for j in range(codes.shape[0]):
+        c = codes[j]
+        if c == CART_COULOMB:
+            kx += coulomb_kinetic(v, P[j])
+        elif c == CART_STRIBECK:
+            kx += stribeck_kinetic(v, P[j])
+        elif c == POLE_COULOMB:
+            kt += coulomb_kinetic(om, P[j])
+        elif c == POLE_STRIBECK:
+            kt += stribeck_kinetic(om, P[j])
+    return kx, kt
+
+
+@njit(cache=True)
+def _accel(pl, codes, P, x, v, th, om, F, cart_stuck, pole_stuck, sx, st):
+    """Accelerations and the drives on stuck bodies: (xdd, thdd, cart drive N, pole drive N*m)."""
+    M = pl[0]
+    m = pl[1]
+    l = pl[2]
+    inertia = pl[3]
+    g = pl[4]
+    qx, qt = _smooth(codes, P, v, om)
+    kx, kt = _dry(codes, P, v, om)
+    sn = math.sin(th)
+    cs = math.cos(th)
+    ml = m * l
+    r1 = F + qx + ml * sn * om * om
+    r2 = ml * g * sn + qt
+    if not cart_stuck:
+        r1 -= sx * kx
+    if not pole_stuck:
+        r2 -= st * kt
+    a11 = M + m
+    a22 = inertia + ml * l
+    a12 = ml * cs
+    if cart_stuck and pole_stuck:
+        return 0.0, 0.0, r1, r2
+    if cart_stuck:
+        al = r2 / a22
+        return 0.0, al, r1 - a12 * al, 0.0
+    if pole_stuck:
+        a = r1 / a11
+        return a, 0.0, 0.0, r2 - a12 * a
+    det = a11 * a22 - a12 * a12
+    return (a22 * r1 - a12 * r2) / det, (a11 * r2 - a12 * r1) / det, 0.0, 0.0
+
+
+@njit(cache=True)
+def _sign(a):
+    return 1.0 if a > 0.0 else (-1.0 if a < 0.0 else 0.0)
+
+
+@njit(cache=True)
+def _step(pl, codes, P, s, F, h):
+    """One RK4 step of length h from state s (modified in place) under constant force F."""
+    x, v, th, om = s[0], s[1], s[2], s[3]
+    bx, bt = _dry(codes, P, 0.0, 0.0)
+    cs = v == 0.0 and bx > 0.0
+    ps = om == 0.0 and bt > 0.0
+    sx = _sign(v)
+    st = _sign(om)
+    for _ in range(4):  # resolve which bodies stay stuck (at most one change per body)
+        a, al, dc, dp = _accel(pl, codes, P, x, v, th, om, F, cs, ps, sx, st)
+        changed = False
+        if cs and abs(dc) > bx:
+            cs = False
+            sx = _sign(dc)
+            changed = True
+        if ps and abs(dp) > bt:
+            ps = False
+            st = _sign(dp)
+            changed = True
+        if not changed:
+            break
+    k1x, k1v, k1t, k1o = v, a, om, al
+    a, al, _, _ = _accel(pl, codes, P, x + 0.5 * h * k1x, v + 0.5 * h * k1v,
+                         th + 0.5 * h * k1t, om + 0.5 * h * k1o, F, cs, ps, sx, st)
+    k2x, k2v, k2t, k2o = v + 0.5 * h * k1v, a, om + 0.5 * h * k1o, al
+    a, al, _, _ = _accel(pl, codes, P, x + 0.5 * h * k2x, v + 0.5 * h * k2v,
+                         th + 0.5 * h * k2t, om + 0.5 * h * k2o, F, cs, ps, sx, st)
+    k3x, k3v, k3t, k3o = v + 0.5 * h * k2v, a, om + 0.5 * h * k2o, al
+    a, al, _, _ = _accel(pl, codes, P, x + h * k3x, v + h * k3v,
+                         th + h * k3t, om + h * k3o, F, cs, ps, sx, st)
+    k4x, k4v, k4t, k4o = v + h * k3v, a, om + h * k3o, al
+    x += h / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x)
+    v += h / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
+    th += h / 6.0 * (k1t + 2.0 * k2t + 2.0 * k3t + k4t)
+    om += h / 6.0 * (k1o + 2.0 * k2o + 2.0 * k3o + k4o)
+    if bx > 0.0 and not cs and v * sx < 0.0:
+        v = 0.0  # the slide ended inside this step
+    if bt > 0.0 and not ps and om * st < 0.0:
+        om = 0.0
+    rail = pl[5]
+    if rail > 0.0:  # inelastic end stops
+        if x < 0.0:
+            x = 0.0
+            v = 0.0
+        elif x > rail:
+            x = rail
+            v = 0.0
+    s[0] = x
+    s[1] = v
+    s[2] = th
+    s[3] = om
+
+
+@njit(cache=True)
+def _input_params(codes, P):
+    width = 0.0
+    tau = 0.0
+    delay = 0.0
+    for j in range(codes.shape[0]):
+        if codes[j] == PWM_DEADBAND:
+            width += P[j, 0]
+        elif codes[j] == ACTUATOR_LAG:
+            tau = P[j, 0]
+        elif codes[j] == INPUT_DELAY:
+            delay += P[j, 0]
+    return width, tau, delay
+
+
+@njit(cache=True)
+def run(pl, codes, P, s0, fa0, u, k0, Ts, h, X, Fout):
+    """Simulate commands u[k0:] (% PWM, one per period Ts) from state s0.
+
+    ``u[:k0]`` are earlier commands, read only by an input delay. Writes the state at the start of
+    each period into X (rows 0..K, K = len(u) - k0) and the mean actuator force over each period
+    into Fout (K rows). ``fa0`` is the actuator-lag force at the start. Returns the final lag force.
+    """
+    width, tau, delay = _input_params(codes, P)
+    n_sub = int(round(Ts / h))
+    s = s0.copy()
+    fa = fa0
+    K = u.shape[0] - k0
+    decay = math.exp(-h / tau) if tau > 0.0 else 0.0
+    for i in range(4):
+        X[0, i] = s[i]
+    for k in range(K):
+        fsum = 0.0
+        for i in range(n_sub):
+            if delay > 0.0:
+                kd = k0 + int(math.floor((k * Ts + i * h - delay) / Ts + 1e-9))
+                cmd = u[kd] if kd >= 0 else 0.0
+            else:
+                cmd = u[k0 + k]
+            if width > 0.0:
+                cmd = 0.0 if abs(cmd) <= width else cmd - width * _sign(cmd)
+            sat = pl[7]
+            if cmd > sat:
+                cmd = sat
+            elif cmd < -sat:
+                cmd = -sat
+            fc = pl[6] * cmd
+            if tau > 0.0:  # exact first-order response to a constant target over the step
+                f = fc + (fa - fc) * (tau / h) * (1.0 - decay)
+                fa = fc + (fa - fc) * decay
+            else:
+                f = fc
+                fa = fc
+            _step(pl, codes, P, s, f, h)
+            fsum += f
+        Fout[k] = fsum / n_sub
+        for i in range(4):
+            X[k + 1, i] = s[i]
+    return fa
+
+
+@njit(cache=True, parallel=True)
+def run_batch(pl, codes, P, s0, u, k0, Ts, h, X, Fout):
+    """Simulate N runs at once: plant rows pl[n], effect parameters P[n], states s0[n], commands u[n].
+
+    Every run starts at command index k0 (earlier commands feed an input delay only).
+    """
+    for n in prange(s0.shape[0]):
+        run(pl[n], codes, P[n], s0[n], 0.0, u[n], k0, Ts, h, X[n], Fout[n])
+
+
+def empty_effects():
+    return np.zeros(0, dtype=np.int64), np.zeros((0, NPAR))
