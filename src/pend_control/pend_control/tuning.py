@@ -1,0 +1,277 @@
+"""Offline tuning: discrete transfer functions, root-locus stable gain ranges, the thesis' cascade
+closed loops, step/impulse metrics and Ziegler-Nichols (seed 000 sections 2.1, 3.5, 4).
+
+Transfer functions are ``(num, den)`` pairs of coefficient arrays in descending powers of z, as
+``scipy.signal`` and Matlab's ``tf`` use. Gains in whatever units the model has (see
+:mod:`pend_control.presets`).
+"""
+import math
+
+import numpy as np
+from scipy import optimize
+
+from .pidf import gains_to_tf
+from .presets import MODELS, PRESETS, TS, ZPK
+
+
+# --- transfer-function algebra ------------------------------------------------------------------
+def zpk_tf(zeros, poles, k, poly=()):
+    """(num, den) of k prod(z - zi) / (prod(z - pi) * poly(z)), ``poly`` an extra factor."""
+    num = np.real(k * np.poly(np.asarray(zeros, dtype=complex))) if len(zeros) else np.array([k], float)
+    den = np.real(np.poly(np.asarray(poles, dtype=complex))) if len(poles) else np.array([1.0])
+    if len(poly):
+        den = np.polymul(den, poly)
+    return np.atleast_1d(num), np.atleast_1d(den)
+
+
+def as_tf(spec):
+    """A model entry of :data:`pend_control.presets.MODELS` (tuple or zpk dict) as (num, den)."""
+    if isinstance(spec, dict):
+        return zpk_tf(spec['zeros'], spec['poles'], spec['k'], spec.get('poly', ()))
+    num, den = spec
+    return np.asarray(num, float), np.asarray(den, float)
+
+
+def series(*tfs):
+    num, den = np.array([1.0]), np.array([1.0])
+    for n, d in tfs:
+        num, den = np.polymul(num, n), np.polymul(den, d)
+    return num, den
+
+
+def feedback(forward, loop):
+    """forward / (1 + loop), both (num, den): the closed loop with negative feedback."""
+    return _feedback(*forward, *loop)
+
+
+def _feedback(nf, df, nl, dl):
+    # forward = nf/df, loop = nl/dl: nf dl / (df (dl + nl)), with the shared df cancelled
+    # when the loop contains the forward path's denominator (callers minreal() the result)
+    return np.polymul(nf, dl), np.polymul(df, np.polyadd(dl, nl))
+
+
+def minreal(num, den, tol=1e-7):
+    """Cancel common roots (within ``tol``) of num and den."""
+    zs = list(np.roots(num)) if len(np.trim_zeros(num, 'f')) > 1 else []
+    ps = list(np.roots(den))
+    k = np.trim_zeros(np.asarray(num, float), 'f')[0] / np.trim_zeros(np.asarray(den, float), 'f')[0]
+    kept = []
+    for z in zs:
+        j = min(range(len(ps)), key=lambda i: abs(ps[i] - z)) if ps else None
+        if j is not None and abs(ps[j] - z) < tol * max(1.0, abs(z)):
+            ps.pop(j)
+        else:
+            kept.append(z)
+    return np.real(k * np.poly(kept)) if kept else np.array([k]), np.real(np.poly(ps))
+
+
+def poles(den):
+    return np.roots(den)
+
+
+def is_stable(den, margin=0.0):
+    """All roots strictly inside the circle of radius 1 - margin."""
+    return bool(np.all(np.abs(np.roots(den)) < 1.0 - margin))
+
+
+# --- root locus ---------------------------------------------------------------------------------
+def crossing_gains(num, den, n=20000):
+    """Real gains K at which a root of den + K num lies on the unit circle, sorted."""
+    w = np.linspace(0.0, math.pi, n)
+    z = np.exp(1j * w)
+
+    def K(wi):
+        zi = np.exp(1j * wi)
+        return -np.polyval(den, zi) / np.polyval(num, zi)
+
+    Kw = -np.polyval(den, z) / np.polyval(num, z)
+    out = []
+    for wi in (0.0, math.pi):           # z = 1 and z = -1 give real K directly
+        k = K(wi)
+        if np.isfinite(k) and abs(k.imag) < 1e-9 * max(1.0, abs(k)):
+            out.append(k.real)
+    im = Kw.imag
+    for i in range(1, n - 2):
+        if np.sign(im[i]) != np.sign(im[i + 1]) and np.isfinite(im[i]) and np.isfinite(im[i + 1]):
+            wi = optimize.brentq(lambda x: K(x).imag, w[i], w[i + 1], xtol=1e-15)
+            k = K(wi)
+            if abs(k.imag) < 1e-6 * max(1.0, abs(k.real)):
+                out.append(k.real)
+    return np.array(sorted(set(np.round(out, 12))))
+
+
+def stable_gain_ranges(num, den):
+    """Intervals (lo, hi) of the loop gain K for which 1 + K num/den is stable (unity feedback).
+
+    The boundaries are the gains where a closed-loop root crosses the unit circle, found on the
+    circle z = e^{jw} where -den/num is real; each interval between them is tested at its middle.
+    """
+    num = np.asarray(num, float)
+    den = np.asarray(den, float)
+    ks = crossing_gains(num, den)
+    edges = np.concatenate(([-np.inf], ks, [np.inf]))
+    ranges = []
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        if np.isinf(lo) and np.isinf(hi):
+            mid = 0.0
+        elif np.isinf(lo):
+            mid = hi - max(1.0, abs(hi))
+        elif np.isinf(hi):
+            mid = lo + max(1.0, abs(lo))
+        else:
+            mid = 0.5 * (lo + hi)
+        if is_stable(np.polyadd(den, mid * num)):
+            if ranges and ranges[-1][1] == lo:
+                ranges[-1] = (ranges[-1][0], hi)
+            else:
+                ranges.append((lo, hi))
+    return ranges
+
+
+def root_locus(num, den, gains):
+    """Closed-loop roots of den + K num for each K: (len(gains), order) complex array."""
+    order = len(den) - 1
+    out = np.empty((len(gains), order), complex)
+    for i, k in enumerate(gains):
+        r = np.roots(np.polyadd(den, k * np.asarray(num, float)))
+        out[i, :len(r)] = np.sort_complex(r)
+        out[i, len(r):] = np.nan
+    return out
+
+
+# --- the thesis' cascade ------------------------------------------------------------------------
+def pidf_tfs(gains, Ts=TS, b=1.0, c=0.0):
+    """(C, Cr): the feedback part and the reference part of a 2-DOF PI-DF, u = Cr r - C y."""
+    C = gains_to_tf(gains['Kp'], gains['Ki'], gains['Kd'], gains['Tf'], Ts)
+    Cr = gains_to_tf(b * gains['Kp'], gains['Ki'], c * gains['Kd'], gains['Tf'], Ts)
+    return C, Cr
+
+
+def unit_gain_zpk(zpk):
+    """The controller shape k = 1 (poles 1 and ``pole``, its two zeros) used for the root locus."""
+    return zpk_tf(zpk['zeros'], [1.0, zpk['pole']], 1.0)
+
+
+def model_tfs(model):
+    """(G_theta/u, G_x/theta) of a model: a name of :data:`MODELS` or a pair of (num, den)."""
+    if isinstance(model, str):
+        return as_tf(MODELS[model]['G_theta_u']), as_tf(MODELS[model]['G_x_theta'])
+    return tuple(as_tf(g) for g in model)
+
+
+def _two_dof_loop(C, Cr, P):
+    """y/r of u = Cr r - C y, y = P u, when C and Cr share their denominator:
+    nCr nP / (dC dP + nC nP), built without cancelling anything numerically."""
+    (nC, dC), (nCr, _), (nP, dP) = C, Cr, P
+    return np.polymul(nCr, nP), np.polyadd(np.polymul(dC, dP), np.polymul(nC, nP))
+
+
+def inner_closed_loop(model, inner):
+    """theta/r_theta of the inner 2-DOF loop (Cr G / (1 + C G)), (num, den)."""
+    G, _ = model_tfs(model)
+    return _two_dof_loop(*pidf_tfs(inner), G)
+
+
+def inner_loop_gain(model, zpk_inner):
+    """(num, den) of C1(z) G_theta/u(z): the inner loop for a unit controller gain."""
+    return series(unit_gain_zpk(zpk_inner), model_tfs(model)[0])
+
+
+def outer_plant(model, inner):
+    """x/r_theta: the inner closed loop in series with G_x/theta."""
+    return series(inner_closed_loop(model, inner), model_tfs(model)[1])
+
+
+def outer_loop_gain(model, inner, zpk_outer):
+    """(num, den) of C2(z) T_inner(z) G_x/theta(z): the outer loop for a unit controller gain."""
+    return series(unit_gain_zpk(zpk_outer), outer_plant(model, inner))
+
+
+def cascade_closed_loop(model, inner, outer):
+    """x/r_x of the whole cascade (both 2-DOF loops), (num, den)."""
+    return _two_dof_loop(*pidf_tfs(outer), outer_plant(model, inner))
+
+
+def preset_ranges(name):
+    """Stable ranges of the inner and outer controller gains of a root-locus preset."""
+    model = PRESETS[name]['model']
+    z = ZPK[name]
+    inner = stable_gain_ranges(*inner_loop_gain(model, z['inner']))
+    outer = stable_gain_ranges(*outer_loop_gain(model, PRESETS[name]['inner'], z['outer']))
+    return inner, outer
+
+
+# --- time responses and metrics -----------------------------------------------------------------
+def dlsim(num, den, u):
+    """Output of the discrete TF for the input sequence u (zero initial state)."""
+    from scipy import signal
+    num = np.asarray(num, float)
+    num = np.concatenate((np.zeros(len(den) - len(num)), num))
+    return signal.lfilter(num, den, u)
+
+
+def step_response(num, den, duration, Ts=TS):
+    K = int(round(duration / Ts)) + 1
+    t = np.arange(K) * Ts
+    return t, dlsim(num, den, np.ones(K))
+
+
+def impulse_response(num, den, duration, Ts=TS):
+    K = int(round(duration / Ts)) + 1
+    t = np.arange(K) * Ts
+    u = np.zeros(K)
+    u[0] = 1.0
+    return t, dlsim(num, den, u)
+
+
+def step_info(t, y, final=None, settling=0.02):
+    """Peak time (s), settling time (s, last exit from +-settling of the final value), overshoot (%).
+
+    As Matlab's ``stepinfo``: ``final`` defaults to the last sample.
+    """
+    t = np.asarray(t, float)
+    y = np.asarray(y, float)
+    yf = y[-1] if final is None else float(final)
+    k = int(np.argmax(np.abs(y)))
+    outside = np.nonzero(np.abs(y - yf) > settling * abs(yf))[0]
+    ts = t[outside[-1] + 1] if len(outside) and outside[-1] + 1 < len(t) else (
+        t[-1] if len(outside) else t[0])
+    overshoot = max(0.0, (y[k] - yf) / abs(yf) * 100.0) if yf != 0 else math.nan
+    return {'peak_time': float(t[k]), 'settling_time': float(ts), 'overshoot': float(overshoot),
+            'peak': float(y[k]), 'final': float(yf)}
+
+
+def impulse_info(t, y, settling=0.02):
+    """Peak time (s), peak and settling time (s) to within +-settling of the peak, of an impulse."""
+    y = np.asarray(y, float)
+    k = int(np.argmax(np.abs(y)))
+    outside = np.nonzero(np.abs(y) > settling * abs(y[k]))[0]
+    ts = t[outside[-1] + 1] if len(outside) and outside[-1] + 1 < len(t) else t[-1]
+    return {'peak_time': float(t[k]), 'peak': float(y[k]), 'settling_time': float(ts)}
+
+
+def preset_step_info(name, duration=40.0):
+    """Table 20 metrics of a preset's cascade on the model it was designed on."""
+    p = PRESETS[name]
+    num, den = cascade_closed_loop(p['model'], p['inner'], p['outer'])
+    t, y = step_response(num, den, duration)
+    return step_info(t, y)
+
+
+# --- Ziegler-Nichols ----------------------------------------------------------------------------
+def ziegler_nichols(Kcr, Pcr, kind='PID', Ts=TS):
+    """Sustained-oscillation rules (seed 000 Table 2, eqs. 29-31).
+
+    Returns Kp, Ti (s), Td (s), the PI-DF gains Ki = Kp/Ti, Kd = Kp Td, and the discrete
+    firmware gains Kpd = Kp, Kid = Kp Ts/Ti, Kdd = Kp Td/Ts.
+    """
+    rules = {'P': (0.5, math.inf, 0.0), 'PI': (0.45, 1 / 1.2, 0.0), 'PID': (0.6, 0.5, 0.125)}
+    if kind not in rules:
+        raise ValueError(f'kind must be one of {", ".join(rules)}')
+    a, ti, td = rules[kind]
+    Kp = a * Kcr
+    Ti = ti * Pcr
+    Td = td * Pcr
+    Ki = Kp / Ti if math.isfinite(Ti) else 0.0
+    return {'Kp': Kp, 'Ti': Ti, 'Td': Td, 'Ki': Ki, 'Kd': Kp * Td,
+            'Kpd': Kp, 'Kid': Ki * Ts, 'Kdd': Kp * Td / Ts}

@@ -1,0 +1,197 @@
+"""k-step-ahead prediction of recorded runs by a physical model, over windows (multiple shooting).
+
+The upright pendulum is open-loop unstable, so a free-run simulation of a recording diverges
+whatever the model. Instead the recording is cut into windows of ``H`` sample periods; in each
+window the model is simulated from an initial state with the *recorded* command (so closed-loop
+recordings work too: the command the controller actually sent is known) and compared with the
+measured x and theta. The window's initial state is not taken from the data: positions are
+quantised and velocities differentiated from them are too noisy to start an unstable prediction
+from. It is a nuisance unknown, estimated with the model parameters (see :mod:`.estimate`).
+
+Two uses of the same machinery, told apart by masks:
+
+* **estimation windows** (``make_windows(..., lookback=0)``): consecutive, non-overlapping
+  windows; every sample of a window is both fitted (its initial state) and scored;
+* **prediction windows** (``lookback=L``): the initial state at ``k - L`` is fitted on the
+  samples ``k - L .. k`` only, then the model predicts ``k + 1 .. k + H`` from it; only these
+  unseen samples are scored. This is a true H-step-ahead prediction, used for every reported fit.
+
+Conventions: SI (m, rad, s), command in % PWM, measured signals ``y[..., 0] = x``,
+``y[..., 1] = theta``. The simulation uses :func:`pend_plant.simulate.simulate_batch` (RK4 with
+step ``dt``, which must divide Ts) and applies the output effects the model carries
+(``belt_backlash``) to the predicted cart position; encoder quantisation is treated as
+measurement noise and not applied to predictions (it would make the cost piecewise constant).
+"""
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pend_plant.model import load_model
+from pend_plant.simulate import simulate_batch
+
+KPRE = 12
+"""Commands kept before each window (feed an input delay of up to KPRE * Ts)."""
+
+STATE_SCALE = np.array([1e-3, 1e-2, 1e-3, 1e-2])
+"""Typical size of an initial-state correction (m, m/s, rad, rad/s): scaling and damping."""
+
+
+@dataclass
+class Windows:
+    """Windows cut from runs, stacked for batched simulation.
+
+    u: (N, KPRE + n) commands (the KPRE first are the ones before the window start);
+    y: (N, n + 1, 2) measured (x, theta); fit_mask / eval_mask: (N, n + 1) bool;
+    s0: (N, 4) initial-state guess at the window start; run: (N,) run index; start: (N,) index of
+    the window's first sample in its run; lookback: samples before the prediction origin.
+    """
+
+    u: np.ndarray
+    y: np.ndarray
+    fit_mask: np.ndarray
+    eval_mask: np.ndarray
+    s0: np.ndarray
+    run: np.ndarray
+    start: np.ndarray
+    Ts: float
+    lookback: int = 0
+    names: list = field(default_factory=list)
+
+    def __len__(self):
+        return self.u.shape[0]
+
+    @property
+    def n(self):
+        return self.y.shape[1] - 1
+
+    def subset(self, idx):
+        idx = np.asarray(idx)
+        return Windows(self.u[idx], self.y[idx], self.fit_mask[idx], self.eval_mask[idx],
+                       self.s0[idx], self.run[idx], self.start[idx], self.Ts, self.lookback,
+                       self.names)
+
+
+def _velocity_guess(pos, Ts):
+    """Slope of a least-squares line through the first (up to 6) samples: m/s or rad/s."""
+    k = min(len(pos), 6)
+    if k < 2:
+        return 0.0
+    t = np.arange(k) * Ts
+    return float(np.polyfit(t, pos[:k], 1)[0])
+
+
+def make_windows(runs, horizon_s, *, lookback_s=0.0, stride_s=None, min_fraction=0.5):
+    """Cut ``runs`` into windows of ``horizon_s`` seconds (after ``lookback_s`` seconds of state fit).
+
+    ``stride_s`` defaults to the window length (non-overlapping). Windows of a run shorter than a
+    full window are kept (masked) if they hold at least ``min_fraction`` of it.
+    """
+    if not runs:
+        raise ValueError('no runs to cut into windows')
+    Ts = float(runs[0].Ts)
+    for r in runs:
+        if abs(r.Ts - Ts) > 1e-6 * Ts:
+            raise ValueError(f'runs have different sample times ({r.name}: {r.Ts} s, first: {Ts} s)')
+    H = max(1, int(round(horizon_s / Ts)))
+    L = int(round(lookback_s / Ts))
+    n = L + H
+    stride = n if stride_s is None else max(1, int(round(stride_s / Ts)))
+    U, Y, FM, EM, S0, RI, ST = [], [], [], [], [], [], []
+    for ri, r in enumerate(runs):
+        K = len(r.t)
+        u = np.concatenate((np.zeros(KPRE), np.asarray(r.u, float)))
+        for s in range(0, K - 1, stride):
+            avail = min(n, K - 1 - s)
+            if avail < max(1, int(np.ceil(min_fraction * n))) or avail <= L:
+                break
+            y = np.full((n + 1, 2), np.nan)
+            y[:avail + 1, 0] = r.x[s:s + avail + 1]
+            y[:avail + 1, 1] = r.theta[s:s + avail + 1]
+            fm = np.zeros(n + 1, bool)
+            em = np.zeros(n + 1, bool)
+            fm[:min(L, avail) + 1 if L > 0 else avail + 1] = True
+            if L > 0:
+                em[L + 1:avail + 1] = True
+            else:
+                em[:avail + 1] = True
+            uw = np.zeros(KPRE + n)
+            seg = u[s:s + KPRE + avail]
+            uw[:len(seg)] = seg
+            U.append(uw)
+            Y.append(y)
+            FM.append(fm)
+            EM.append(em)
+            S0.append([y[0, 0], _velocity_guess(y[:avail + 1, 0], Ts), y[0, 1],
+                       _velocity_guess(y[:avail + 1, 1], Ts)])
+            RI.append(ri)
+            ST.append(s)
+    if not U:
+        raise ValueError(f'runs are too short for {horizon_s} s windows '
+                         f'(longest: {max(len(r.t) for r in runs)} samples at Ts = {Ts} s)')
+    return Windows(np.array(U), np.array(Y), np.array(FM), np.array(EM), np.array(S0, float),
+                   np.array(RI), np.array(ST), Ts, L, [r.name for r in runs])
+
+
+def measured_initial_states(W):
+    """Initial states as naive practice takes them: positions measured, velocities by backward
+    difference of the quantised positions (what the firmware logs). For the nuisance-free ablation."""
+    s0 = W.s0.copy()
+    # backward difference needs the sample before the window; use the first forward difference
+    s0[:, 1] = (W.y[:, 1, 0] - W.y[:, 0, 0]) / W.Ts
+    s0[:, 3] = (W.y[:, 1, 1] - W.y[:, 0, 1]) / W.Ts
+    return s0
+
+
+def backlash(x, gap, y0):
+    """Play operator on predicted cart positions x (N, n+1), the pulley reading starting at y0 (N,)."""
+    half = 0.5 * np.asarray(gap, float)
+    out = np.empty_like(x)
+    last = np.clip(np.asarray(y0, float), x[:, 0] - half, x[:, 0] + half)
+    for i in range(x.shape[1]):
+        last = np.clip(last, x[:, i] - half, x[:, i] + half)
+        out[:, i] = last
+    return out
+
+
+class Predictor:
+    """Simulates windows of one model with per-window parameter overrides; counts simulations.
+
+    ``names``: parameters varied (dotted model names, e.g. ``actuator.gain``,
+    ``cart_coulomb.b_c``, ``belt_backlash.gap``); ``dt``: RK4 step of the estimator, s.
+    """
+
+    def __init__(self, model, names=(), dt=5e-3):
+        self.model = load_model(model)
+        self.names = tuple(names)
+        self.dt = dt
+        self.n_sim = 0
+        self.dyn_names = tuple(n for n in self.names if not n.startswith('belt_backlash.'))
+        self.dyn_cols = [self.names.index(n) for n in self.dyn_names]
+        self.gap_col = self.names.index('belt_backlash.gap') if 'belt_backlash.gap' in self.names else None
+
+    def for_ts(self, Ts):
+        if abs(self.model.plant.sample_time - Ts) > 1e-9:
+            self.model = self.model.with_params({'plant.sample_time': Ts})
+
+    def predict(self, W, s0, values, idx=None):
+        """Predicted (x, theta) (M, n+1, 2) for windows ``idx`` (default all) from states s0 (M, 4)
+        with parameter rows ``values`` (M, len(names)); also the true states (M, n+1, 4)."""
+        self.for_ts(W.Ts)
+        idx = np.arange(len(W)) if idx is None else np.asarray(idx)
+        values = np.atleast_2d(np.asarray(values, float))
+        M = s0.shape[0]
+        if values.shape[0] != M:
+            values = np.broadcast_to(values, (M, values.shape[1]))
+        X, _ = simulate_batch(self.model, s0, W.u[idx], names=self.dyn_names,
+                              values=values[:, self.dyn_cols] if self.dyn_names else None,
+                              dt=self.dt, k0=KPRE)
+        self.n_sim += M
+        yhat = X[:, :, [0, 2]].copy()
+        gap = None
+        if self.gap_col is not None:
+            gap = values[:, self.gap_col]
+        elif self.model.has('belt_backlash'):
+            gap = np.full(M, self.model.effect('belt_backlash')['gap'])
+        if gap is not None:
+            yhat[:, :, 0] = backlash(yhat[:, :, 0], gap, W.y[idx, 0, 0])
+        return yhat, X

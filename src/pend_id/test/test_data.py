@@ -1,0 +1,161 @@
+"""Loader: thesis CSV files, rosbag2 bags (MCAP and sqlite3), errors, unwrap, the thesis cut."""
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.typesys import Stores, get_typestore
+
+from pend_id.data import THESIS_ANGLE_LIMIT_PCT, DataError, load_runs, select
+from pend_plant.units import RAIL_LENGTH_M
+
+REPO = Path(__file__).resolve().parents[3]
+DATA = REPO / 'data' / 'tcc_identification'
+
+
+def write_csv(path, rows, header='t_ms,pwm_pct,x_pct,theta_pct'):
+    path.write_text(header + '\n' + '\n'.join(','.join(str(v) for v in r) for r in rows) + '\n')
+    return path
+
+
+def good_rows(n=20):
+    return [(10 * k, 5.0 * (-1) ** k, 50.0 + 0.1 * k, 0.5 * k) for k in range(n)]
+
+
+def test_thesis_folder_loads_28_runs_in_si():
+    runs = load_runs(DATA)
+    assert len(runs) == 28
+    r = runs[0]
+    assert r.name == 'exp01_Planilha1' and r.Ts == pytest.approx(0.01)
+    first = DATA.joinpath('exp01_Planilha1.csv').read_text().splitlines()[1].split(',')
+    assert r.t[0] == 0.0 and r.u[0] == float(first[1])
+    assert r.x[0] == pytest.approx(float(first[2]) / 100 * RAIL_LENGTH_M)
+    assert r.setpoint is None and r.source.endswith('exp01_Planilha1.csv')
+    assert all(len(r.t) == len(r.u) == len(r.x) == len(r.theta) for r in runs)
+
+
+def test_csv_single_file_and_setpoint(tmp_path):
+    rows = [r + (25.0,) for r in good_rows()]
+    p = write_csv(tmp_path / 'a.csv', rows, 't_ms,pwm_pct,x_pct,theta_pct,x_setpoint_pct')
+    (run,) = load_runs(p)
+    assert run.setpoint == pytest.approx(np.full(20, 0.25 * RAIL_LENGTH_M))
+    assert run.theta[2] == pytest.approx(1.0 / 100 * math.pi)       # 1 % of 180 deg
+    assert run.t[-1] == pytest.approx(0.19)
+
+
+def test_wrapped_angle_is_unwrapped(tmp_path):
+    theta = [90, 95, 99, -99, -95, -90, -85, -80, -75, -70, -65, -60]   # through the bottom, +x side
+    rows = [(10 * k, 0, 50, th) for k, th in enumerate(theta)]
+    (run,) = load_runs(write_csv(tmp_path / 'w.csv', rows))
+    assert np.all(np.diff(run.theta) > 0)
+    assert run.theta[-1] == pytest.approx(math.pi * 140 / 100)
+
+
+@pytest.mark.parametrize('case, words', [
+    ('missing', ['missing column', 'theta_pct']),
+    ('nonuniform', ['non-uniform time', 'samples 5 and 6']),
+    ('nan', ['NaN', 'x_pct', 'data row 4']),
+    ('few', ['too few samples', '5', '10 needed']),
+])
+def test_csv_errors(tmp_path, case, words):
+    rows = good_rows()
+    header = 't_ms,pwm_pct,x_pct,theta_pct'
+    if case == 'missing':
+        rows, header = [r[:3] for r in rows], 't_ms,pwm_pct,x_pct'
+    elif case == 'nonuniform':
+        rows = [(t + (5 if k > 5 else 0), *rest) for k, (t, *rest) in enumerate(rows)]
+    elif case == 'nan':
+        rows[3] = (30, 5.0, 'nan', 0.0)
+    elif case == 'few':
+        rows = rows[:5]
+    p = write_csv(tmp_path / f'{case}.csv', rows, header)
+    with pytest.raises(DataError) as err:
+        load_runs(p)
+    msg = str(err.value)
+    assert str(p) in msg
+    for w in words:
+        assert w in msg
+
+
+def test_select_cuts_at_first_excursion():
+    runs = load_runs(DATA)
+    cut = select(runs)
+    assert THESIS_ANGLE_LIMIT_PCT == pytest.approx(18.64, abs=0.005)
+    lim = THESIS_ANGLE_LIMIT_PCT / 100 * math.pi
+    for r in cut:
+        full = next(f for f in runs if f.name == r.name)
+        assert np.all(np.abs(r.theta) <= lim)
+        if len(r) < len(full):
+            assert abs(full.theta[len(r)]) > lim
+
+
+# ------------------------------------------------------------------------- bags
+
+TS = get_typestore(Stores.ROS2_JAZZY)
+
+
+def write_bag(path, storage, n=30, topics=('joint_states', '/pwm_cmd', 'setpoint'), with_messages=True):
+    JointState = TS.types['sensor_msgs/msg/JointState']
+    Header = TS.types['std_msgs/msg/Header']
+    Time = TS.types['builtin_interfaces/msg/Time']
+    Float64 = TS.types['std_msgs/msg/Float64']
+    t0 = 1_700_000_000_000_000_000
+    with Writer(path, version=9, storage_plugin=storage) as w:
+        conns = {}
+        for topic in topics:
+            typ = JointState.__msgtype__ if 'joint' in topic else Float64.__msgtype__
+            conns[topic.lstrip('/')] = w.add_connection(topic, typ, typestore=TS)
+        if not with_messages:
+            return
+        for k in range(n):
+            stamp = t0 + k * 10_000_000
+            if 'joint_states' in conns:
+                msg = JointState(Header(Time(stamp // 10**9, stamp % 10**9), 'base'), ['pole', 'cart'],
+                                 np.array([0.01 * k, 0.3 + 0.001 * k]), np.array([1.0, 0.1]), np.array([]))
+                w.write(conns['joint_states'], stamp + 100_000, TS.serialize_cdr(msg, JointState.__msgtype__))
+            if 'pwm_cmd' in conns:     # the reply to state k, 2 ms after it
+                w.write(conns['pwm_cmd'], stamp + 2_000_000,
+                        TS.serialize_cdr(Float64(float(k)), Float64.__msgtype__))
+            if 'setpoint' in conns and k % 10 == 0:
+                w.write(conns['setpoint'], stamp + 3_000_000,
+                        TS.serialize_cdr(Float64(0.1 * k), Float64.__msgtype__))
+
+
+@pytest.mark.parametrize('storage, ext', [(StoragePlugin.MCAP, '.mcap'), (StoragePlugin.SQLITE3, '.db3')])
+def test_bag_both_storages(tmp_path, storage, ext):
+    bag = tmp_path / 'bag'
+    write_bag(bag, storage)
+    for path in (bag, next(bag.glob('*' + ext))):
+        (run,) = load_runs(path)
+        assert len(run) == 30 and run.Ts == pytest.approx(0.01)
+        assert run.x == pytest.approx(0.3 + 0.001 * np.arange(30))
+        assert run.theta == pytest.approx(0.01 * np.arange(30))
+        assert run.u == pytest.approx(np.arange(30.0))      # command k answers state k
+        assert run.setpoint == pytest.approx(0.1 * 10 * (np.arange(30) // 10))
+        assert run.t[0] == 0.0
+
+
+def test_folder_of_bags(tmp_path):
+    write_bag(tmp_path / 'b1', StoragePlugin.MCAP)
+    write_bag(tmp_path / 'b2', StoragePlugin.SQLITE3)
+    assert [r.name for r in load_runs(tmp_path)] == ['b1', 'b2']
+
+
+def test_bag_missing_topic(tmp_path):
+    write_bag(tmp_path / 'bag', StoragePlugin.MCAP, topics=('joint_states',))
+    with pytest.raises(DataError, match='missing topic pwm_cmd') as err:
+        load_runs(tmp_path / 'bag')
+    assert str(tmp_path / 'bag') in str(err.value)
+
+
+def test_bag_empty(tmp_path):
+    write_bag(tmp_path / 'bag', StoragePlugin.SQLITE3, with_messages=False)
+    with pytest.raises(DataError, match='empty bag'):
+        load_runs(tmp_path / 'bag')
+
+
+def test_bag_too_few_samples(tmp_path):
+    write_bag(tmp_path / 'bag', StoragePlugin.MCAP, n=4)
+    with pytest.raises(DataError, match='too few samples: 4'):
+        load_runs(tmp_path / 'bag')

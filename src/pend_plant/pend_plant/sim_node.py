@@ -1,0 +1,147 @@
+"""``plant_sim``: the cart-pole simulator as a ROS 2 node.
+
+Publishes ``joint_states`` (sensor_msgs/JointState: ``cart`` position m / velocity m/s / effort N,
+``pole`` position rad / velocity rad/s) every ``1/rate_hz`` s of wall time, advancing the plant
+by the same simulated time; subscribes ``pwm_cmd`` (std_msgs/Float64, % PWM). If no command
+arrives for ``watchdog_timeout`` s the command is zeroed and a warning logged once per outage.
+Service ``reset`` (std_srvs/Trigger) puts the plant back to ``initial_state``. Parameter changes
+to the model, effects, noise or initial state rebuild the simulator and reset it.
+"""
+import math
+
+import numpy as np
+import rclpy
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+from std_srvs.srv import Trigger
+
+from .effect_spec import parse_effect
+from .model import load_model
+from .simulate import PlantSimulator, upright
+
+
+def _range(lo, hi):
+    return [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
+
+
+class PlantSim(Node):
+    def __init__(self):
+        super().__init__('plant_sim')
+        self.declare_parameter('model', 'utfpr2022', ParameterDescriptor(
+            description='shipped model name (utfpr2022, londrina2022:viscous, ...) or YAML path'))
+        self.declare_parameter('effects', [''], ParameterDescriptor(
+            description='extra effects, "id" or "id:param=value,...", added to the model'))
+        self.declare_parameter('initial_state', [-1.0, 0.0, math.radians(2.0), 0.0], ParameterDescriptor(
+            description='x m (negative: mid-rail), xdot m/s, theta rad, thetadot rad/s'))
+        self.declare_parameter('noise_std', [0.0, 0.0], ParameterDescriptor(
+            description='measurement noise std: cart m, pole rad'))
+        self.declare_parameter('seed', 0, ParameterDescriptor(description='noise seed'))
+        self.declare_parameter('rate_hz', 100.0, ParameterDescriptor(
+            description='publish rate; each tick advances the plant 1/rate_hz s',
+            floating_point_range=_range(1.0, 1000.0)))
+        self.declare_parameter('watchdog_timeout', 0.1, ParameterDescriptor(
+            description='s without pwm_cmd before the command is zeroed',
+            floating_point_range=_range(0.001, 10.0)))
+        self._sim = self._build()
+        self._cmd = 0.0
+        self._last_cmd_time = None
+        self._starved = False
+        self._pub = self.create_publisher(JointState, 'joint_states', 10)
+        self.create_subscription(Float64, 'pwm_cmd', self._on_cmd, 10)
+        self.create_service(Trigger, 'reset', self._on_reset)
+        self.add_on_set_parameters_callback(self._on_params)
+        self._timer = self.create_timer(1.0 / self.get_parameter('rate_hz').value, self._tick)
+        self.get_logger().info(f'plant_sim running model {self._sim.model.name} '
+                               f'with effects {[e.id for e in self._sim.model.effects]}')
+
+    def _build(self, overrides=None):
+        p = {name: self.get_parameter(name).value
+             for name in ('model', 'effects', 'initial_state', 'noise_std', 'seed', 'rate_hz')}
+        p.update(overrides or {})
+        model = load_model(p['model'])
+        model = model.with_effects(*[parse_effect(s) for s in p['effects'] if s.strip()])
+        x0 = np.array(p['initial_state'], dtype=float)
+        if x0.shape != (4,) or not np.all(np.isfinite(x0)):
+            raise ValueError('initial_state must be 4 finite numbers')
+        if x0[0] < 0:
+            x0[0] = upright(model)[0]
+        noise = tuple(float(v) for v in p['noise_std'])
+        if len(noise) != 2 or min(noise) < 0 or not all(map(math.isfinite, noise)):
+            raise ValueError('noise_std must be two finite, non-negative numbers')
+        period = 1.0 / p['rate_hz']
+        self._substeps = max(1, int(round(period / model.plant.sample_time)))
+        return PlantSimulator(model, x0, noise=noise, seed=int(p['seed']))
+
+    def _on_params(self, params):
+        overrides = {p.name: p.value for p in params}
+        if set(overrides) & {'model', 'effects', 'initial_state', 'noise_std', 'seed'}:
+            try:
+                self._sim = self._build(overrides)
+            except (ValueError, TypeError) as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+            self.get_logger().info(f'rebuilt simulator: {self._sim.model.name}, '
+                                   f'effects {[e.id for e in self._sim.model.effects]}')
+        if 'rate_hz' in overrides:
+            self._timer.timer_period_ns = int(1e9 / overrides['rate_hz'])
+            self._substeps = max(1, int(round(1.0 / overrides['rate_hz'] / self._sim.Ts)))
+        return SetParametersResult(successful=True)
+
+    def _on_cmd(self, msg):
+        if not math.isfinite(msg.data):
+            self.get_logger().warn(f'ignored non-finite pwm_cmd {msg.data}')
+            return
+        self._cmd = msg.data
+        self._last_cmd_time = self.get_clock().now()
+        if self._starved:
+            self.get_logger().info('pwm_cmd is back')
+            self._starved = False
+
+    def _on_reset(self, request, response):
+        self._sim.reset(np.array(self._sim_x0()))
+        self._cmd = 0.0
+        response.success = True
+        response.message = f'plant reset to {self._sim_x0()}'
+        return response
+
+    def _sim_x0(self):
+        x0 = list(self.get_parameter('initial_state').value)
+        if x0[0] < 0:
+            x0[0] = float(upright(self._sim.model)[0])
+        return x0
+
+    def _tick(self):
+        now = self.get_clock().now()
+        timeout = self.get_parameter('watchdog_timeout').value
+        if self._last_cmd_time is None or (now - self._last_cmd_time).nanoseconds * 1e-9 > timeout:
+            if not self._starved:
+                self.get_logger().warn(f'no pwm_cmd for {timeout} s: command zeroed')
+                self._starved = True
+            self._cmd = 0.0
+        for _ in range(self._substeps):
+            y = self._sim.step(self._cmd)
+        msg = JointState()
+        msg.header.stamp = now.to_msg()
+        msg.name = ['cart', 'pole']
+        msg.position = [float(y[0]), float(y[2])]
+        msg.velocity = [float(y[1]), float(y[3])]
+        msg.effort = [float(self._sim.force), 0.0]
+        self._pub.publish(msg)
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = PlantSim()
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,168 @@
+"""Each effect's own signature: what it does to the plant that nothing else does the same way."""
+import math
+
+import numpy as np
+import pytest
+
+from pend_plant.effects import CATALOG, EffectError, make_effect
+from pend_plant.effect_spec import format_effect, parse_effect
+from pend_plant.model import load_model
+from pend_plant.simulate import forced_response, upright
+
+BASE = load_model('utfpr2022').with_params({'plant.rail_length': 0.0})
+GAIN = BASE.actuator.gain
+MASS = BASE.plant.cart_mass + BASE.plant.pole_mass
+
+
+def hanging(v=0.0, theta=math.pi, omega=0.0):
+    return np.array([0.0, v, theta, omega])
+
+
+def run(effects, u, x0, **kw):
+    return forced_response(BASE.with_effects(*effects), u, x0, **kw)
+
+
+def test_catalog_has_the_issue_ids_and_documents_every_parameter():
+    required = {'cart_viscous', 'cart_coulomb', 'cart_stribeck', 'pole_viscous', 'pole_coulomb',
+                'pole_stribeck', 'pole_air_drag', 'cart_bias_force', 'pwm_deadband', 'actuator_lag',
+                'input_delay', 'belt_backlash', 'encoder_quantization'}
+    assert required <= set(CATALOG)
+    for cls in CATALOG.values():
+        assert cls.story and cls.kind in ('cart_force', 'pole_torque', 'input', 'output')
+        for p in cls.params:
+            assert p.unit and p.doc and p.lower <= p.default <= p.upper
+
+
+def test_effect_parameters_are_validated():
+    with pytest.raises(EffectError, match='nan'):
+        make_effect('cart_viscous', b_v=float('nan'))
+    with pytest.raises(EffectError, match='outside'):
+        make_effect('actuator_lag', tau=-1)
+    with pytest.raises(EffectError, match='unknown'):
+        make_effect('cart_viscous', mu=1)
+    e = parse_effect('cart_stribeck:b_s=0.2,eta_s=0.01')
+    assert e.values == {'b_s': 0.2, 'eta_s': 0.01}
+    assert parse_effect(format_effect(e)) == e
+
+
+def momentum(states):
+    """Horizontal momentum of cart + pole: it changes only through external forces on the cart."""
+    p = BASE.plant
+    return MASS * states[:, 1] + p.pole_mass * p.pole_com_distance * np.cos(states[:, 2]) * states[:, 3]
+
+
+def test_cart_viscous_gives_a_terminal_speed_force_over_b():
+    r = run([make_effect('cart_viscous', b_v=2.0)], np.full(600, 1.0 / GAIN), hanging())
+    assert r.states[-200:, 1].mean() == pytest.approx(1.0 / 2.0, rel=1e-2)
+    dp = np.diff(momentum(r.states)) / 0.01
+    np.testing.assert_allclose(dp, 1.0 - 2.0 * 0.5 * (r.states[1:, 1] + r.states[:-1, 1]), atol=2e-3)
+
+
+def test_motor_back_emf_brakes_like_viscous_friction():
+    r = run([make_effect('motor_back_emf', k_e=4.0)], np.full(600, 1.0 / GAIN), hanging())
+    assert r.states[-200:, 1].mean() == pytest.approx(0.25, rel=1e-2)
+
+
+def test_cart_coulomb_takes_momentum_at_a_constant_rate_and_stops():
+    r = run([make_effect('cart_coulomb', b_c=0.2)], np.zeros(100), hanging(v=0.2))
+    v = r.states[:, 1]
+    sliding = np.flatnonzero(v > 0)[:-1]
+    dp = np.diff(momentum(r.states))[sliding] / 0.01
+    np.testing.assert_allclose(dp, -0.2, rtol=1e-6)
+    assert v[-1] == 0.0
+
+
+def test_cart_stribeck_breakaway_exceeds_sliding_force():
+    effects = [make_effect('cart_coulomb', b_c=0.2), make_effect('cart_stribeck', b_s=0.2, eta_s=0.01)]
+    u = np.full(100, 0.3 / GAIN)            # between sliding (0.2 N) and breakaway (0.4 N)
+    at_rest = run(effects, u, hanging())
+    assert np.ptp(at_rest.states[:, 0]) == 0.0
+    sliding = run(effects, u, hanging(v=0.1))
+    assert sliding.states[-1, 1] > 0.1       # once sliding, 0.3 N beats the 0.2 N friction
+
+
+def _peaks(theta):
+    dev = theta - math.pi
+    return np.array([abs(dev[i]) for i in range(1, len(dev) - 1)
+                     if abs(dev[i]) >= abs(dev[i - 1]) and abs(dev[i]) > abs(dev[i + 1])])
+
+
+def test_pole_viscous_decays_geometrically():
+    r = run([make_effect('pole_viscous', b_v=2e-4)], np.zeros(800), hanging(theta=math.pi - 0.1))
+    p = _peaks(r.states[:, 2])[:8]
+    ratios = p[1:] / p[:-1]
+    assert np.all(ratios < 1) and np.ptp(ratios) < 0.01
+
+
+def test_pole_coulomb_decays_linearly_and_stops():
+    r = run([make_effect('pole_coulomb', b_c=2e-4)], np.zeros(1500), hanging(theta=math.pi - 0.1))
+    p = _peaks(r.states[:, 2])
+    steps = -np.diff(p[:6])
+    assert np.ptp(steps) < 0.15 * steps.mean()
+    assert r.states[-1, 3] == 0.0 and np.ptp(r.states[-100:, 2]) == 0.0
+
+
+def test_pole_stribeck_holds_a_small_tilt_that_coulomb_alone_would_not():
+    tilt = math.pi - 0.004
+    grav = BASE.plant.pole_mass * BASE.plant.gravity * BASE.plant.pole_com_distance * math.sin(0.004)
+    coulomb = make_effect('pole_coulomb', b_c=0.5 * grav)
+    slides = run([coulomb], np.zeros(50), hanging(theta=tilt))
+    assert np.ptp(slides.states[:, 2]) > 0
+    held = run([coulomb, make_effect('pole_stribeck', b_s=grav, eta_s=0.05)], np.zeros(50), hanging(theta=tilt))
+    assert np.ptp(held.states[:, 2]) == 0.0
+
+
+def test_pole_air_drag_damps_large_swings_relatively_more():
+    drag = [make_effect('pole_air_drag', c_d=2e-4)]
+    big = _peaks(run(drag, np.zeros(300), hanging(theta=math.pi - 1.0)).states[:, 2])
+    small = _peaks(run(drag, np.zeros(300), hanging(theta=math.pi - 0.1)).states[:, 2])
+    assert 1 - big[1] / big[0] > 3 * (1 - small[1] / small[0])
+
+
+def test_cart_bias_force_accelerates_the_free_cart():
+    r = run([make_effect('cart_bias_force', f_b=-0.5)], np.zeros(50), hanging())
+    np.testing.assert_allclose(np.diff(momentum(r.states)) / 0.01, -0.5, rtol=1e-6)
+
+
+def test_pwm_deadband_hides_small_commands_and_shifts_large_ones():
+    db = [make_effect('pwm_deadband', width=8.0)]
+    assert np.all(np.abs(run(db, np.full(50, 7.9), hanging()).states[:, 1]) < 1e-15)
+    big = run(db, np.full(50, 20.0), hanging())
+    free = run([], np.full(50, 12.0), hanging())
+    np.testing.assert_allclose(big.states, free.states, atol=1e-12)
+
+
+def test_actuator_lag_builds_force_with_its_time_constant():
+    r = run([make_effect('actuator_lag', tau=0.05)], np.full(40, 10.0), hanging())
+    full = 10.0 * GAIN
+    t_mid = r.t[:-1] + 0.005
+    expected = full * (1 - np.exp(-t_mid / 0.05))
+    np.testing.assert_allclose(r.force, expected, rtol=0.02)
+
+
+def test_input_delay_shifts_the_response_by_its_dead_time():
+    u = np.full(60, 10.0)
+    delayed = run([make_effect('input_delay', delay=0.05)], u, hanging())
+    free = run([], u, hanging())
+    assert np.all(np.abs(delayed.states[:6, 1]) < 1e-15)
+    assert delayed.states[7, 1] > 1e-3
+    np.testing.assert_allclose(delayed.states[5:40, :2], free.states[:35, :2], atol=1e-12)
+
+
+def test_belt_backlash_reading_stands_still_after_a_reversal():
+    u = np.concatenate([np.full(30, 30.0), np.full(60, -30.0)])
+    r = run([make_effect('belt_backlash', gap=0.004)], u, hanging())
+    true_x, meas_x = r.states[:, 0], r.x
+    assert np.max(np.abs(true_x - meas_x)) <= 0.002 + 1e-12
+    turn = int(np.argmax(true_x))
+    flat = np.flatnonzero(np.diff(meas_x[turn:]) == 0.0)
+    assert len(flat) >= 2 and np.abs(true_x[turn] - true_x[turn + flat[-1] + 1]) > 0.001
+
+
+def test_encoder_quantization_reports_whole_counts():
+    q = make_effect('encoder_quantization', cart_counts_per_m=1000.0, pole_counts_per_rev=2400.0)
+    r = run([q], np.sin(np.arange(100) * 0.1) * 30, hanging(theta=math.pi - 0.2))
+    np.testing.assert_allclose(r.x * 1000, np.round(r.x * 1000), atol=1e-9)
+    counts = r.theta / (2 * math.pi / 2400)
+    np.testing.assert_allclose(counts, np.round(counts), atol=1e-9)
+    assert np.max(np.abs(r.theta - r.states[:, 2])) <= math.pi / 2400 + 1e-12

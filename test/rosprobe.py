@@ -1,0 +1,49 @@
+"""A small in-test ROS node: subscribe, publish and call services from a test (real DDS)."""
+import time
+
+import rclpy
+from rclpy.node import Node
+
+
+class Probe:
+    """Owns an rclpy context for one test; ``spin_until(cond, timeout)`` pumps callbacks."""
+
+    def __init__(self, name='probe'):
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = Node(name, context=self.context)
+        self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def collect(self, msg_type, topic, qos=50):
+        bucket = []
+        self.node.create_subscription(msg_type, topic, bucket.append, qos)
+        return bucket
+
+    def spin_for(self, seconds):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def spin_until(self, condition, timeout=20.0):
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if condition():
+                return True
+            self.executor.spin_once(timeout_sec=0.01)
+        return condition()
+
+    def call(self, srv_type, name, request, timeout=20.0):
+        client = self.node.create_client(srv_type, name)
+        if not client.wait_for_service(timeout_sec=timeout):
+            raise TimeoutError(f'service {name} not available')
+        future = client.call_async(request)
+        self.spin_until(future.done, timeout)
+        if not future.done():
+            raise TimeoutError(f'service {name} did not answer')
+        return future.result()
+
+    def close(self):
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.context)
