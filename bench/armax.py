@@ -66,7 +66,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument('--repeat', type=int, default=3, help='best of N timings')
     args = ap.parse_args()
-    segs = segments(load_runs(REPO / 'data' / 'tcc_identification'))
+    segs = segments(load_runs(REPO / "data" / "tcc_identification"), matlab_quirks=False)
     total = {'ours': 0.0, 'sippy': 0.0}
     for name, orders, ci, co in MODELS:
         pairs = [(s.data[:, co], s.data[:, ci]) for s in segs]
