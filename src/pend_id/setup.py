@@ -21,7 +21,10 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            
+            'pend-id = pend_id.cli:main',
+            'identifier = pend_id.identifier_node:main',
+            'recorder = pend_id.recorder_node:main',
+            'replay = pend_id.replay_node:main',
         ],
     },
 )

@@ -229,16 +229,24 @@ def _wanted(reader, topics):
     return [c for c in reader.connections if c.topic.lstrip('/') in names]
 
 
-def read_raw(path, topics=None):
-    """``[(topic, msgtype, t_ns, data bytes)]`` of a bag, in time order (``topics``: optional filter)."""
+def iter_raw(path, topics=None):
+    """Stream ``(topic, msgtype, t_ns, data bytes)`` of a bag in time order (``topics``: optional filter).
+
+    A generator: the bag stays open until it is exhausted or closed, so long bags are not loaded whole.
+    """
     reader = _open(path)
     try:
         conns = _wanted(reader, topics)
-        if not conns:
-            return []
-        return [(c.topic, c.msgtype, int(t), bytes(raw)) for c, t, raw in reader.messages(connections=conns)]
+        if conns:
+            for c, t, raw in reader.messages(connections=conns):
+                yield c.topic, c.msgtype, int(t), bytes(raw)
     finally:
         reader.close()
+
+
+def read_raw(path, topics=None):
+    """``[(topic, msgtype, t_ns, data bytes)]`` of a bag, in time order (``topics``: optional filter)."""
+    return list(iter_raw(path, topics))
 
 
 def read_messages(path, topics=None):

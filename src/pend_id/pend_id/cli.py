@@ -140,7 +140,7 @@ def horizons(args):
 
 
 def _progress(it, cost, step, lam):
-    print(f'pend-id: iteration {it:3d}  cost {cost:.6g}  step {step:.3g}  damping {lam:.1e}',
+    print(f'pend-id: iteration {it:3d}  cost {cost:.6g}  expected improvement {step:.3g}  damping {lam:.1e}',
           file=sys.stderr, flush=True)
 
 

@@ -106,111 +106,177 @@ def _initial_s0(W, nuisance):
     return W.s0.copy() if nuisance else measured_initial_states(W)
 
 
-def solve(prob, p_init=None, s0_init=None, *, max_iter=30, tol=1e-5, lam=1e-3, progress=None):
-    """Minimise the cost over parameters and (if ``prob.nuisance``) window initial states."""
+def _jacobians(prob, p, s0, with_params=True):
+    """One batched simulation: residuals r0 (N, m), state Jacobian A (N, m, 4) in STATE_SCALE
+    units, parameter Jacobian B (N, m, n_free) in scale units (None without parameters)."""
+    W = prob.W
+    N = len(W)
+    npar = len(p) if with_params else 0
+    hs = STATE_STEP * STATE_SCALE
+    nst = 4 if prob.nuisance else 0
+    hp = PARAM_STEP * prob.scale
+    hp = np.where(p + hp > prob.upper, -hp, hp)
+    blocks_s = [s0]
+    base_p = np.repeat(p[None, :], N, 0)
+    blocks_p = [base_p]
+    for i in range(nst):
+        s = s0.copy()
+        s[:, i] += hs[i]
+        blocks_s.append(s)
+        blocks_p.append(base_p)
+    for j in range(npar):
+        q = p.copy()
+        q[j] += hp[j]
+        blocks_s.append(s0)
+        blocks_p.append(np.repeat(q[None, :], N, 0))
+    idx = np.tile(np.arange(N), len(blocks_s))
+    yhat, _ = prob.pred.predict(W, np.concatenate(blocks_s), prob.full(np.concatenate(blocks_p)), idx=idx)
+    R = prob.residual(yhat, idx).reshape(len(blocks_s), N, -1)
+    r0 = R[0]
+    A = np.stack([(R[1 + i] - r0) / STATE_STEP for i in range(nst)], axis=-1) if nst else None
+    B = (np.stack([(R[1 + nst + j] - r0) / (hp[j] / prob.scale[j]) for j in range(npar)], axis=-1)
+         if npar else None)
+    return r0, A, B
+
+
+def _window_costs(r):
+    return 0.5 * np.sum(r ** 2, axis=1)
+
+
+def solve_states(prob, p, s0, *, max_iter=20, tol=1e-4):
+    """Initial states for fixed free parameters ``p``: an independent LM per window (own damping,
+    own step acceptance), all windows simulated together. Returns (s0, per-window costs)."""
+    s0 = np.array(s0, float)
+    if not prob.nuisance:
+        return s0, _window_costs(prob.evaluate(s0, p))
+    N = len(prob.W)
+    lam = np.full(N, 1e-3)
+    active = np.ones(N, bool)
+    c = None
+    for _ in range(max_iter):
+        r0, A, _ = _jacobians(prob, p, s0, with_params=False)
+        c = _window_costs(r0)
+        U = np.einsum('nmi,nmj->nij', A, A)
+        g = np.einsum('nmi,nm->ni', A, r0)
+        D = np.einsum('nii->ni', U)[:, :, None] * np.eye(4) + 1e-9 * np.eye(4)
+        ds = -np.linalg.solve(U + lam[:, None, None] * D, g[:, :, None])[:, :, 0] * STATE_SCALE
+        s_try = s0 + np.where(active[:, None], ds, 0.0)
+        c_try = _window_costs(prob.evaluate(s_try, p))
+        ok = np.isfinite(c_try) & (c_try < c) & active
+        rel = np.where(ok, (c - c_try) / np.maximum(c, 1e-300), 0.0)
+        s0[ok] = s_try[ok]
+        c = np.where(ok, c_try, c)
+        lam = np.where(ok, np.maximum(lam / 5.0, 1e-7), lam * 10.0)
+        active &= ~((ok & (rel < tol)) | (lam > 1e8))
+        if not active.any():
+            break
+    return s0, c
+
+
+def initial_states(prob, p, s0, *, max_iter=18, stages=(10, 25)):
+    """:func:`solve_states` by continuation on the horizon: fit each window's first ``stages``
+    samples, then the whole window (an unstable prediction from a poor guess has local minima)."""
+    full = prob.mask
+    try:
+        for n in stages:
+            if n < full.shape[1] - 1:
+                prob.mask = full & (np.arange(full.shape[1]) <= n)
+                s0, _ = solve_states(prob, p, s0, max_iter=max_iter // 2)
+    finally:
+        prob.mask = full
+    s0, c = solve_states(prob, p, s0, max_iter=max_iter)
+    return _restart_from_neighbours(prob, p, s0, c, max_iter)
+
+
+def _restart_from_neighbours(prob, p, s0, c, max_iter):
+    """Windows stuck in a poor local minimum (cost above 3x the median) restart from the end state
+    predicted by the preceding window of the same run, when it ends where this one starts."""
+    W = prob.W
+    prev = np.full(len(W), -1)
+    for i in range(1, len(W)):
+        if W.run[i] == W.run[i - 1] and W.start[i - 1] + W.n == W.start[i]:
+            prev[i] = i - 1
+    bad = np.flatnonzero((c > 3.0 * np.median(c)) & (prev >= 0))
+    if bad.size == 0:
+        return s0, c
+    _, X = prob.pred.predict(W, s0, prob.full(p[None, :]))
+    cand = s0.copy()
+    cand[bad] = X[prev[bad], -1, :]
+    s1, c1 = solve_states(prob, p, cand, max_iter=max_iter)
+    better = c1 < c
+    return np.where(better[:, None], s1, s0), np.where(better, c1, c)
+
+
+def solve(prob, p_init=None, s0_init=None, *, max_iter=30, tol=1e-5, lam=1e-3, progress=None,
+          inner_iter=6):
+    """Minimise the cost over the free parameters and (if ``prob.nuisance``) the window initial
+    states: variable projection, the states re-solved for every trial parameter vector."""
     W = prob.W
     N = len(W)
     npar = len(prob.p0)
+    nst = 4 if prob.nuisance else 0
     p = np.clip(np.asarray(prob.p0 if p_init is None else p_init, float), prob.lower, prob.upper)
     s0 = _initial_s0(W, prob.nuisance) if s0_init is None else np.array(s0_init, float)
-    idx_all = np.arange(N)
-    hs = STATE_STEP * STATE_SCALE
-    nst = 4 if prob.nuisance else 0
-    converged = False
-    message = 'maximum number of iterations reached'
+    s0, c = initial_states(prob, p, s0, max_iter=3 * inner_iter)
+    cost = float(c.sum())
+    converged = npar == 0
+    message = 'initial states only' if npar == 0 else 'maximum number of iterations reached'
     it = 0
-    r0 = prob.evaluate(s0, p)
-    cost = 0.5 * float(np.sum(r0 ** 2))
-    S = None
-    for it in range(1, max_iter + 1):
-        # ---- one batched simulation: base, state perturbations, parameter perturbations
-        hp = PARAM_STEP * prob.scale
-        hp = np.where(p + hp > prob.upper, -hp, hp)
-        blocks_s = [s0]
-        blocks_p = [np.repeat(p[None, :], N, 0)]
-        for i in range(nst):
-            s = s0.copy()
-            s[:, i] += hs[i]
-            blocks_s.append(s)
-            blocks_p.append(blocks_p[0])
-        for j in range(npar):
-            q = p.copy()
-            q[j] += hp[j]
-            blocks_s.append(s0)
-            blocks_p.append(np.repeat(q[None, :], N, 0))
-        yhat, _ = prob.pred.predict(W, np.concatenate(blocks_s), prob.full(np.concatenate(blocks_p)),
-                                    idx=np.tile(idx_all, len(blocks_s)))
-        R = prob.residual(yhat, np.tile(idx_all, len(blocks_s))).reshape(len(blocks_s), N, -1)
-        r0 = R[0]
-        cost = 0.5 * float(np.sum(r0 ** 2))
-        # Jacobians in scaled units (state / STATE_SCALE, parameter / scale)
-        A = np.stack([(R[1 + i] - r0) / STATE_STEP for i in range(nst)], axis=-1) if nst else None
-        B = (np.stack([(R[1 + nst + j] - r0) / (hp[j] / prob.scale[j]) for j in range(npar)], axis=-1)
-             if npar else None)
-        U = np.einsum('nmi,nmj->nij', A, A) if nst else None
-        gs = np.einsum('nmi,nm->ni', A, r0) if nst else None
-        V = np.einsum('nmi,nmj->ij', B, B) if npar else None
-        gp = np.einsum('nmi,nm->i', B, r0) if npar else None
-        Wm = np.einsum('nmi,nmj->nij', A, B) if (nst and npar) else None
+    U = Wm = V = None
+    for it in range(1, max_iter + 1 if npar else 1):
+        r0, A, B = _jacobians(prob, p, s0)
+        cost = float(_window_costs(r0).sum())
+        V = np.einsum('nmi,nmj->ij', B, B)
+        gp = np.einsum('nmi,nm->i', B, r0)
+        if nst:
+            U = np.einsum('nmi,nmj->nij', A, A)
+            gs = np.einsum('nmi,nm->ni', A, r0)
+            Wm = np.einsum('nmi,nmj->nij', A, B)
+            Uinv = np.linalg.pinv(U + 1e-9 * np.eye(4))
+            S = V - np.einsum('nia,nij,njb->ab', Wm, Uinv, Wm)
+            rhs = -gp + np.einsum('nia,nij,nj->a', Wm, Uinv, gs)
+        else:
+            S, rhs = V, -gp
         accepted = False
-        for _ in range(12):
+        for _ in range(10):
+            Sd = S + lam * (np.diag(np.clip(np.diag(S), 1e-12, None)))
+            try:
+                dz = np.linalg.solve(Sd, rhs)
+            except np.linalg.LinAlgError:
+                dz = np.linalg.lstsq(Sd, rhs, rcond=None)[0]
+            p_new = np.clip(p + dz * prob.scale, prob.lower, prob.upper)
+            dz = (p_new - p) / prob.scale
             if nst:
-                Ud = U + lam * (np.einsum('nii->ni', U)[:, :, None] * np.eye(4) + 1e-9 * np.eye(4))
-                Uinv = np.linalg.inv(Ud)
-            if npar:
-                Vd = V + lam * (np.diag(np.diag(V)) + 1e-9 * np.eye(npar))
-                if nst:
-                    Sd = Vd - np.einsum('nia,nij,njb->ab', Wm, Uinv, Wm)
-                    rhs = -gp + np.einsum('nia,nij,nj->a', Wm, Uinv, gs)
-                else:
-                    Sd, rhs = Vd, -gp
-                try:
-                    dz = np.linalg.solve(Sd, rhs)
-                except np.linalg.LinAlgError:
-                    dz = np.linalg.lstsq(Sd, rhs, rcond=None)[0]
-                dp = dz * prob.scale
-            else:
-                dz = np.zeros(0)
-                dp = np.zeros(0)
-            if nst:
-                rhs_s = -gs - (np.einsum('nij,j->ni', Wm, dz) if npar else 0.0)
-                ds = np.einsum('nij,nj->ni', Uinv, rhs_s) * STATE_SCALE
+                ds = np.einsum('nij,nj->ni', Uinv, -gs - np.einsum('nij,j->ni', Wm, dz)) * STATE_SCALE
             else:
                 ds = 0.0
-            p_new = np.clip(p + dp, prob.lower, prob.upper)
-            s_new = s0 + ds
-            r_new = prob.evaluate(s_new, p_new)
-            c_new = 0.5 * float(np.sum(r_new ** 2))
+            s_new, c_new = solve_states(prob, p_new, s0 + ds, max_iter=inner_iter)
+            c_new = float(c_new.sum())
             if np.isfinite(c_new) and c_new < cost:
                 accepted = True
                 break
             lam *= 10.0
         if not accepted:
             converged = True
-            message = 'no step lowers the cost (local minimum within the step tolerance)'
+            message = 'no parameter step lowers the cost (local minimum within tolerance)'
             break
         rel = (cost - c_new) / max(cost, 1e-300)
-        step = float(np.max(np.abs(dz))) if npar else 0.0
+        step = float(np.max(np.abs(dz)))
         p, s0, cost = p_new, s_new, c_new
         lam = max(lam / 5.0, 1e-7)
         if progress is not None:
             progress(it, cost, step, lam)
-        if rel < tol:
+        if rel < tol or step < 1e-6:
             converged = True
-            message = f'relative cost decrease {rel:.2e} < {tol:.0e}'
+            message = f'relative cost decrease {rel:.2e}, step {step:.1e}'
             break
-    # covariance of p from the Schur complement at the last linearisation
     n_res = int(prob.mask.sum()) * 2
     dof = max(n_res - npar - nst * N, 1)
     sigma2 = 2.0 * cost / dof
     std = {}
-    if npar:
-        try:
-            S = V - (np.einsum('nia,nij,njb->ab', Wm, np.linalg.pinv(U), Wm) if nst else 0.0)
-            cov = sigma2 * np.linalg.pinv(S)
-            sd = np.sqrt(np.clip(np.diag(cov), 0, None)) * prob.scale
-        except np.linalg.LinAlgError:
-            sd = np.full(npar, np.nan)
+    if npar and V is not None:
+        S = V - (np.einsum('nia,nij,njb->ab', Wm, np.linalg.pinv(U), Wm) if nst else 0.0)
+        sd = np.sqrt(np.clip(np.diag(sigma2 * np.linalg.pinv(S)), 0, None)) * prob.scale
         std = {n: float(v) for n, v in zip(prob.free_names, sd)}
     return Result({n: float(v) for n, v in zip(prob.free_names, p)}, p, s0, cost, std, converged,
                   it, message, n_res)
@@ -221,4 +287,4 @@ def fit_states(pred, W, weights, values, *, nuisance=True, mask='fit', max_iter=
     if not nuisance:
         return measured_initial_states(W)
     prob = Problem(pred, W, weights, values, free=[], nuisance=True, mask=mask)
-    return solve(prob, max_iter=max_iter).s0
+    return initial_states(prob, np.zeros(0), W.s0, max_iter=max_iter)[0]

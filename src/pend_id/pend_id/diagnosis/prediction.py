@@ -72,12 +72,13 @@ class Windows:
 
 
 def _velocity_guess(pos, Ts):
-    """Slope of a least-squares line through the first (up to 6) samples: m/s or rad/s."""
-    k = min(len(pos), 6)
+    """Rate at the first sample of a least-squares parabola through the first (up to 8)
+    samples: m/s or rad/s (the pole accelerates too fast for a straight line)."""
+    k = min(len(pos), 8)
     if k < 2:
         return 0.0
     t = np.arange(k) * Ts
-    return float(np.polyfit(t, pos[:k], 1)[0])
+    return float(np.polyfit(t, pos[:k], min(2, k - 1))[-2])
 
 
 def make_windows(runs, horizon_s, *, lookback_s=0.0, stride_s=None, min_fraction=0.5):
@@ -160,7 +161,7 @@ class Predictor:
     ``cart_coulomb.b_c``, ``belt_backlash.gap``); ``dt``: RK4 step of the estimator, s.
     """
 
-    def __init__(self, model, names=(), dt=5e-3):
+    def __init__(self, model, names=(), dt=2e-3):
         self.model = load_model(model)
         self.names = tuple(names)
         self.dt = dt

@@ -1,0 +1,1 @@
+"""Small ROS helpers shared by the identification nodes (``identifier``, ``recorder``, ``replay``)."""

@@ -1,0 +1,152 @@
+"""``replay``: publish a recorded bag on its topics at the recorded timing, so the same controllers and
+tools run on recorded data.
+
+The serialized messages are published as they are in the bag (``Publisher.publish(bytes)``): header
+stamps keep their recorded values. Message ``k`` goes out ``(t_k - t_0) / rate`` s after the start
+(``t`` the recorded receive time). With ``loop`` the bag restarts after its last message; otherwise
+the node exits when the bag is done.
+
+Parameters: ``bag`` (folder, required), ``topics`` (string[]; empty = all), ``rate`` (time factor
+> 0, 2 = twice as fast; may be changed while playing), ``loop`` (bool, may be changed while playing),
+``delay`` (s to wait before the first message, for subscribers to connect).
+"""
+import os
+import threading
+import time
+from pathlib import Path
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+from .bagfile import BagError, bag_info, iter_raw
+from .nodes.common import describe, message_class, number_in, set_result, validate
+
+RULES = {'rate': number_in(0.0, 100.0, '(time factor)', open_low=True), 'delay': number_in(0.0, 60.0, 's')}
+
+
+class Replay(Node):
+    def __init__(self):
+        super().__init__('replay')
+        self.declare_parameter('bag', '', describe('bag folder to play (required)', read_only=True))
+        self.declare_parameter('topics', [''], describe('topics to play; empty: all', read_only=True))
+        self.declare_parameter('rate', 1.0, describe('time factor: 2 plays twice as fast', lo=0.01, hi=100.0))
+        self.declare_parameter('loop', False, describe('restart the bag after its last message'))
+        self.declare_parameter('delay', 1.0, describe('s before the first message', lo=0.0, hi=60.0,
+                                                      read_only=True))
+        p = {n: self.get_parameter(n).value for n in ('bag', 'topics', 'rate', 'loop', 'delay')}
+        reason = validate(RULES, p)
+        if reason:
+            raise ValueError(reason)
+        if not p['bag']:
+            raise ValueError('parameter bag is required: the bag folder to play')
+        self.path = Path(os.path.expanduser(p['bag']))
+        info = bag_info(self.path)
+        wanted = {t.strip().lstrip('/') for t in p['topics'] if t.strip()}
+        missing = wanted - {t.lstrip('/') for t in info['topics']}
+        if missing:
+            raise ValueError(f'{self.path} has no topic {", ".join(sorted(missing))} '
+                             f'(it has {", ".join(sorted(info["topics"]))})')
+        self.topics = [t for t in info['topics'] if not wanted or t.lstrip('/') in wanted]
+        if not self.topics or sum(info['topics'][t]['count'] for t in self.topics) == 0:
+            raise ValueError(f'{self.path}: no messages to play')
+        qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        self.pubs = {t: self.create_publisher(message_class(info['topics'][t]['type']), t, qos)
+                     for t in self.topics}
+        self.rate = p['rate']
+        self.loop = p['loop']
+        self._reanchor = False
+        self.done = threading.Event()
+        self._stop = threading.Event()
+        self.add_on_set_parameters_callback(self._on_params)
+        self.get_logger().info(f'playing {self.path} ({info["duration_s"]:.2f} s, '
+                               f'{", ".join(self.topics)}) at rate {self.rate:g}'
+                               f'{", looping" if self.loop else ""}')
+        self._thread = threading.Thread(target=self._play, args=(p['delay'],), daemon=True)
+        self._thread.start()
+
+    def _on_params(self, params):
+        values = {q.name: q.value for q in params}
+        reason = validate(RULES, values)
+        if reason is None:
+            if 'rate' in values:
+                self.rate = float(values['rate'])
+                self._reanchor = True
+            if 'loop' in values:
+                self.loop = bool(values['loop'])
+        return set_result(reason)
+
+    def _wait_until(self, target):
+        """Sleep until ``target()`` (monotonic s); False if the node stops first."""
+        while not self._stop.is_set():
+            left = target() - time.monotonic()
+            if left <= 0:
+                return True
+            self._stop.wait(min(left, 0.05))
+        return False
+
+    def _play(self, delay):
+        start = time.monotonic() + delay
+        if not self._wait_until(lambda: start):
+            return
+        passes = 0
+        try:
+            while not self._stop.is_set():
+                count, last = 0, None
+                anchor = None                      # (monotonic s, bag ns) that map onto each other
+                for topic, _, t_ns, data in iter_raw(self.path, self.topics):
+                    if anchor is None:
+                        anchor = (time.monotonic(), t_ns)
+
+                    def target():
+                        nonlocal anchor
+                        if self._reanchor:         # rate changed: keep going from the last message
+                            self._reanchor = False
+                            anchor = (time.monotonic(), last if last is not None else t_ns)
+                        return anchor[0] + (t_ns - anchor[1]) * 1e-9 / self.rate
+
+                    if not self._wait_until(target):
+                        return
+                    try:
+                        self.pubs[topic].publish(data)
+                    except Exception:              # the context went down under us (Ctrl-C)
+                        if not rclpy.ok():
+                            return
+                        raise
+                    count, last = count + 1, t_ns
+                passes += 1
+                self.get_logger().info(f'replay pass {passes} done: {count} messages')
+                if not self.loop:
+                    break
+        except BagError as err:
+            self.get_logger().error(f'replay stopped: {err}')
+        finally:
+            self.done.set()
+
+    def stop(self):
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    try:
+        node = Replay()
+    except (ValueError, BagError) as err:
+        rclpy.logging.get_logger('replay').fatal(str(err))
+        rclpy.try_shutdown()
+        raise SystemExit(2)
+    try:
+        while rclpy.ok() and not node.done.is_set():
+            rclpy.spin_once(node, timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.stop()
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()
