@@ -10,6 +10,10 @@ at u(t-1)), so nk = 1 is ``theta = 0``, and nk = 0 (x/theta) is fitted as ``thet
 advanced by one sample (``y[:-1]``, ``u[1:]``), which is the same model. Both models are scored with
 the same function: our one-step-ahead ``compare`` (initial conditions estimated) on the original data.
 
+Our ARMAX runs its Levenberg-Marquardt loop in numba-compiled kernels (``pend_id._kernels``); the
+warm-up call before timing loads them from numba's on-disk cache (the very first run compiles them,
+about 10 s).
+
 Run:  PYTHONPATH=src/pend_plant:src/pend_id .venv/bin/python bench/armax.py [--repeat N]
 Prints times, the time ratio SIPPY/ours, and the mean / median 1-step fits. Nothing is asserted.
 """
@@ -66,6 +70,8 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument('--repeat', type=int, default=3, help='best of N timings')
     args = ap.parse_args()
+    armax(([0.0, 1, 0, 2, 1, 3, 2, 1, 0, 1, 2, 0], [1.0, -1, 1, 1, -1, 1, -1, -1, 1, 1, -1, 1]), 1, 1, 1, 1)
+    # ^ warm-up: loads (or compiles, on the very first run) the numba kernels outside the timing
     segs = segments(load_runs(REPO / "data" / "tcc_identification"), matlab_quirks=False)
     total = {'ours': 0.0, 'sippy': 0.0}
     for name, orders, ci, co in MODELS:
@@ -78,13 +84,19 @@ def main():
         merged = armax(pairs, *orders)
         t_merged = time.perf_counter() - t0
         better = int(np.sum(f_ours >= f_sippy - 1e-9))
+        nmp = [i for i, (y, u) in enumerate(pairs)
+               if np.max(np.abs(np.roots(sippy_armax(y, u, *orders).C))) >= 1]
+        ok = np.setdiff1d(np.arange(len(pairs)), nmp)
         print(f'ARMAX{orders} {name}, {len(pairs)} runs fitted one by one')
         print(f'  ours : {t_ours * 1e3:8.1f} ms   1-step fit mean {np.mean(f_ours):6.2f} %  '
               f'median {np.median(f_ours):6.2f} %  min {np.min(f_ours):6.2f} %')
         print(f'  SIPPY: {t_sippy * 1e3:8.1f} ms   1-step fit mean {np.mean(f_sippy):6.2f} %  '
               f'median {np.median(f_sippy):6.2f} %  min {np.min(f_sippy):6.2f} %')
+        print(f'  SIPPY C non-minimum-phase (unstable one-step predictor) on {len(nmp)} runs {nmp}; '
+              f'on the other {len(ok)}: mean fit ours {np.mean(f_ours[ok]):.2f} %, SIPPY {np.mean(f_sippy[ok]):.2f} %')
+        worse = [(i, round(float(f_sippy[i] - f_ours[i]), 3)) for i in np.flatnonzero(f_ours < f_sippy - 1e-9)]
         print(f'  time ratio SIPPY/ours = {t_sippy / t_ours:.1f}x;  ours at least as good on '
-              f'{better}/{len(pairs)} runs')
+              f'{better}/{len(pairs)} runs (SIPPY better on run: by %: {worse})')
         print(f'  ours on the merged data: {t_merged * 1e3:.1f} ms, {merged.info["iterations"]} iterations, '
               f'pooled 1-step fit {compare(merged, pairs, 1).pooled_fit:.2f} %')
     print(f'TOTAL time ratio SIPPY/ours = {total["sippy"] / total["ours"]:.1f}x '

@@ -22,7 +22,10 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            
+            'cascade_pidf = pend_control.cascade_node:main',
+            'lqr = pend_control.lqr_node:main',
+            'smc = pend_control.smc_node:main',
+            'pend-tune = pend_control.cli:main',
         ],
     },
 )

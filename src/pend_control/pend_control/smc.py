@@ -33,7 +33,7 @@ class SlidingModeController:
 
     PARAMS = ('lambda1', 'lambda2', 'phi', 'k_x', 'k_v', 'theta_ref_max', 'u_max')
 
-    def __init__(self, model, lambda1=6.0, lambda2=6.0, phi=0.5, k_x=0.08, k_v=0.12,
+    def __init__(self, model, lambda1=4.0, lambda2=30.0, phi=0.3, k_x=0.08, k_v=0.12,
                  theta_ref_max=math.radians(8.0), u_max=100.0):
         self.model = load_model(model)
         p = self.model.plant

@@ -187,9 +187,13 @@ def outer_loop_gain(model, inner, zpk_outer):
     return series(unit_gain_zpk(zpk_outer), outer_plant(model, inner))
 
 
-def cascade_closed_loop(model, inner, outer):
-    """x/r_x of the whole cascade (both 2-DOF loops), (num, den)."""
-    return _two_dof_loop(*pidf_tfs(outer), outer_plant(model, inner))
+def cascade_closed_loop(model, inner, outer, c_outer=0.0):
+    """x/r_x of the whole cascade (both 2-DOF loops, b = 1), (num, den).
+
+    ``c_outer``: derivative set-point weight of the outer loop (0: SPEC's PI-D; 1: derivative on
+    the error, the 1-DOF controller).
+    """
+    return _two_dof_loop(*pidf_tfs(outer, c=c_outer), outer_plant(model, inner))
 
 
 def preset_ranges(name):
@@ -250,12 +254,50 @@ def impulse_info(t, y, settling=0.02):
     return {'peak_time': float(t[k]), 'peak': float(y[k]), 'settling_time': float(ts)}
 
 
-def preset_step_info(name, duration=40.0):
-    """Table 20 metrics of a preset's cascade on the model it was designed on."""
+def dcgain(num, den):
+    return float(np.polyval(num, 1.0) / np.polyval(den, 1.0))
+
+
+def preset_step(name, duration=40.0, c_outer=0.0):
+    """(t, x) unit step response of a preset's cascade on the model it was designed on."""
     p = PRESETS[name]
-    num, den = cascade_closed_loop(p['model'], p['inner'], p['outer'])
-    t, y = step_response(num, den, duration)
-    return step_info(t, y)
+    num, den = cascade_closed_loop(p['model'], p['inner'], p['outer'], c_outer)
+    return step_response(num, den, duration)
+
+
+def preset_step_info(name, duration=40.0, c_outer=0.0):
+    """Table 20 metrics (peak time, 2 % settling time, overshoot) of a preset's cascade step,
+    final value the DC gain (1: the loops have integrators), as Matlab's ``stepinfo``."""
+    t, y = preset_step(name, duration, c_outer)
+    return step_info(t, y, final=1.0)
+
+
+def preset_impulse_info(name, duration=5.0):
+    """Impulse metrics of the inner closed loop theta/r_theta (the thesis' Figures 32 and 46)."""
+    p = PRESETS[name]
+    t, y = impulse_response(*inner_closed_loop(p['model'], p['inner']), duration)
+    return impulse_info(t, y)
+
+
+TABLE20 = {'whitebox_rootlocus': {'peak_time': 1.23, 'settling_time': 4.38, 'overshoot': 39.0},
+           'armax_rootlocus': {'peak_time': 4.03, 'settling_time': 14.4, 'overshoot': 6.0}}
+"""The thesis' predicted step metrics of the whole cascade (seed 000 Table 20, Figures 35, 49)."""
+
+RANGES = {'whitebox_rootlocus': {'inner': (-8290.0, -308.0), 'outer': (3.59, 25.6)},
+          'armax_rootlocus': {'inner': (-1100.0, -6.42), 'outer': (0.064, 0.888)}}
+"""The thesis' stable gain ranges read on its root-locus plots (seed 000 sections 4.1.1-4.3.2)."""
+
+
+def actuator_gain_from_armax(model='utfpr2022'):
+    """N per % PWM that makes the white-box model's first theta Markov parameter (rad/N, ZOH)
+    equal the ARMAX model's (-0.0019922 % of 180 deg per % PWM, identified from real data)."""
+    from pend_plant.linearize import discrete_model
+    from pend_plant import units
+    Ad, Bd, Ts = discrete_model(model, 'force')
+    num, den = as_tf(MODELS['armax']['G_theta_u'])
+    h1_pct = num[0] / den[0]                       # relative degree 1: first Markov parameter
+    h1_rad = float(units.angle_pct_to_rad(h1_pct))
+    return h1_rad / float(Bd[2, 0])
 
 
 # --- Ziegler-Nichols ----------------------------------------------------------------------------

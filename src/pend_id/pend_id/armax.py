@@ -3,22 +3,36 @@
 The one-step prediction error of a candidate model is ``e = (A y - sum B_i u_i) / C``; its gradient
 is the regressor vector filtered by 1/C (Ljung, System Identification, 2nd ed., sec. 10.2):
 ``de/da_k = y(t-k)/C``, ``de/db_ik = -u_i(t-nk_i-k)/C``, ``de/dc_k = -e(t-k)/C``. The mean squared
-error is minimised by Levenberg-Marquardt (damped Gauss-Newton), starting from a Hannan-Rissanen estimate
-(long ARX for the innovations, then least squares with them as regressors). C is kept minimum phase
-(roots inside the unit circle): a step that leaves it is refused.
+error is minimised by Levenberg-Marquardt (Marquardt scaling, Nielsen's damping update) from a
+Hannan-Rissanen estimate (long ARX for the innovations, then least squares with them as regressors),
+until the expected relative improvement of a Gauss-Newton step is below ``tol`` (Matlab's stopping
+rule). C is kept minimum phase: a step that leaves the unit circle is refused. When the optimum wants
+a unit root of C (integrated disturbance, as on the real pendulum data), the fit stops on the boundary
+and ``info['stop_reason']`` says so.
 
-Multi-experiment data: every experiment starts its error filter at rest at sample
-``max(na, nk_i + nb_i - 1)`` (earlier samples serve only as regressors), so nothing spans two runs.
-All experiments are filtered in one vectorised call (padded to the longest run).
+Multi-experiment data: every experiment starts at sample ``t0 = max(na, nk_i + nb_i - 1)`` with its
+own regressors (nothing spans two runs). Initial conditions (``ic='estimate'``, default): the nc
+pre-sample errors ``e(t0-1..t0-nc)`` of every run are estimated, by variable projection (solved by
+least squares for each candidate, Kaufman's projected Jacobian) - the criterion is then the one-step
+fit with estimated initial conditions that ``compare`` reports and that Matlab's ``armax`` minimises.
+``ic='zero'`` starts each error filter at rest.
+
+The error/Jacobian evaluations and the optimisation loop run in numba-compiled kernels
+(:mod:`pend_id._kernels`); ``USE_KERNELS = False`` selects the numpy reference implementation.
 """
 from __future__ import annotations
 
 import numpy as np
 from scipy.signal import lfilter
 
+from . import _kernels
 from .arx import from_theta, solve_ls, stacked_regressors
 from .polynomial import (IdentificationError, check_data, experiments, first_sample, per_input,
                          regressors)
+
+
+USE_KERNELS = _kernels.ENABLED
+"""Use the compiled kernels of :mod:`pend_id._kernels` (numba); False selects the numpy reference."""
 
 
 class _Stack:
@@ -26,7 +40,7 @@ class _Stack:
 
     def __init__(self, exps, na, nb, nk, nc, ic):
         parts = [regressors(e, na, nb, nk) for e in exps]
-        self.lengths = np.array([len(p[1]) for p in parts])
+        self.lengths = np.array([len(p[1]) for p in parts], dtype=np.int64)
         R, L, P = len(parts), self.lengths.max(), parts[0][0].shape[1]
         self.phi = np.zeros((R, L, P))
         self.y = np.zeros((R, L))
@@ -38,59 +52,93 @@ class _Stack:
         self.n = int(self.mask.sum())
         self.work = None
         self.p_ab, self.nc, self.ic = P, nc, bool(ic and nc)
+        self.eps = self.h = self.G = None
 
 
-def _split(stack, theta):
-    """``theta`` -> (a and b parameters, c, pre-sample errors (runs, nc) or None)."""
-    p_ab, nc = stack.p_ab, stack.nc
-    eps = theta[p_ab + nc:].reshape(-1, nc) if stack.ic else None
-    return theta[:p_ab], theta[p_ab:p_ab + nc], eps
+def _free_responses(C, nc, L):
+    """(nc, L): effect on e(t0..) of a unit pre-sample error e(t0-j), j = 1..nc (homogeneous 1/C)."""
+    w = np.zeros((nc, L))
+    for j in range(1, nc + 1):
+        w[j - 1, :nc - j + 1] = -C[j:]
+    return lfilter([1.0], C, w, axis=1)
 
 
 def _errors(stack, theta):
-    """One-step prediction errors (runs, length), zero in the padding.
-
-    With estimated initial conditions the pre-sample errors e(t0-1..t0-nc) of each run are parameters:
-    they enter the recursion ``e(t) = v(t) - sum c_k e(t-k)`` as the input ``-sum_j eps_j c_(t+j)``.
-    """
-    ab, c, eps = _split(stack, theta)
-    v = (stack.y - stack.phi @ ab) * stack.mask
-    if eps is not None:
-        for t in range(stack.nc):
-            v[:, t] -= sum(eps[:, j - 1] * c[t + j - 1] for j in range(1, stack.nc - t + 1))
-    e = lfilter([1.0], np.concatenate([[1.0], c]), v, axis=1)
-    return e * stack.mask
+    """One-step prediction errors (runs, length), zero in the padding (compiled or numpy)."""
+    if not USE_KERNELS:
+        return _errors_np(stack, theta)
+    P, nc = stack.p_ab, stack.nc
+    e, eps, h, G = _kernels.errors(stack.y, stack.phi, stack.lengths, np.ascontiguousarray(theta[:P]),
+                                   np.ascontiguousarray(theta[P:P + nc]), stack.ic)
+    if stack.ic:
+        stack.eps, stack.h, stack.G = eps, h, G
+    return e
 
 
 def _jacobian(stack, e, theta):
-    """de/dtheta as a (n_valid, p) matrix, columns ``[a, b, c, pre-sample errors by run]``."""
+    """de/dtheta as a (n_valid, p) matrix, columns ``[a, b, c]`` (compiled or numpy)."""
+    if not USE_KERNELS:
+        return _jacobian_np(stack, e, theta)
+    P, nc = stack.p_ab, stack.nc
+    eps = stack.eps if stack.ic else np.zeros((len(stack.lengths), nc))
+    h = stack.h if stack.ic else np.zeros((nc, e.shape[1]))
+    G = stack.G if stack.ic else np.zeros((len(stack.lengths), nc, nc))
+    return _kernels.jacobian(stack.phi, e, eps, h, G, stack.lengths,
+                             np.ascontiguousarray(theta[P:P + nc]), stack.ic)
+
+
+def _errors_np(stack, theta):
+    """One-step prediction errors (runs, length), zero in the padding.
+
+    With ``stack.ic`` the nc pre-sample errors of every run are set to their least-squares values for
+    this theta (variable projection); they are kept in ``stack.eps`` (runs, nc).
+    """
+    P, nc = stack.p_ab, stack.nc
+    C = np.concatenate([[1.0], theta[P:P + nc]])
+    v = (stack.y - stack.phi @ theta[:P]) * stack.mask
+    e = lfilter([1.0], C, v, axis=1) * stack.mask
+    if stack.ic:
+        h = _free_responses(C, nc, e.shape[1])
+        G = _gram(stack, h)
+        Fte = e @ h.T                                            # (R, nc)
+        eps = -np.linalg.solve(G, Fte[..., None])[..., 0]
+        e += (eps @ h) * stack.mask
+        stack.eps, stack.h, stack.G = eps, h, G
+    return e
+
+
+def _gram(stack, h):
+    """Per-run Gram matrices F_r^T F_r of the free responses, regularised: (R, nc, nc)."""
+    prod = np.cumsum(h[:, None, :] * h[None, :, :], axis=2)     # (nc, nc, L)
+    G = np.moveaxis(prod[:, :, stack.lengths - 1], 2, 0)
+    tr = np.trace(G, axis1=1, axis2=2)[:, None, None]
+    return G + (1e-12 * tr + 1e-300) * np.eye(h.shape[0])
+
+
+def _jacobian_np(stack, e, theta):
+    """de/dtheta as a (n_valid, p) matrix, columns ``[a, b, c]``.
+
+    With estimated initial conditions the columns are projected on the complement of each run's free
+    responses (Kaufman's variable-projection Jacobian).
+    """
     R, L, P = stack.phi.shape
     nc = stack.nc
-    ab, c, eps = _split(stack, theta)
     if stack.work is None:                   # regressors, then room for the lagged errors
         stack.work = np.zeros((R, L, P + nc))
         stack.work[..., :P] = stack.phi * stack.mask[..., None]
     g = stack.work
-    C = np.concatenate([[1.0], c])
+    C = np.concatenate([[1.0], theta[P:P + nc]])
     for k in range(1, nc + 1):
         g[:, k:, P + k - 1] = e[:, :-k]
-        if eps is not None:                  # e(t-k) before the start is a parameter
+        if stack.ic:                         # e(t-k) before the start: the estimated pre-sample errors
             for t in range(k):
-                g[:, t, P + k - 1] = eps[:, k - t - 1]
-    J = -lfilter([1.0], C, g, axis=1)[stack.mask]
-    if eps is None:
-        return J
-    # de/deps_j = (1/C) w_j, w_j(t) = -c_(t+j) for t + j <= nc: the same for every run
-    w = np.zeros((nc, L))
-    for j in range(1, nc + 1):
-        w[j - 1, :nc - j + 1] = -c[j - 1:]
-    h = lfilter([1.0], C, w, axis=1)
-    Je = np.zeros((len(J), R * nc))
-    row = 0
-    for r, n in enumerate(stack.lengths):
-        Je[row:row + n, r * nc:(r + 1) * nc] = h[:, :n].T
-        row += n
-    return np.hstack([J, Je])
+                g[:, t, P + k - 1] = stack.eps[:, k - t - 1]
+    J = -lfilter([1.0], C, g, axis=1) * stack.mask[..., None]
+    if stack.ic:
+        FtJ = np.einsum('il,rlp->rip', stack.h, J)
+        M = np.linalg.solve(stack.G, FtJ)
+        J -= np.einsum('il,rip->rlp', stack.h, M) * stack.mask[..., None]
+    return J[stack.mask]
 
 
 def _stable(c):
@@ -102,6 +150,15 @@ def _stable(c):
             return False
         a = [(a[i] - k * a[-1 - i]) for i in range(len(a) - 1)]
     return True
+
+
+def _reason(status, theta, p_ab, nc):
+    """Stop reason; a stop without decrease with C (nearly) on the unit circle says so."""
+    if status == 2 and nc:
+        radius = np.max(np.abs(np.roots(np.concatenate([[1.0], theta[p_ab:p_ab + nc]]))))
+        if radius > 0.999:
+            return f'C on the stability boundary (root modulus {radius:.5f}): the noise model wants a unit root'
+    return _REASONS[status]
 
 
 def _reflect(c):
@@ -145,6 +202,86 @@ def hannan_rissanen(exps, na, nb, nc, nk):
     return np.concatenate([theta[:p_ab], _reflect(theta[p_ab:])])
 
 
+def _saved(stack):
+    return (stack.eps, stack.h, stack.G) if stack.ic else None
+
+
+def _restore(stack, saved):
+    if saved is not None:
+        stack.eps, stack.h, stack.G = saved
+
+
+_REASONS = ('max_iter', 'expected improvement below tol',
+            'no decrease along the damped Gauss-Newton direction')
+
+
+def _minimize(stack, theta, tol, max_iter, progress=None, it0=0):
+    """Levenberg-Marquardt on the mean squared prediction error; returns theta, cost, iterations, ...
+
+    Damping by Nielsen's gain-ratio rule, Marquardt's diagonal scaling; stops when the expected
+    relative improvement of the Gauss-Newton step is below ``tol`` or no damped step decreases the cost.
+    Without a progress callback the compiled copy of this loop (:func:`_kernels.minimize`) runs.
+    """
+    p_ab, nc = stack.p_ab, stack.nc
+    if USE_KERNELS and progress is None:
+        theta, cost, it, status, evals = _kernels.minimize(
+            stack.y, stack.phi, stack.lengths, np.ascontiguousarray(theta, dtype=float), nc, stack.ic,
+            float(tol), int(max_iter))
+        stack.evaluations = int(evals)
+        return theta, float(cost), int(it), status != 0, _reason(status, theta, p_ab, nc)
+    e = _errors(stack, theta)
+    saved = _saved(stack)
+    cost = float(np.sum(e ** 2) / stack.n)
+    lam, nu, it, converged, reason = 1e-4, 2.0, it0, False, 'max_iter'
+    stack.evaluations = 1
+    while True:
+        J = _jacobian(stack, e, theta)
+        ev = e[stack.mask]
+        g = J.T @ ev
+        H = J.T @ J
+        diag = np.diag_indices_from(H)
+        d = np.maximum(H[diag], 1e-10 * max(np.max(H[diag]), 1e-300))  # Marquardt scaling, floored
+        # expected relative improvement of the undamped Gauss-Newton step (Matlab's criterion)
+        Hr = H.copy()
+        Hr[diag] += 1e-12 * d
+        expected = float(g @ np.linalg.solve(Hr, g)) / max(ev @ ev, 1e-300)
+        if expected < tol:
+            converged, reason = True, _REASONS[1]
+            break
+        if it - it0 >= max_iter:
+            break
+        it += 1
+        improved = False
+        while lam < 1e12:                    # damping update of Nielsen (1999), gain ratio rho
+            Hl = H.copy()
+            Hl[diag] += lam * d
+            step = np.linalg.solve(Hl, -g)
+            cand = theta + step
+            if _stable(cand[p_ab:p_ab + nc]):
+                e_c = _errors(stack, cand)
+                stack.evaluations += 1
+                cost_c = float(np.sum(e_c ** 2) / stack.n)
+                predicted = -(2 * g @ step + step @ H @ step)
+                rho = (cost - cost_c) * stack.n / predicted if predicted > 0 else -1.0
+                if cost_c <= cost and rho > 0:
+                    improved = True
+                    lam *= max(1 / 3, 1 - (2 * rho - 1) ** 3)
+                    nu = 2.0
+                    break
+                _restore(stack, saved)
+            lam *= nu
+            nu *= 2.0
+        if not improved:
+            converged, reason = True, _reason(2, theta, p_ab, nc)
+            break
+        theta, e, cost = cand, e_c, cost_c
+        saved = _saved(stack)
+        lam = max(lam, 1e-12)
+        if progress is not None:
+            progress(it, cost, expected, lam)
+    return theta, cost, it, converged, reason
+
+
 def armax(data, na, nb, nc, nk, *, input='u', output='theta', ic='estimate', tol=1e-6, max_iter=100,
           progress=None, init=None):
     """Estimate an ARMAX(na, nb, nc, nk) model by the prediction-error method.
@@ -176,50 +313,14 @@ def armax(data, na, nb, nc, nk, *, input='u', output='theta', ic='estimate', tol
     check_data(exps, na, nb, nk, n_extra=nc, what=f'ARMAX({na},{nb},{nc},{nk})')
     if ic not in ('estimate', 'zero'):
         raise ValueError(f"ic must be 'estimate' or 'zero', not {ic!r}")
-    stack = _Stack(exps, na, nb, nk, nc, ic == 'estimate')
     p_ab = na + sum(nb)
     if init is not None:
         theta = np.concatenate([init.A[1:]] + [b[k:] for b, k in zip(init.B, init.nk)] + [init.C[1:]])
     else:
         theta = hannan_rissanen(exps, na, nb, nc, nk)
-    if stack.ic:
-        theta = np.concatenate([theta, np.zeros(len(exps) * nc)])
-    e = _errors(stack, theta)
-    cost = cost0 = float(np.sum(e ** 2) / stack.n)
-    lam, it, converged, reason = 1e-3, 0, False, 'max_iter'
-    while True:
-        J = _jacobian(stack, e, theta)
-        ev = e[stack.mask]
-        g = J.T @ ev
-        H = J.T @ J
-        d = np.diag(H).copy()
-        d[d == 0] = 1.0
-        # expected relative improvement of the undamped Gauss-Newton step (Matlab's criterion)
-        expected = float(-g @ np.linalg.lstsq(H, -g, rcond=1e-13)[0]) / max(ev @ ev, 1e-300)
-        if expected < tol:
-            converged, reason = True, 'expected improvement below tol'
-            break
-        if it >= max_iter:
-            break
-        it += 1
-        improved = False
-        while lam < 1e12:
-            step = np.linalg.solve(H + lam * np.diag(d), -g)
-            cand = theta + step
-            if _stable(cand[p_ab:p_ab + nc]):
-                e_c = _errors(stack, cand)
-                cost_c = float(np.sum(e_c ** 2) / stack.n)
-                if cost_c <= cost:
-                    improved = True
-                    break
-            lam *= 10.0
-        if not improved:
-            converged, reason = True, 'no decrease along the damped Gauss-Newton direction'
-            break
-        theta, e, cost = cand, e_c, cost_c
-        lam = max(lam / 10.0, 1e-12)
-        if progress is not None:
-            progress(it, cost, expected, lam)
+    stack = _Stack(exps, na, nb, nk, nc, ic == 'estimate')
+    cost0 = float(np.sum(_errors(stack, theta) ** 2) / stack.n)
+    theta, cost, it, converged, reason = _minimize(stack, theta, tol, max_iter, progress)
     model = from_theta(theta[:p_ab], na, nb, nk, np.concatenate([[1.0], theta[p_ab:p_ab + nc]]))
     n_par = p_ab + nc
     model.Ts, model.method = Ts, 'armax'
@@ -228,5 +329,6 @@ def armax(data, na, nb, nc, nk, *, input='u', output='theta', ic='estimate', tol
     model.output_name = output
     model.info = {'iterations': it, 'converged': bool(converged), 'stop_reason': reason, 'ic': ic,
                   'cost': cost, 'initial_cost': cost0, 'n_samples': stack.n,
+                  'evaluations': stack.evaluations,
                   'n_experiments': len(exps)}
     return model

@@ -24,7 +24,9 @@ from __future__ import annotations
 import io
 import math
 import os
+import queue
 import shutil
+import threading
 from pathlib import Path
 
 from rosbags.highlevel import AnyReader
@@ -65,9 +67,12 @@ class BagRecorder:
     chunk_duration : record time per file, s (> 0); bounds what a SIGKILL can lose.
     custom_data : optional ``{str: str}`` stored in ``metadata.yaml`` (e.g. the experiment's parameters).
     types : optional typestore (default: ROS 2 Jazzy).
+    threaded : write from a thread of its own: :meth:`write`, :meth:`tick` only queue the work (the
+        caller never waits for the disk, and may call from any thread: sqlite3 objects must stay in
+        the thread that made them). Errors of the writer thread are raised by the next call.
     """
 
-    def __init__(self, path, storage='mcap', chunk_duration=0.5, custom_data=None, types=None):
+    def __init__(self, path, storage='mcap', chunk_duration=0.5, custom_data=None, types=None, threaded=False):
         if storage not in STORAGES:
             raise BagError(f'storage must be one of {sorted(STORAGES)}, got {storage!r}')
         if not (isinstance(chunk_duration, (int, float)) and math.isfinite(chunk_duration)
@@ -89,6 +94,30 @@ class BagRecorder:
         self._closed = False
         self.path.mkdir(parents=True)
         self._write_metadata()
+        self._queue = self._thread = self._error = None
+        if threaded:
+            self._queue = queue.Queue()
+            self._thread = threading.Thread(target=self._serve, name=f'bag {self.path.name}', daemon=True)
+            self._thread.start()
+
+    def _serve(self):
+        while True:
+            job = self._queue.get()
+            if job is None:
+                return
+            try:
+                job[0](*job[1:])
+            except Exception as err:  # kept for the caller: raised by its next call
+                self._error = err
+
+    def _run(self, *job):
+        if self._error is not None:
+            err, self._error = self._error, None
+            raise BagError(f'{self.path}: writing failed: {err}') from err
+        if self._queue is None:
+            job[0](*job[1:])
+        else:
+            self._queue.put(job)
 
     # ------------------------------------------------------------------ writing
     def register_type(self, msgtype, msgdef):
@@ -99,7 +128,29 @@ class BagRecorder:
         """Append one serialized message (``bytes``, CDR) of ``msgtype`` on ``topic`` at ``t_ns`` ns."""
         if self._closed:
             raise BagError(f'{self.path}: bag is closed')
-        t_ns = int(t_ns)
+        self._run(self._write, topic, msgtype, bytes(data), int(t_ns))
+
+    def tick(self, now_ns):
+        """Close the open chunk if it is ``chunk_duration`` old at ``now_ns`` (call it periodically)."""
+        if not self._closed:
+            self._run(self._tick, int(now_ns))
+
+    def close(self):
+        """Close the open chunk and finish the bag (idempotent; waits for the writer thread)."""
+        if self._closed:
+            return
+        self._closed = True
+        if self._queue is not None:
+            self._queue.put((self._finish,))
+            self._queue.put(None)
+            self._thread.join()
+            if self._error is not None:
+                err, self._error = self._error, None
+                raise BagError(f'{self.path}: closing failed: {err}') from err
+        else:
+            self._finish()
+
+    def _write(self, topic, msgtype, data, t_ns):
         if self._writer is not None and t_ns - self._chunk_start >= self.chunk_ns:
             self._close_chunk()
         if self._writer is None:
@@ -113,20 +164,15 @@ class BagRecorder:
                 raise BagError(f'{self.path}: unknown message type {msgtype!r} on {topic}; '
                                'register it with register_type(msgtype, msgdef)') from None
             self._conns[key] = conn
-        self._writer.write(conn, t_ns, bytes(data))
+        self._writer.write(conn, t_ns, data)
 
-    def tick(self, now_ns):
-        """Close the open chunk if it is ``chunk_duration`` old at ``now_ns`` (call it periodically)."""
-        if self._writer is not None and int(now_ns) - self._chunk_start >= self.chunk_ns:
+    def _tick(self, now_ns):
+        if self._writer is not None and now_ns - self._chunk_start >= self.chunk_ns:
             self._close_chunk()
 
-    def close(self):
-        """Close the open chunk and finish the bag (idempotent)."""
-        if self._closed:
-            return
+    def _finish(self):
         if self._writer is not None:
             self._close_chunk()
-        self._closed = True
 
     @property
     def closed(self):

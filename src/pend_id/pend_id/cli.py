@@ -32,8 +32,10 @@ JSON written by ``--json FILE`` (one object)::
                   "pooled_fit_pct": float, "mean_fit_pct": float,
                   "runs": [{"name": str, "fit_pct": float, "n_samples": int}]}],
      "resid": {"n_samples": int, "bound": float, "confidence": 0.99, "white": bool,
-               "independent": bool, "autocorr": {"lags", "values", "q", "p_value", "outside"},
-               "crosscorr": [{"lags", "values", "q", "p_value", "outside"}]}}
+               "independent": bool, "feedback": bool,
+               "autocorr": {"lags", "values", "q", "p_value", "outside"},
+               "crosscorr": [{"lags", "values", "q", "p_value", "p_value_negative_lags", "outside"}]}}
+     # white: autocorrelation lags 1..maxlag; independent: cross lags nk..maxlag; feedback: lags < nk
 
 ``thesis`` writes ``{"command": "thesis", "data", "matlab_quirks", "models": {key: ModelResult.to_dict()}}``.
 A saved ``model`` object (or the whole file) is accepted by ``--load``.
@@ -153,7 +155,8 @@ def estimate(args, data, structure):
     else:
         model = armax(data, na, nb, nc, nk, progress=_progress)
         print(f'pend-id: ARMAX {"converged" if model.info["converged"] else "NOT converged"} after '
-              f'{model.info["iterations"]} iterations, cost {model.info["cost"]:.6g}', file=sys.stderr)
+              f'{model.info["iterations"]} iterations, cost {model.info["cost"]:.6g} '
+              f'({model.info["stop_reason"]})', file=sys.stderr)
     model.input_names, model.output_name = list(args.input), args.output
     if model.Ts is None:
         model.Ts = args._Ts
@@ -170,7 +173,9 @@ def _finish(args, runs, model, comparisons=(), residuals=None, command=''):
         r = residuals
         print(f'residuals: {"white" if r.white else "NOT white"} (Q = {r.q_auto:.1f}, p = {r.p_auto:.3g}); '
               f'{"independent of" if r.independent else "correlated with"} the input(s) '
-              f'(p = {", ".join(f"{p:.3g}" for p in r.p_cross)}); 99 % bound {r.bound:.3f}')
+              f'(p = {", ".join(f"{p:.3g}" for p in r.p_cross)}, lags >= nk)'
+              f'{"; feedback: residuals correlate with later inputs" if r.feedback else ""}; '
+              f'99 % bound {r.bound:.3f}')
     z, p, k = model.zpk()
     print('poles:', ' '.join(_fmt(v) for v in p))
     print('zeros:', ' '.join(_fmt(v) for v in z), f'  gain {k:.6g}')

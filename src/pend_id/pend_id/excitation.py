@@ -89,3 +89,61 @@ def condition_on_angle(value, theta, deadband=0.0):
         raise ValueError('condition_on_angle: value and theta must be finite')
     out = np.where(np.abs(th) > deadband, np.abs(v) * np.sign(th), v)
     return float(out) if out.ndim == 0 else out
+
+
+class Experiment:
+    """One excitation run, sample by sample: the command to send and when to stop. No ROS.
+
+    ``sequence`` (% PWM, one value per ``Ts`` s, e.g. from :func:`prmls`) is indexed by the time since
+    the run started, ``k = round(t / Ts)`` (robust to jitter below Ts/2 in the state stamps). With
+    ``conditioned`` the sign follows the measured angle (:func:`condition_on_angle`). ``base`` is what a
+    running controller commands (0 in open loop); the total is clipped to ``+-pwm_limit`` %.
+    ``limits``: a :class:`pend_plant.limits.OperatingLimits` (or None: no check).
+    """
+
+    def __init__(self, sequence, Ts, *, conditioned=True, deadband=0.0, limits=None,
+                 pwm_limit=PWM_LIMIT_PCT):
+        self.sequence = np.asarray(sequence, dtype=float).ravel()
+        if self.sequence.size == 0 or not np.all(np.isfinite(self.sequence)):
+            raise ValueError('sequence must be a non-empty array of finite % PWM values')
+        _check_positive('Ts', Ts, 's')
+        if not (math.isfinite(pwm_limit) and 0 < pwm_limit <= PWM_LIMIT_PCT):
+            raise ValueError(f'pwm_limit must be in (0, {PWM_LIMIT_PCT:g}] %, got {pwm_limit!r}')
+        self.Ts = float(Ts)
+        self.conditioned = bool(conditioned)
+        self.deadband = float(deadband)
+        self.limits = limits
+        self.pwm_limit = float(pwm_limit)
+
+    @property
+    def duration(self):
+        """Length of the excitation, s."""
+        return self.sequence.size * self.Ts
+
+    def index(self, t):
+        """Sample of the sequence in force at ``t`` s after the start (clamped to the sequence)."""
+        return int(min(max(round(t / self.Ts), 0), self.sequence.size - 1))
+
+    def excitation(self, t, theta):
+        """The excitation alone at ``t`` s for the angle ``theta`` rad, % PWM."""
+        v = float(self.sequence[self.index(t)])
+        return condition_on_angle(v, theta, self.deadband) if self.conditioned else v
+
+    def command(self, t, theta, base=0.0):
+        """``(total, excitation)`` in % PWM: ``clip(base + excitation, +-pwm_limit)`` and the excitation."""
+        e = self.excitation(t, theta)
+        return float(np.clip(base + e, -self.pwm_limit, self.pwm_limit)), e
+
+    def finished(self, t):
+        """True once ``t`` s is past the last sample of the sequence."""
+        return round(t / self.Ts) >= self.sequence.size
+
+    def stop_reason(self, t, x, theta):
+        """Why the run must stop at ``t`` s in state (x m, theta rad), or None to go on."""
+        if self.limits is not None:
+            reason = self.limits.violation(x, theta)
+            if reason:
+                return reason
+        if self.finished(t):
+            return f'duration of {self.duration:g} s reached'
+        return None

@@ -6,9 +6,12 @@
   simulation (horizon=None, Matlab ``compare``'s default) prediction, initial conditions estimated per
   experiment, per experiment and pooled (NRMSE over all samples of all experiments, mean over all).
 * ``resid(model, data, maxlag)``: normalised autocorrelation of the one-step residuals and their
-  cross-correlation with each input, 99 % confidence bounds ``2.576 / sqrt(N)``, and a whiteness /
-  independence verdict by the portmanteau test ``Q = N sum r(tau)^2 ~ chi2(m)`` at the 1 % level.
-  Lag products are formed inside each experiment only.
+  cross-correlation ``r_eu(tau) ~ sum e(t) u(t - tau)`` with each input, 99 % confidence bounds
+  ``2.576 / sqrt(N)``, and verdicts by the portmanteau test ``Q = N sum r(tau)^2 ~ chi2(m)`` at the 1 %
+  level: ``white`` (autocorrelation, lags 1..maxlag), ``independent`` (cross-correlation, lags
+  nk_i..maxlag: the residual is not explained by the inputs the model uses) and ``feedback``
+  (significant correlation at lags below nk_i: the input depends on the current or past residuals, as
+  with the thesis' conditioned PRMLS, whose sign follows theta, or any controller). Lag products are formed inside each experiment only.
 """
 from __future__ import annotations
 
@@ -82,21 +85,24 @@ class Residuals:
     n: int
     white: bool
     independent: bool
+    feedback: bool
     q_auto: float
     p_auto: float
     q_cross: list
     p_cross: list
+    p_feedback: list
     e: list
 
     def to_dict(self):
         return {'n_samples': self.n, 'bound': self.bound, 'confidence': CONFIDENCE,
-                'white': self.white, 'independent': self.independent,
+                'white': self.white, 'independent': self.independent, 'feedback': self.feedback,
                 'autocorr': {'lags': self.lags.tolist(), 'values': self.autocorr.tolist(),
                              'q': self.q_auto, 'p_value': self.p_auto,
                              'outside': int(np.sum(np.abs(self.autocorr[1:]) > self.bound))},
                 'crosscorr': [{'lags': self.cross_lags.tolist(), 'values': c.tolist(), 'q': q, 'p_value': p,
-                               'outside': int(np.sum(np.abs(c) > self.bound))}
-                              for c, q, p in zip(self.crosscorr, self.q_cross, self.p_cross)]}
+                               'p_value_negative_lags': pf, 'outside': int(np.sum(np.abs(c) > self.bound))}
+                              for c, q, p, pf in zip(self.crosscorr, self.q_cross, self.p_cross,
+                                                     self.p_feedback)]}
 
 
 def _xcorr(a_list, b_list, lags):
@@ -124,15 +130,18 @@ def resid(model, data, maxlag=25, *, input=None, output=None):
     q_auto = float(n * np.sum(auto[1:] ** 2))
     p_auto = float(chi2.sf(q_auto, maxlag))
     cl = np.arange(-maxlag, maxlag + 1)
-    cross, qc, pc = [], [], []
+    cross, qc, pc, pf = [], [], [], []
     for i in range(exps[0].u.shape[1]):
         us = [e.u[:, i] - np.concatenate([x.u[:, i] for x in exps]).mean() for e in exps]
         ruu0 = sum(x @ x for x in us)
         c = _xcorr(es, us, cl) / np.sqrt(max(ree[0] * ruu0, 1e-300))
         cross.append(c)
-        q = float(n * np.sum(c ** 2))
+        nk = min(model.nk[i], maxlag) if i < len(model.nk) else 0
+        q = float(n * np.sum(c[cl >= nk] ** 2))
         qc.append(q)
-        pc.append(float(chi2.sf(q, len(cl))))
+        pc.append(float(chi2.sf(q, maxlag + 1 - nk)))
+        pf.append(float(chi2.sf(n * np.sum(c[cl < nk] ** 2), maxlag + nk)))
     alpha = 1 - CONFIDENCE
     return Residuals(lags, auto, cl, np.array(cross), bound, n, p_auto > alpha,
-                     all(p > alpha for p in pc), q_auto, p_auto, qc, pc, es)
+                     all(p > alpha for p in pc), any(p <= alpha for p in pf), q_auto, p_auto, qc, pc,
+                     pf, es)

@@ -98,11 +98,15 @@ def regressors(exp, na, nb, nk):
     """
     t0 = first_sample(na, nb, nk)
     N = len(exp.y)
-    t = np.arange(t0, N)
-    cols = [-exp.y[t - i] for i in range(1, na + 1)]
+    n = max(N - t0, 0)
+    phi = np.empty((n, na + sum(nb)))
+    for i in range(1, na + 1):
+        phi[:, i - 1] = -exp.y[t0 - i:N - i]
+    col = na
     for i, (b, k) in enumerate(zip(nb, nk)):
-        cols += [exp.u[t - k - j, i] for j in range(b)]
-    phi = np.column_stack(cols) if cols else np.empty((len(t), 0))
+        for j in range(b):
+            phi[:, col] = exp.u[t0 - k - j:N - k - j, i]
+            col += 1
     return phi, exp.y[t0:]
 
 

@@ -14,11 +14,12 @@ import os
 from pathlib import Path
 
 import rclpy
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-from .bagfile import STORAGES, BagRecorder
+from .bagfile import STORAGES, BagError, BagRecorder
 from .nodes.common import describe, message_class, number_in, one_of, validate
 
 RULES = {'storage': one_of(*STORAGES), 'chunk_duration': number_in(0.05, 60.0, 's')}
@@ -57,7 +58,8 @@ class Recorder(Node):
         path = Path(os.path.expanduser(p['bag'])) if p['bag'] else new_bag_path(p['bag_folder'], 'rec')
         path.parent.mkdir(parents=True, exist_ok=True)
         self.bag = BagRecorder(path, p['storage'], p['chunk_duration'],
-                               custom_data={'recorder': 'pend_id recorder', 'topics': ','.join(self._wanted)})
+                               custom_data={'recorder': 'pend_id recorder', 'topics': ','.join(self._wanted)},
+                               threaded=True)
         self._subs = []
         self.create_timer(0.1, self._tick)
         self.get_logger().info(f'recording {", ".join(self._wanted)} to {path} ({p["storage"]})')
@@ -84,10 +86,16 @@ class Recorder(Node):
 
     def _on_msg(self, topic, msgtype, data):
         if not self.bag.closed:
-            self.bag.write(topic, msgtype, data, self.get_clock().now().nanoseconds)
+            try:
+                self.bag.write(topic, msgtype, data, self.get_clock().now().nanoseconds)
+            except BagError as err:
+                self.get_logger().error(str(err))
 
     def _tick(self):
-        self.bag.tick(self.get_clock().now().nanoseconds)
+        try:
+            self.bag.tick(self.get_clock().now().nanoseconds)
+        except BagError as err:
+            self.get_logger().error(str(err))
         if any(v is None for v in self._wanted.values()):
             self._discover()
 
@@ -102,7 +110,7 @@ def main(args=None):
     rclpy.init(args=args)
     try:
         node = Recorder()
-    except ValueError as err:
+    except (ValueError, ParameterException) as err:
         rclpy.logging.get_logger('recorder').fatal(str(err))
         rclpy.try_shutdown()
         raise SystemExit(2)

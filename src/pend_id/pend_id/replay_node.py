@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 
 import rclpy
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -133,7 +134,7 @@ def main(args=None):
     rclpy.init(args=args)
     try:
         node = Replay()
-    except (ValueError, BagError) as err:
+    except (ValueError, BagError, ParameterException) as err:
         rclpy.logging.get_logger('replay').fatal(str(err))
         rclpy.try_shutdown()
         raise SystemExit(2)

@@ -6,7 +6,7 @@ What the authors' Matlab code does (``Modelo_CaixaPreta.m`` + ``ident_ARMAX.m``)
 2. cut the run before its first |theta| > acos(1/1.2) = 18.64 % of 180 deg; if no sample exceeds, the
    loop ends without ``break`` and the *last* sample is deleted all the same;
 3. the buffer ``data_col`` is never cleared between runs: a run shorter than the previous kept segment
-   keeps that segment's trailing rows after its own (runs 8-11 and 13-14 of this data set carry 30-48
+   keeps that segment's trailing rows after its own (runs 8-11 and 13-14 of this data set carry 8-48
    samples of the run before them). With ``matlab_quirks=True`` (default) steps 1-3 are reproduced
    exactly; ``False`` uses the clean :func:`pend_id.data.select` cut instead;
 4. for each segment alone: estimate the model, ``compare`` it (free-run simulation, initial state

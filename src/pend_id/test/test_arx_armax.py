@@ -122,3 +122,32 @@ def test_model_transfer_functions():
     assert sorted(m0.zeros().real) == pytest.approx([-0.2, 0.0])
     back = PolynomialModel.from_dict(m.to_dict())
     assert back.orders == m.orders and back.A == pytest.approx(m.A)
+
+
+def test_compiled_and_numpy_paths_agree(monkeypatch):
+    import pend_id.armax as armax_mod
+    data = coloured_data(7, runs=3, n=120)
+    fast = armax(data, 2, 2, 2, 1)
+    traced = armax(data, 2, 2, 2, 1, progress=lambda *a: None)     # the Python loop, same kernels
+    monkeypatch.setattr(armax_mod, 'USE_KERNELS', False)
+    ref = armax(data, 2, 2, 2, 1)                                    # numpy reference, Python loop
+    for m in (traced, ref):
+        assert m.A == pytest.approx(fast.A, abs=1e-8) and m.C == pytest.approx(fast.C, abs=1e-8)
+        assert m.info['cost'] == pytest.approx(fast.info['cost'], rel=1e-9)
+
+
+def test_estimated_initial_conditions_help_short_runs():
+    """Short runs started away from rest: the estimated pre-sample errors lower the criterion."""
+    rng = np.random.default_rng(8)
+    data = []
+    for _ in range(8):
+        u = prbs(rng, 40)
+        e = 0.3 * rng.normal(size=240)
+        y = lfilter(B, A, np.r_[prbs(rng, 200), u]) + lfilter(C, A, e)
+        data.append((y[200:], u))
+    est = armax(data, 2, 2, 2, 1)
+    zero = armax(data, 2, 2, 2, 1, ic='zero')
+    assert est.info['ic'] == 'estimate' and zero.info['ic'] == 'zero'
+    assert est.info['cost'] < zero.info['cost']
+    with pytest.raises(ValueError, match='ic must be'):
+        armax(data, 2, 2, 2, 1, ic='backcast')

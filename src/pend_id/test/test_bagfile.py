@@ -146,3 +146,35 @@ def test_custom_type_registered_from_its_definition(tmp_path):
         _, _, raw = next(reader.messages())
         msg = reader.deserialize(raw, conn.msgtype)
     assert (msg.kp, msg.ki, msg.name) == (1.5, 0.25, 'inner')
+
+
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_threaded_writer_accepts_calls_from_any_thread(tmp_path, storage):
+    """sqlite3 objects live in one thread: the threaded recorder serves callers on several threads."""
+    import threading
+    path = tmp_path / 'threads'
+    bag = BagRecorder(path, storage, chunk_duration=0.2, threaded=True)
+
+    def writer(topic, offset):
+        for k in range(200):
+            bag.write(topic, FLOAT, float_msg(k), 10**9 + k * 10**7 + offset)
+            bag.tick(10**9 + k * 10**7 + offset)
+
+    threads = [threading.Thread(target=writer, args=(f'/t{i}', i)) for i in range(3)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    bag.close()
+    info = bag_info(path)
+    assert {t: v['count'] for t, v in info['topics'].items()} == {'/t0': 200, '/t1': 200, '/t2': 200}
+    assert len(info['files']) == 10
+    for i in range(3):
+        assert [m[3].data for m in read_messages(path, [f't{i}'])] == list(range(200))
+
+
+def test_threaded_writer_reports_errors_on_the_next_call(tmp_path):
+    bag = BagRecorder(tmp_path / 'err', threaded=True)
+    bag.write('/y', 'my_msgs/msg/Nope', b'\x00\x01\x00\x00', 1)
+    with pytest.raises(BagError, match='unknown message type'):
+        bag.close()

@@ -91,3 +91,31 @@ def test_bad_conditioning_input_is_refused():
         condition_on_angle(math.nan, 0.1)
     with pytest.raises(ValueError, match='deadband'):
         condition_on_angle(10.0, 0.1, deadband=-1.0)
+
+
+def test_experiment_commands_follow_the_sequence_and_stop():
+    from pend_id.excitation import Experiment
+    from pend_plant.limits import OperatingLimits
+    seq = prmls(1.0, 0.01, 4, 0.05, 60.0, seed=5)
+    exp = Experiment(seq, 0.01, conditioned=False, limits=OperatingLimits.for_rail(0.866))
+    # jittered stamps (+-3 ms) still pick sample k
+    for k in range(100):
+        t = k * 0.01 + (0.003 if k % 2 else -0.003) * (k > 0)
+        assert exp.command(t, 0.1)[1] == seq[k]
+        assert exp.stop_reason(t, 0.43, 0.1) is None
+    assert 'duration' in exp.stop_reason(1.0, 0.43, 0.1)
+    assert 'cart' in exp.stop_reason(0.5, 0.01, 0.0)
+    assert 'pole' in exp.stop_reason(0.5, 0.43, 0.7)
+
+
+def test_experiment_on_a_controller_adds_and_clips():
+    from pend_id.excitation import Experiment
+    exp = Experiment([40.0, -40.0], 0.01, conditioned=True, pwm_limit=70.0)
+    assert exp.command(0.0, 0.05, base=20.0) == (60.0, 40.0)
+    assert exp.command(0.0, -0.05, base=20.0) == (-20.0, -40.0)
+    assert exp.command(0.01, 0.05, base=50.0) == (70.0, 40.0)     # conditioned: |-40| with theta's sign
+    assert exp.duration == pytest.approx(0.02)
+    with pytest.raises(ValueError, match='pwm_limit'):
+        Experiment([1.0], 0.01, pwm_limit=0.0)
+    with pytest.raises(ValueError, match='sequence'):
+        Experiment([], 0.01)

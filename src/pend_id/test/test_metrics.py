@@ -81,3 +81,24 @@ def test_resid_white_for_true_model_not_for_arx_on_coloured_noise():
     assert np.max(np.abs(bad.autocorr[1:])) > bad.bound
     d = bad.to_dict()
     assert d['white'] is False and len(d['crosscorr'][0]['values']) == 51
+
+
+def test_resid_detects_feedback_but_not_dependence():
+    """u(t) = -k y(t) + r(t): residuals of the true model are white, independent of past u, but
+    correlated with later inputs (feedback)."""
+    rng = np.random.default_rng(4)
+    a, b, k = 0.9, 1.0, 0.5
+    data = []
+    for _ in range(4):
+        n = 800
+        y, u = np.zeros(n), np.zeros(n)
+        e = 0.3 * rng.normal(size=n)
+        r = rng.normal(size=n)
+        for t in range(n):
+            if t:
+                y[t] = a * y[t - 1] + b * u[t - 1] + e[t]
+            u[t] = -k * y[t] + r[t]
+        data.append((y, u))
+    m = PolynomialModel([1, -a], [[0, b]], [1.0], [1])
+    res = resid(m, data)
+    assert res.white and res.independent and res.feedback

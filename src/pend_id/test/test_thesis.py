@@ -1,8 +1,9 @@
 """Pins our reproduction of the thesis' identification (SPEC section 3) on the real runs.
 
 ARX: the thesis' numbers are reproduced to the digit (91.76 %, 37.53 %). ARMAX: our prediction-error
-estimate differs from Matlab's (see docs/identification.md); the pins are OUR numbers, and the thesis'
-own printed models are checked against the data with our compare.
+estimate is close to but not Matlab's (94.32 % vs 94.26 %, 95.57 % vs 95.94 %; see
+docs/identification.md); the pins are OUR numbers, and the thesis' own printed models are checked
+against the data with our compare.
 """
 from pathlib import Path
 
@@ -37,7 +38,7 @@ def test_matlab_data_selection_quirks():
 
 @pytest.mark.parametrize('key, fit, kept', [
     ('arx_theta_u', 91.7603, 16), ('arx_x_theta', 37.5265, 19),
-    ('armax_theta_u', 90.7927, 18), ('armax_x_theta', 95.3497, 19)])
+    ('armax_theta_u', 94.3166, 21), ('armax_x_theta', 95.5692, 19)])
 def test_fits(results, key, fit, kept):
     r = results[key]
     assert r.fit_first == pytest.approx(fit, abs=TOL)
@@ -51,17 +52,30 @@ def test_arx_matches_spec_to_the_digit(results):
     assert results['arx_x_theta'].fit_first == pytest.approx(37.53, abs=0.005)
 
 
-def test_armax_poles_zeros(results):
+def test_arx_polynomials(results):
+    assert results['arx_theta_u'].model.A == pytest.approx([1, -1.586694, 0.553236], abs=2e-6)
+    assert results['arx_theta_u'].model.B[0] == pytest.approx([0, -0.0023696, -0.0042393], abs=2e-7)
+    assert results['arx_x_theta'].model.A == pytest.approx([1, -1.961609, 0.961568], abs=2e-6)
+
+
+def test_armax_polynomials_poles_zeros(results):
     m = results['armax_theta_u'].model
-    p = sorted(m.poles(), key=lambda v: (v.real, v.imag))
-    assert np.array(p) == pytest.approx([0.88321 - 0.07238j, 0.88321 + 0.07238j, 1.06637], abs=2e-4)
-    assert sorted(m.zeros().real) == pytest.approx([-0.38270, 0.88236], abs=2e-4)
-    assert m.zpk()[2] == pytest.approx(-0.0021451, rel=1e-3)
+    assert m.A == pytest.approx([1, -2.930878, 2.856913, -0.926237], abs=1e-4)
+    assert m.B[0] == pytest.approx([0, -0.001986, 0.0010633, 0.0009151], abs=2e-6)
+    assert sorted(m.poles().real) == pytest.approx([0.90248, 0.96651, 1.06189], abs=2e-3)
+    assert sorted(m.zeros().real) == pytest.approx([-0.46197, 0.99736], abs=2e-3)
+    assert m.zpk()[2] == pytest.approx(-0.0019860, rel=2e-3)
+    # the thesis' poles: 1.062 and the pair of z^2 - 1.87 z + 0.8747; ours: 1.0619 and a pair with the
+    # same sum and product to 0.3 % (a near-double root: real here, complex there)
+    stable_pair = [p for p in m.poles() if abs(p) < 1]
+    assert max(m.poles().real) == pytest.approx(1.062, abs=5e-4)
+    assert sum(stable_pair).real == pytest.approx(1.87, abs=3e-3)
+    assert np.prod(stable_pair).real == pytest.approx(0.8747, abs=3e-3)
     x = results['armax_x_theta'].model
-    assert sorted(x.poles().real) == pytest.approx([0.09458, 0.99999, 0.99999], abs=2e-4)
-    assert sorted(x.zeros().real) == pytest.approx([0.0, 0.93468, 1.07236], abs=2e-4)
-    # the unstable pole is the pendulum's, within 0.5 % of the thesis' 1.062
-    assert max(m.poles().real) == pytest.approx(thesis.SPEC['armax_theta_u']['poles'][0], rel=5e-3)
+    assert x.A == pytest.approx([1, -2.083298, 1.166618, -0.08332], abs=1e-4)
+    assert sorted(x.zeros().real) == pytest.approx([0.0, 0.93444, 1.07207], abs=1e-3)
+    assert x.zpk()[2] == pytest.approx(-0.71834, rel=2e-3)
+    assert sorted(x.poles().real) == pytest.approx([0.08332, 0.99943, 1.00055], abs=1e-3)
 
 
 @pytest.mark.parametrize('key, nk, col_in, col_out, reported', [

@@ -29,7 +29,7 @@ from .prediction import STATE_SCALE, measured_initial_states
 
 STATE_STEP = 1e-3
 """Forward-difference step of the initial states, in units of STATE_SCALE."""
-PARAM_STEP = 3e-3
+PARAM_STEP = 2e-2
 """Forward-difference step of the parameters, in units of their scale."""
 
 
@@ -97,20 +97,21 @@ class Problem:
         r = np.where(self.mask[idx][:, :, None], r, 0.0)
         return np.nan_to_num(r, nan=0.0, posinf=1e6, neginf=-1e6).reshape(len(idx), -1)
 
-    def evaluate(self, s0, p):
-        yhat, _ = self.pred.predict(self.W, s0, self.full(p[None, :]))
-        return self.residual(yhat)
+    def evaluate(self, s0, p, idx=None):
+        yhat, _ = self.pred.predict(self.W, s0, self.full(p[None, :]), idx=idx)
+        return self.residual(yhat, idx)
 
 
 def _initial_s0(W, nuisance):
     return W.s0.copy() if nuisance else measured_initial_states(W)
 
 
-def _jacobians(prob, p, s0, with_params=True):
+def _jacobians(prob, p, s0, with_params=True, sub=None):
     """One batched simulation: residuals r0 (N, m), state Jacobian A (N, m, 4) in STATE_SCALE
     units, parameter Jacobian B (N, m, n_free) in scale units (None without parameters)."""
     W = prob.W
-    N = len(W)
+    sub = np.arange(len(W)) if sub is None else sub
+    N = len(sub)
     npar = len(p) if with_params else 0
     hs = STATE_STEP * STATE_SCALE
     nst = 4 if prob.nuisance else 0
@@ -129,7 +130,7 @@ def _jacobians(prob, p, s0, with_params=True):
         q[j] += hp[j]
         blocks_s.append(s0)
         blocks_p.append(np.repeat(q[None, :], N, 0))
-    idx = np.tile(np.arange(N), len(blocks_s))
+    idx = np.tile(sub, len(blocks_s))
     yhat, _ = prob.pred.predict(W, np.concatenate(blocks_s), prob.full(np.concatenate(blocks_p)), idx=idx)
     R = prob.residual(yhat, idx).reshape(len(blocks_s), N, -1)
     r0 = R[0]
@@ -152,22 +153,22 @@ def solve_states(prob, p, s0, *, max_iter=20, tol=1e-4):
     N = len(prob.W)
     lam = np.full(N, 1e-3)
     active = np.ones(N, bool)
-    c = None
+    c = _window_costs(prob.evaluate(s0, p))
     for _ in range(max_iter):
-        r0, A, _ = _jacobians(prob, p, s0, with_params=False)
-        c = _window_costs(r0)
+        a = np.flatnonzero(active)
+        r0, A, _ = _jacobians(prob, p, s0[a], with_params=False, sub=a)
         U = np.einsum('nmi,nmj->nij', A, A)
         g = np.einsum('nmi,nm->ni', A, r0)
         D = np.einsum('nii->ni', U)[:, :, None] * np.eye(4) + 1e-9 * np.eye(4)
-        ds = -np.linalg.solve(U + lam[:, None, None] * D, g[:, :, None])[:, :, 0] * STATE_SCALE
-        s_try = s0 + np.where(active[:, None], ds, 0.0)
-        c_try = _window_costs(prob.evaluate(s_try, p))
-        ok = np.isfinite(c_try) & (c_try < c) & active
-        rel = np.where(ok, (c - c_try) / np.maximum(c, 1e-300), 0.0)
-        s0[ok] = s_try[ok]
-        c = np.where(ok, c_try, c)
-        lam = np.where(ok, np.maximum(lam / 5.0, 1e-7), lam * 10.0)
-        active &= ~((ok & (rel < tol)) | (lam > 1e8))
+        ds = -np.linalg.solve(U + lam[a, None, None] * D, g[:, :, None])[:, :, 0] * STATE_SCALE
+        s_try = s0[a] + ds
+        c_try = _window_costs(prob.evaluate(s_try, p, idx=a))
+        ok = np.isfinite(c_try) & (c_try < c[a])
+        rel = np.where(ok, (c[a] - c_try) / np.maximum(c[a], 1e-300), 0.0)
+        s0[a[ok]] = s_try[ok]
+        c[a[ok]] = c_try[ok]
+        lam[a] = np.where(ok, np.maximum(lam[a] / 5.0, 1e-7), lam[a] * 10.0)
+        active[a] = ~((ok & (rel < tol)) | (lam[a] > 1e8))
         if not active.any():
             break
     return s0, c
@@ -179,7 +180,7 @@ def initial_states(prob, p, s0, *, max_iter=18, stages=(10, 25)):
     full = prob.mask
     try:
         for n in stages:
-            if n < full.shape[1] - 1:
+            if 2 * n < full.shape[1] - 1:
                 prob.mask = full & (np.arange(full.shape[1]) <= n)
                 s0, _ = solve_states(prob, p, s0, max_iter=max_iter // 2)
     finally:
@@ -207,18 +208,50 @@ def _restart_from_neighbours(prob, p, s0, c, max_iter):
     return np.where(better[:, None], s1, s0), np.where(better, c1, c)
 
 
-def solve(prob, p_init=None, s0_init=None, *, max_iter=30, tol=1e-5, lam=1e-3, progress=None,
-          inner_iter=6):
+def solve(prob, p_init=None, s0_init=None, *, max_iter=20, tol=1e-3, lam=1e-3, progress=None,
+          inner_iter=4, rounds=2):
     """Minimise the cost over the free parameters and (if ``prob.nuisance``) the window initial
-    states: variable projection, the states re-solved for every trial parameter vector."""
+    states: variable projection, the states re-solved for every trial parameter vector.
+
+    Windows whose states fell into a poor basin while the parameters moved are caught by up to
+    ``rounds`` restarts: at the LM solution every window's state is re-fitted from the data by
+    continuation, kept where better, and LM continues while that lowers the cost by > 1 %."""
+    per_round = max(4, max_iter // rounds) if prob.nuisance else max_iter
+    res = _solve(prob, p_init, s0_init, max_iter=per_round, tol=tol, lam=lam, progress=progress,
+                 inner_iter=inner_iter)
+    total_it = res.iterations
+    for _ in range(rounds - 1):
+        if not prob.nuisance or len(res.p) == 0 or total_it >= max_iter:
+            break
+        fresh, cf = initial_states(prob, res.p, _initial_s0(prob.W, True))
+        _, cw = solve_states(prob, res.p, res.s0, max_iter=0)
+        s_mix = np.where((cf < cw)[:, None], fresh, res.s0)
+        c_mix = float(np.minimum(cf, cw).sum())
+        if c_mix > 0.99 * res.cost and res.converged:
+            break
+        res2 = _solve(prob, res.p, s_mix, max_iter=min(per_round, max_iter - total_it), tol=tol,
+                      lam=lam, progress=progress, inner_iter=inner_iter)
+        total_it += res2.iterations
+        if res2.cost > res.cost:
+            break
+        res = res2
+    res.iterations = total_it
+    return res
+
+
+def _solve(prob, p_init=None, s0_init=None, *, max_iter=30, tol=1e-5, lam=1e-3, progress=None,
+           inner_iter=6):
     W = prob.W
     N = len(W)
     npar = len(prob.p0)
     nst = 4 if prob.nuisance else 0
     p = np.clip(np.asarray(prob.p0 if p_init is None else p_init, float), prob.lower, prob.upper)
-    s0 = _initial_s0(W, prob.nuisance) if s0_init is None else np.array(s0_init, float)
-    s0, c = initial_states(prob, p, s0, max_iter=3 * inner_iter)
+    if s0_init is None:
+        s0, c = initial_states(prob, p, _initial_s0(W, prob.nuisance), max_iter=3 * inner_iter)
+    else:
+        s0, c = solve_states(prob, p, np.array(s0_init, float), max_iter=2 * inner_iter)
     cost = float(c.sum())
+    c_new = cost
     converged = npar == 0
     message = 'initial states only' if npar == 0 else 'maximum number of iterations reached'
     it = 0
@@ -250,7 +283,12 @@ def solve(prob, p_init=None, s0_init=None, *, max_iter=30, tol=1e-5, lam=1e-3, p
                 ds = np.einsum('nij,nj->ni', Uinv, -gs - np.einsum('nij,j->ni', Wm, dz)) * STATE_SCALE
             else:
                 ds = 0.0
-            s_new, c_new = solve_states(prob, p_new, s0 + ds, max_iter=inner_iter)
+            # per window, start the state re-fit from the better of the Gauss-Newton prediction
+            # s0 + ds and the current s0 (the GN state step is unreliable for stuck windows)
+            s_gn = s0 + ds
+            better = _window_costs(prob.evaluate(s_gn, p_new)) < _window_costs(prob.evaluate(s0, p_new))
+            s_new, c_new = solve_states(prob, p_new, np.where(better[:, None], s_gn, s0),
+                                        max_iter=inner_iter)
             c_new = float(c_new.sum())
             if np.isfinite(c_new) and c_new < cost:
                 accepted = True

@@ -1,0 +1,242 @@
+"""What every controller node shares: topics, parameters, services, safety and diagnostics.
+
+Topics: subscribes ``joint_states`` (sensor_msgs/JointState, joints ``cart`` m and ``pole`` rad,
+velocities from ``velocity``) and ``setpoint`` (std_msgs/Float64, cart position in m); publishes
+``pwm_cmd`` (std_msgs/Float64, % PWM) once per state message, and ``/diagnostics``
+(diagnostic_msgs/DiagnosticArray) at 2 Hz and on every change of state.
+
+Services: ``~/enable`` (std_srvs/SetBool) starts or stops control; ``~/reset`` (std_srvs/Trigger)
+clears the controller's memory and a trip. The node starts disabled and publishes 0 % until
+enabled. Leaving the operating limits or ``state_timeout`` s without a state message disables
+control (0 % PWM), logs the reason and reports it as ERROR on /diagnostics
+(:class:`pend_control.supervisor.Supervisor`).
+
+Parameters (all declared with descriptors and ranges; changes apply live, without resetting the
+controller or the plant; NaN, inf, wrong types and out-of-range values are refused with a reason):
+the controller's own (see each node) plus ``u_max`` (% PWM), ``state_timeout`` (s),
+``cart_min``/``cart_max`` (m), ``theta_max`` (rad), and the read-only ``model``.
+"""
+import math
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import (FloatingPointRange, ParameterDescriptor, ParameterType,
+                                SetParametersResult)
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+from std_srvs.srv import SetBool, Trigger
+
+from pend_plant.limits import OperatingLimits
+from pend_plant.model import load_model
+
+from .supervisor import RUNNING, TRIPPED, Supervisor
+
+
+class Spec:
+    """A floating-point parameter: name, default, [lo, hi], unit and meaning."""
+
+    def __init__(self, name, default, lo, hi, doc, unit=''):
+        self.name, self.default, self.lo, self.hi, self.doc, self.unit = (
+            name, float(default), float(lo), float(hi), doc, unit)
+
+    def descriptor(self):
+        return ParameterDescriptor(
+            name=self.name, type=ParameterType.PARAMETER_DOUBLE,
+            description=f'{self.doc} [{self.unit}]' if self.unit else self.doc,
+            floating_point_range=[FloatingPointRange(from_value=self.lo, to_value=self.hi, step=0.0)])
+
+    def check(self, value):
+        """The value as float, or raise ValueError with the reason."""
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ValueError(f'{self.name} must be a double, got {type(value).__name__} {value!r}')
+        value = float(value)
+        if not math.isfinite(value):
+            raise ValueError(f'{self.name} = {value} is not finite')
+        if not self.lo <= value <= self.hi:
+            raise ValueError(f'{self.name} = {value} is outside [{self.lo}, {self.hi}] {self.unit}')
+        return value
+
+
+class ControllerNode(Node):
+    """Subclasses set ``kind`` and define ``specs(model)`` -> list of :class:`Spec` (the
+    controller's parameters), ``build(model, values)`` -> the controller, and
+    ``apply(controller, name, value)`` for a live change (raise ValueError to refuse it)."""
+
+    kind = None
+
+    def __init__(self, name):
+        super().__init__(name)
+        self.declare_parameter('model', 'utfpr2022', ParameterDescriptor(
+            description='model the controller is designed on (shipped name or YAML path)',
+            read_only=True))
+        self.model = load_model(self.get_parameter('model').value)
+        self.declare_startup_parameters()
+        rail = self.model.plant.rail_length
+        limits = OperatingLimits.for_rail(rail if rail > 0 else 0.866)
+        self._specs = {s.name: s for s in self.specs(self.model) + [
+            Spec('u_max', 70.0, 1.0, 100.0, 'output limit (the thesis firmware used 70)', '% PWM'),
+            Spec('state_timeout', 0.1, 0.005, 10.0, 'joint_states silence that stops control', 's'),
+            Spec('cart_min', limits.cart_min, 0.0, max(rail, 0.866), 'lowest cart position', 'm'),
+            Spec('cart_max', limits.cart_max, 0.0, max(rail, 0.866), 'highest cart position', 'm'),
+            Spec('theta_max', limits.theta_max, 0.01, math.pi / 2, 'largest |theta|', 'rad')]}
+        values = {}
+        for spec in self._specs.values():
+            values[spec.name] = spec.check(self.declare_parameter(
+                spec.name, spec.default, spec.descriptor()).value)
+        self.controller = self.build(self.model, values)
+        self.supervisor = Supervisor(OperatingLimits(values['cart_min'], values['cart_max'],
+                                                     values['theta_max']), values['state_timeout'])
+        self.setpoint = None
+        self._enable_x = None
+        self._last_state = None
+        self.add_on_set_parameters_callback(self._on_params)
+        self._pub = self.create_publisher(Float64, 'pwm_cmd', 10)
+        self._diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_subscription(JointState, 'joint_states', self._on_state, 10)
+        self.create_subscription(Float64, 'setpoint', self._on_setpoint, 10)
+        self.create_service(SetBool, '~/enable', self._on_enable)
+        self.create_service(Trigger, '~/reset', self._on_reset)
+        self.create_timer(0.01, self._watchdog)
+        self.create_timer(0.5, self._publish_diagnostics)
+        self.get_logger().info(f'{self.kind} on model {self.model.name}: disabled, '
+                               f'call {self.get_fully_qualified_name()}/enable')
+
+    # --- for subclasses ----------------------------------------------------------------------
+    def declare_startup_parameters(self):
+        """Declare read-only parameters needed before the gains (e.g. a preset)."""
+
+    # --- callbacks ---------------------------------------------------------------------------
+    def _now(self):
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _on_params(self, params):
+        checked = []
+        for p in params:
+            spec = self._specs.get(p.name)
+            if spec is None:
+                if p.name in ('model', 'preset', 'use_sim_time'):
+                    continue
+                return SetParametersResult(successful=False, reason=f'unknown parameter {p.name}')
+            try:
+                checked.append((p.name, spec.check(p.value)))
+            except ValueError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+        limits = self.supervisor.limits
+        new = {'cart_min': limits.cart_min, 'cart_max': limits.cart_max,
+               'theta_max': limits.theta_max}
+        new.update({n: v for n, v in checked if n in new})
+        if new['cart_min'] >= new['cart_max']:
+            return SetParametersResult(successful=False, reason='cart_min must be below cart_max')
+        for name, value in checked:
+            try:
+                if name == 'state_timeout':
+                    self.supervisor.set_timeout(value)
+                elif name not in new:
+                    self.apply(self.controller, name, value)
+            except ValueError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+            self.get_logger().info(f'{name} = {value}')
+        self.supervisor.limits = OperatingLimits(new['cart_min'], new['cart_max'], new['theta_max'])
+        return SetParametersResult(successful=True)
+
+    def _on_state(self, msg):
+        try:
+            i, j = msg.name.index('cart'), msg.name.index('pole')
+            meas = (msg.position[i], msg.velocity[i], msg.position[j], msg.velocity[j])
+        except (ValueError, IndexError):
+            self.get_logger().warn('joint_states without cart and pole positions and velocities',
+                                   throttle_duration_sec=2.0)
+            return
+        self._last_state = meas
+        why = self.supervisor.observe(self._now(), meas)
+        if why:
+            self._tripped(why)
+        u = 0.0
+        if self.supervisor.running:
+            sp = self.setpoint if self.setpoint is not None else self._enable_x
+            u = self.supervisor.command(self.controller.step(meas, sp))
+        self._pub.publish(Float64(data=u))
+
+    def _on_setpoint(self, msg):
+        x = msg.data
+        lim = self.supervisor.limits
+        if not (math.isfinite(x) and lim.cart_min <= x <= lim.cart_max):
+            self.get_logger().warn(f'refused setpoint {x} m: outside [{lim.cart_min:.4f}, '
+                                   f'{lim.cart_max:.4f}] m')
+            return
+        self.setpoint = float(x)
+
+    def _on_enable(self, request, response):
+        if request.data:
+            ok, message = self.supervisor.enable(self._now())
+            if ok:
+                self.controller.reset()
+                self._enable_x = self.supervisor.last_measurement[0]
+        else:
+            ok, message = self.supervisor.disable()
+            self._pub.publish(Float64(data=0.0))
+        if ok:
+            self.get_logger().info(message)
+        else:
+            self.get_logger().warn(message)
+        self._publish_diagnostics()
+        response.success, response.message = ok, message
+        return response
+
+    def _on_reset(self, request, response):
+        self.controller.reset()
+        if self.supervisor.state == TRIPPED:
+            self.supervisor.disable('trip cleared by reset; control disabled (call enable)')
+        response.success = True
+        response.message = f'controller reset; {self.supervisor.reason}'
+        self._publish_diagnostics()
+        return response
+
+    def _watchdog(self):
+        why = self.supervisor.check_timeout(self._now())
+        if why:
+            self._tripped(why)
+
+    def _tripped(self, why):
+        self._pub.publish(Float64(data=0.0))
+        self.get_logger().error(f'control stopped: {why}')
+        self._publish_diagnostics()
+
+    def _publish_diagnostics(self):
+        sup = self.supervisor
+        status = DiagnosticStatus()
+        status.name = f'{self.get_name()}: {self.kind}'
+        status.hardware_id = 'cartpole'
+        status.level = DiagnosticStatus.ERROR if sup.state == TRIPPED else DiagnosticStatus.OK
+        status.message = sup.reason
+        status.values = [KeyValue(key='state', value=sup.state),
+                         KeyValue(key='setpoint_m', value=str(self.setpoint)),
+                         KeyValue(key='last_state', value=str(self._last_state))]
+        msg = DiagnosticArray()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.status = [status]
+        self._diag.publish(msg)
+
+    def stop_motor(self):
+        try:
+            self._pub.publish(Float64(data=0.0))
+        except Exception:   # context already shut down
+            pass
+
+
+def run(node_class, args=None):
+    rclpy.init(args=args)
+    node = node_class()
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.stop_motor()
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+__all__ = ['ControllerNode', 'RUNNING', 'Spec', 'run']

@@ -1,0 +1,205 @@
+"""The four steps of the workflow as plain functions: compare, diagnose, fit, ladder.
+
+Every function takes ``runs`` (a list of :class:`pend_id.data.Run`: t s, u % PWM, x m, theta rad,
+optional set-point m) and ``model`` (a :class:`pend_plant.model.Model`, a shipped model name or a
+YAML path) and returns a JSON-ready dict (arrays for plots under keys starting with ``_``;
+:func:`jsonable` drops them). Schemas: docs/diagnosis.md.
+"""
+import time
+
+import numpy as np
+
+from pend_plant.effects import CATALOG, make_effect
+from pend_plant.model import load_model
+
+from . import candidates as cand
+from .regimes import regime_table, worst_windows
+from .session import HORIZON_S, HORIZONS_S, Session
+
+
+def _fits(session, model, horizons, which):
+    out = {}
+    for h in horizons:
+        p = session.prediction(model, h, which)
+        if p is not None:
+            out[f'{h:g}'] = p['fit_pct']
+    return out
+
+
+def compare(runs, model, *, horizon_s=HORIZON_S, horizons=HORIZONS_S, dt=2e-3, progress=None, session=None):
+    """How far ``model`` is from the measurements, and where: H-step prediction fits of x and
+    theta on all the data, for each horizon, the residual by regime, the worst windows."""
+    t0 = time.perf_counter()
+    model = load_model(model)
+    s = session or Session(runs, horizon_s=horizon_s, dt=dt, holdout=False, progress=progress)
+    if s.weights is None:
+        s.set_weights_from(model)
+    main = s.prediction(model, horizon_s, 'all')
+    by_h = _fits(s, model, horizons, 'all')
+    return {'command': 'compare', 'model': model.name, 'horizon_s': horizon_s,
+            'fit_pct': main['fit_pct'], 'fit_pct_by_horizon': by_h,
+            'regimes': regime_table(s.runs, main),
+            'worst_windows': worst_windows(s.runs, main),
+            'n_samples': main['n_samples'], 'n_simulations': s.n_sim,
+            'elapsed_s': time.perf_counter() - t0, '_prediction': main}
+
+
+def _base(session, model):
+    if session.weights is None:
+        session.set_weights_from(model)
+    base = session.fit(model)
+    return base, session.prediction(base.model)
+
+
+def diagnose(runs, model, *, horizon_s=HORIZON_S, dt=2e-3, include=None, exclude=(), holdout=True,
+             nuisance=True, progress=None, session=None):
+    """Rank the catalog's effects missing from ``model`` by the evidence of the data (best first).
+
+    ``needed`` is True when the best candidate is worth adding (see :mod:`.candidates`).
+    """
+    t0 = time.perf_counter()
+    model = load_model(model)
+    s = session or Session(runs, horizon_s=horizon_s, dt=dt, holdout=holdout, nuisance=nuisance,
+                           progress=progress)
+    base, base_val = _base(s, model)
+    scales = cand.data_scales(base.model, s.est_runs)
+    ranked = cand.rank(s, base, cand.candidate_ids(model, include, exclude), scales, base_val)
+    needed = bool(ranked) and ranked[0]['worth_adding']
+    return {'command': 'diagnose', 'model': model.name, 'horizon_s': horizon_s, 'needed': needed,
+            'best': ranked[0]['effect'] if needed else None,
+            'candidates': [cand.public(c) for c in ranked],
+            'baseline': {'params': base.params, 'std': base.std, 'converged': base.converged,
+                         'heldout_fit_pct': None if base_val is None else base_val['fit_pct']},
+            'resolution': cand.resolution(s.runs),
+            'split': {'estimation': [r.name for r in s.est_runs], 'heldout': [r.name for r in s.val_runs]},
+            'n_simulations': s.n_sim, 'elapsed_s': time.perf_counter() - t0,
+            '_ranked': ranked, '_session': s, '_base': base}
+
+
+def _with_added(model, effect_specs):
+    """``model`` plus effects given as ids or 'id:param=value,...' strings, their params free."""
+    for spec in effect_specs:
+        eid, _, rest = spec.partition(':')
+        if eid not in CATALOG:
+            raise ValueError(f'unknown effect {eid!r}; known: {", ".join(CATALOG)}')
+        vals = {}
+        for kv in filter(None, rest.split(',')):
+            k, _, v = kv.partition('=')
+            vals[k.strip()] = float(v)
+        model = model.with_effects(make_effect(eid, **vals)).with_free(
+            *[f'{eid}.{p.name}' for p in CATALOG[eid].params])
+    return model
+
+
+def fit(runs, model, add=(), *, horizon_s=HORIZON_S, dt=2e-3, progress=None, session=None, out=None):
+    """Re-estimate the free parameters of ``model`` plus the effects ``add`` (ids); report the
+    held-out H-step fit before (model as given, its free parameters refitted) and after.
+
+    Each added effect starts from the best point of its grid (found on the estimation data).
+    ``out``: path of a model YAML to write (loadable by plant_sim and the tuning tools).
+    """
+    t0 = time.perf_counter()
+    model = load_model(model)
+    s = session or Session(runs, horizon_s=horizon_s, dt=dt, progress=progress)
+    before, before_val = _base(s, model)
+    current = before
+    scales = cand.data_scales(before.model, s.est_runs)
+    for spec in add:
+        eid = spec.partition(':')[0]
+        if ':' in spec:
+            m = _with_added(current.model, [spec])
+            current = s.fit(m, s0=current.s0)
+        else:
+            f = cand.fit_candidate(s, current, eid, scales)
+            m = f.model.with_free(*[f'{eid}.{p.name}' for p in CATALOG[eid].params])
+            current = s.fit(m, s0=f.s0)
+    after_val = s.prediction(current.model)
+    res = {'command': 'fit', 'model': model.name, 'added': list(add), 'horizon_s': horizon_s,
+           'before': _summary(s, before, before_val), 'after': _summary(s, current, after_val),
+           'params': current.params, 'std': current.std, 'converged': current.converged,
+           'message': current.message,
+           'split': {'estimation': [r.name for r in s.est_runs], 'heldout': [r.name for r in s.val_runs]},
+           'n_simulations': s.n_sim, 'elapsed_s': time.perf_counter() - t0, '_model': current.model}
+    if out:
+        save_model(current.model, out, res)
+    return res
+
+
+def _summary(s, f, val):
+    fp = val['fit_pct'] if val is not None else s.prediction(f.model, which='est')['fit_pct']
+    return {'fit_pct': fp, 'heldout': val is not None, 'params': f.params,
+            'fit_pct_by_horizon': _fits(s, f.model, HORIZONS_S, 'val' if val is not None else 'est'),
+            'sse': f.sse, 'bic': f.bic()}
+
+
+def save_model(model, path, result):
+    """Write the fitted model as YAML with a ``fit`` section recording how it was obtained."""
+    from dataclasses import replace
+    meta = dict(model.meta)
+    meta['fit'] = {'by': 'pend-id ' + result['command'], 'horizon_s': result['horizon_s'],
+                   'heldout_fit_pct_before': result['before']['fit_pct'] if 'before' in result else None,
+                   'heldout_fit_pct_after': result['after']['fit_pct'] if 'after' in result else None,
+                   'std': {k: float(v) for k, v in result.get('std', {}).items() if v is not None}}
+    replace(model, meta=meta).save(path)
+    return path
+
+
+def ladder(runs, model, *, horizon_s=HORIZON_S, dt=2e-3, max_steps=4, include=None, progress=None,
+           min_gain=cand.HELDOUT_MARGIN):
+    """Add the best effect, refit everything free, repeat while the held-out error falls.
+
+    Returns steps [{effect (None for the start), fit_pct (held-out, H-step), params, ...}], the
+    final model under ``_model``.
+    """
+    t0 = time.perf_counter()
+    model = load_model(model)
+    s = Session(runs, horizon_s=horizon_s, dt=dt, progress=progress)
+    current, val = _base(s, model)
+    steps = [{'effect': None, 'fit_pct': val['fit_pct'] if val else None,
+              'fit_pct_by_horizon': _fits(s, current.model, HORIZONS_S, 'val'),
+              'heldout_sse': val['sse'] if val else None, 'params': current.params,
+              'explanation': f'{model.name} with its free parameters refitted'}]
+    diagnoses = []
+    for _ in range(max_steps):
+        s.progress(f'ladder step {len(steps)}: ranking candidates')
+        scales = cand.data_scales(current.model, s.est_runs)
+        ranked = cand.rank(s, current, cand.candidate_ids(current.model, include), scales, val)
+        diagnoses.append([cand.public(c) for c in ranked])
+        if not ranked or not ranked[0]['worth_adding']:
+            break
+        best = ranked[0]
+        eid = best['effect']
+        m = best['_fit'].model.with_free(*[f'{eid}.{p.name}' for p in CATALOG[eid].params])
+        new = s.fit(m, s0=best['_fit'].s0)
+        new_val = s.prediction(new.model)
+        gain = 1.0 - new_val['sse'] / val['sse'] if val and val['sse'] > 0 else 0.0
+        if gain <= min_gain:
+            break
+        current, val = new, new_val
+        steps.append({'effect': eid, 'fit_pct': val['fit_pct'],
+                      'fit_pct_by_horizon': _fits(s, current.model, HORIZONS_S, 'val'),
+                      'heldout_sse': val['sse'], 'heldout_gain': gain, 'params': current.params,
+                      'std': current.std, 'converged': current.converged,
+                      'explanation': cand.explanation(eid, current.params, current.model),
+                      'alike': best['alike']})
+    return {'command': 'ladder', 'model': model.name, 'horizon_s': horizon_s, 'steps': steps,
+            'added': [st['effect'] for st in steps[1:]], 'final_params': current.params,
+            'diagnoses': diagnoses,
+            'split': {'estimation': [r.name for r in s.est_runs], 'heldout': [r.name for r in s.val_runs]},
+            'n_simulations': s.n_sim, 'elapsed_s': time.perf_counter() - t0, '_model': current.model,
+            '_session': s}
+
+
+def jsonable(obj):
+    """``obj`` with private keys (leading ``_``) dropped and numpy scalars converted."""
+    if isinstance(obj, dict):
+        return {k: jsonable(v) for k, v in obj.items() if not str(k).startswith('_')}
+    if isinstance(obj, (list, tuple)):
+        return [jsonable(v) for v in obj]
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, float) and not np.isfinite(obj):
+        return None
+    return obj

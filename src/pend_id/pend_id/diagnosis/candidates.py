@@ -1,0 +1,287 @@
+"""Candidate missing effects: their starting grids, fitting, ranking and the evidence shown.
+
+For each effect of :data:`pend_plant.effects.CATALOG` the model does not have yet, the effect is
+added and its parameters estimated together with the model's free ones (e.g. ``actuator.gain``)
+on the estimation windows. Evidence per candidate:
+
+* ``score``: fraction of the baseline residual (weighted SSE) it explains, 0..1;
+* ``delta_bic``: change of the Bayesian information criterion n ln(SSE/n) + k ln n (negative =
+  better; the nuisance initial states are common to all candidates and cancel);
+* ``heldout_gain``: fraction of the held-out prediction error it removes (data it never saw);
+* ``params``/``std``: estimates with 1-sigma uncertainty; ``converged`` and the LM message;
+* ``explanation``: one physical sentence built from the estimates;
+* ``alike``: other candidates the data can hardly tell apart from this one (declared aliases of
+  the catalog whose score is close, or candidates whose correction of the residual is nearly the
+  same, cosine > 0.9), with the experiment that tells them apart.
+
+Ranking is by ``delta_bic`` on the user's data. A candidate is worth adding (``needed``) when it
+lowers the BIC by more than :data:`BIC_MARGIN` AND removes more than :data:`HELDOUT_MARGIN` of the
+held-out error (or, without held-out data, more than :data:`SCORE_MARGIN` of the residual).
+
+Starting grids are built from the plant's own scales, not from any particular simulator: the
+drive force F = gain * rms(u), the cart mass M + m, the pole's inertia about the pivot I + m l^2,
+its gravity torque m g l, the measured rms cart and pole speeds, and the sample time.
+
+``encoder_quantization`` is not a candidate: quantisation is a property of the sensors, read from
+the data (:func:`resolution`), not a dynamic effect the prediction can be improved by.
+"""
+import math
+
+import numpy as np
+
+from pend_plant.effects import CATALOG, make_effect
+
+BIC_MARGIN = 10.0
+HELDOUT_MARGIN = 0.02
+SCORE_MARGIN = 0.05
+NOT_CANDIDATES = ('encoder_quantization',)
+
+
+def _rms(a):
+    a = np.asarray(a, float)
+    return float(np.sqrt(np.mean(a ** 2))) if a.size else 0.0
+
+
+def data_scales(model, runs):
+    """Physical scales of this plant and data: drive force N, masses, speeds."""
+    p = model.plant
+    u = np.concatenate([r.u for r in runs])
+    v = np.concatenate([np.gradient(r.x, r.Ts) for r in runs])
+    w = np.concatenate([np.gradient(r.theta, r.Ts) for r in runs])
+    return {'F': max(model.actuator.gain * _rms(u), 1e-3), 'u_rms': max(_rms(u), 1e-3),
+            'M': p.cart_mass + p.pole_mass, 'J': p.pole_inertia + p.pole_mass * p.pole_com_distance ** 2,
+            'mgl': p.pole_mass * p.gravity * p.pole_com_distance, 'v': max(_rms(v), 1e-3),
+            'w': max(_rms(w), 1e-3), 'Ts': runs[0].Ts}
+
+
+def grid(effect_id, s, dt):
+    """Starting values {param: [values]} of an effect, from the scales ``s`` (see data_scales)."""
+    F, M, J, mgl, v, w, Ts = s['F'], s['M'], s['J'], s['mgl'], s['v'], s['w'], s['Ts']
+    g = {
+        'cart_viscous': {'b_v': [M * k for k in (0.5, 2.0, 8.0)]},
+        'motor_back_emf': {'k_e': [M * k for k in (0.5, 2.0, 8.0)]},
+        'cart_coulomb': {'b_c': [F * k for k in (0.05, 0.15, 0.4, 1.0)]},
+        'cart_stribeck': {'b_s': [F * k for k in (0.05, 0.2)], 'eta_s': [v * k for k in (0.1, 0.5)]},
+        'pole_viscous': {'b_v': [J * k for k in (0.1, 0.5, 2.0)]},
+        'pole_coulomb': {'b_c': [mgl * k for k in (0.003, 0.01, 0.03)]},
+        'pole_stribeck': {'b_s': [mgl * k for k in (0.005, 0.02)], 'eta_s': [w * k for k in (0.1, 0.5)]},
+        'pole_air_drag': {'c_d': [J * k / max(w, 1e-3) for k in (0.1, 0.5, 2.0)]},
+        'cart_bias_force': {'f_b': [F * k for k in (-0.05, 0.05)]},
+        'pwm_deadband': {'width': [s['u_rms'] * k for k in (0.03, 0.1, 0.3)]},
+        'actuator_lag': {'tau': [Ts * k for k in (0.5, 2.0, 6.0)]},
+        'belt_backlash': {'gap': [k * 1e-3 for k in (0.5, 2.0, 5.0)]},
+    }
+    if effect_id == 'input_delay':
+        from .prediction import KPRE
+        n = int(round((KPRE - 2) * Ts / dt))
+        return {'delay': [k * dt for k in range(1, n + 1)]}
+    if effect_id in g:
+        return g[effect_id]
+    # an effect this module has no specific scale for: its declared default, and 1/3, 3 times it
+    cls = CATALOG[effect_id]
+    return {p.name: [p.default * k for k in (1 / 3, 1.0, 3.0)] for p in cls.params}
+
+
+DISCRETE = {'input_delay.delay'}
+"""Parameters with a piecewise-constant effect on the prediction (resolved on the grid only)."""
+
+
+def starts(effect_id, s, dt, free_values):
+    """Grid points as (values of the effect's params) dicts."""
+    g = grid(effect_id, s, dt)
+    names = list(g)
+    pts = [{}]
+    for n in names:
+        pts = [dict(p, **{n: v}) for p in pts for v in g[n]]
+    return pts
+
+
+def explanation(effect_id, params, model):
+    """One physical sentence for an effect and its estimates."""
+    gain = model.actuator.gain
+    q = {k.split('.', 1)[1]: v for k, v in params.items() if k.startswith(effect_id + '.')}
+    pct = (lambda f: f / gain if gain > 0 else float('nan'))
+    t = {
+        'cart_coulomb': lambda: (f'the cart stays still below {q["b_c"]:.2g} N of drive ({pct(q["b_c"]):.1f} % PWM), '
+                                 'then slides against it: Coulomb friction on the rails'),
+        'cart_viscous': lambda: (f'the cart is braked by {q["b_v"]:.2g} N per m/s of speed: viscous friction '
+                                 'in the rails and bearings (or back-EMF, see alike)'),
+        'motor_back_emf': lambda: (f'the cart is braked by {q["k_e"]:.2g} N per m/s of speed: the motor\'s '
+                                   'back-EMF (or viscous friction, see alike)'),
+        'cart_stribeck': lambda: (f'breaking the cart loose takes {q["b_s"]:.2g} N more than keeping it '
+                                  f'sliding, fading above {q["eta_s"]:.2g} m/s: Stribeck friction'),
+        'pole_viscous': lambda: (f'the pivot resists the pole with {q["b_v"]:.2g} N m per rad/s: viscous '
+                                 'bearing friction'),
+        'pole_coulomb': lambda: (f'the pivot holds the pole with a constant {q["b_c"]:.2g} N m while it turns: '
+                                 'dry bearing friction'),
+        'pole_stribeck': lambda: (f'the pivot sticks {q["b_s"]:.2g} N m harder at rest than above '
+                                  f'{q["eta_s"]:.2g} rad/s: Stribeck bearing friction'),
+        'pole_air_drag': lambda: f'air drag on the pole, {q["c_d"]:.2g} N m per (rad/s)^2',
+        'cart_bias_force': lambda: (f'a constant {abs(q["f_b"]):.2g} N push toward {"+x" if q["f_b"] > 0 else "-x"}: '
+                                    'a tilted rail or cable pull'),
+        'pwm_deadband': lambda: (f'commands below {q["width"]:.2g} % PWM do nothing: a dead band in the '
+                                 'motor drive'),
+        'actuator_lag': lambda: f'the force builds up with a {1e3 * q["tau"]:.0f} ms time constant: motor and belt lag',
+        'input_delay': lambda: f'the command acts {1e3 * q["delay"]:.0f} ms late: a dead time in the loop',
+        'belt_backlash': lambda: (f'the cart reading stands still for {1e3 * q["gap"]:.2g} mm after a reversal: '
+                                  'backlash between belt and encoder'),
+    }
+    try:
+        return t[effect_id]()
+    except (KeyError, ZeroDivisionError):
+        return CATALOG[effect_id].story
+
+
+def resolution(runs):
+    """Smallest non-zero step of x (m) and theta (rad) in the data: the encoder resolution seen."""
+    out = {}
+    for key in ('x', 'theta'):
+        d = np.abs(np.concatenate([np.diff(getattr(r, key)) for r in runs]))
+        d = d[d > 1e-12]
+        out[key] = float(np.min(d)) if d.size else 0.0
+    return out
+
+
+def candidate_ids(model, include=None, exclude=()):
+    ids = [e for e in (include or CATALOG) if e not in NOT_CANDIDATES and not model.has(e)
+           and e not in exclude]
+    unknown = [e for e in ids if e not in CATALOG]
+    if unknown:
+        raise ValueError(f'unknown effect(s) {unknown}; known: {", ".join(CATALOG)}')
+    return ids
+
+
+def fit_candidate(session, base_fit, effect_id, scales):
+    """Add ``effect_id`` to the baseline fit's model and estimate it with the free parameters."""
+    model = base_fit.model
+    pts = starts(effect_id, scales, session.dt, None)
+    free = list(model.free)
+    eff_names = [f'{effect_id}.{k}' for k in pts[0]]
+    disc = [n for n in eff_names if n in DISCRETE]
+    cont = [n for n in eff_names if n not in DISCRETE]
+    best = None
+    if disc:
+        # grid over the discrete parameter, the others at their starting values; then LM on the rest
+        costs = []
+        for p in pts:
+            m = model.with_effects(make_effect(effect_id, **{k: v for k, v in p.items()}))
+            f = session.fit(m, names=(), s0=base_fit.s0)
+            costs.append(f.sse)
+        p = pts[int(np.argmin(costs))]
+        m = model.with_effects(make_effect(effect_id, **p))
+        best = session.fit(m, names=tuple(free + cont), s0=base_fit.s0)
+        best.std.update({n: session.dt / math.sqrt(12.0) for n in disc})
+        best.params.update({n: m.get(n) for n in disc})
+    else:
+        first = pts[0]
+        m = model.with_effects(make_effect(effect_id, **first))
+        fv = [model.get(n) for n in free]
+        st = [np.array(fv + [p[k.split('.', 1)[1]] for k in cont]) for p in pts[1:]]
+        best = session.fit(m, names=tuple(free + cont), starts=st, s0=base_fit.s0)
+    return best
+
+
+TOP_K = 3
+"""Candidates refitted on all estimation windows after the screening (plus their aliases)."""
+SCREEN_MIN_WINDOWS = 60
+
+
+def _evidence(session, base_fit, f, eid, base_val, refined):
+    score = 1.0 - f.sse / base_fit.sse if base_fit.sse > 0 else 0.0
+    val = session.prediction(f.model)
+    gain = None
+    if val is not None and base_val is not None and base_val['sse'] > 0:
+        gain = 1.0 - val['sse'] / base_val['sse']
+    eff_params = {k: v for k, v in f.params.items() if k.startswith(eid + '.')}
+    return {'effect': eid, 'score': float(score), 'delta_bic': float(f.bic() - base_fit.bic()),
+            'heldout_gain': gain, 'heldout_fit_pct': None if val is None else val['fit_pct'],
+            'params': eff_params, 'std': {k: f.std.get(k) for k in eff_params},
+            'free_params': {k: v for k, v in f.params.items() if k not in eff_params},
+            'converged': bool(f.converged), 'message': f.message, 'iterations': f.iterations,
+            'refined': refined, 'explanation': explanation(eid, f.params, f.model),
+            'story': CATALOG[eid].story, '_fit': f}
+
+
+def rank(session, base_fit, effect_ids, scales, base_val=None):
+    """Fit every candidate and return their evidence dicts, best first (see module docstring).
+
+    Two stages: every candidate is screened (multi-start from its grid) on every other
+    estimation window; the TOP_K best (and their declared aliases) are then refitted on all
+    windows from their screening estimates. Unrefined candidates keep their screening numbers
+    (``refined`` False) and rank after the refined ones.
+    """
+    screen = session.subset(2) if len(session.W) >= SCREEN_MIN_WINDOWS else session
+    base_s = screen.fit(base_fit.model) if screen is not session else base_fit
+    screened = []
+    for eid in effect_ids:
+        session.progress(f'screening {eid}')
+        f = fit_candidate(screen, base_s, eid, scales)
+        screened.append((f.bic() - base_s.bic(), eid, f))
+    screened.sort(key=lambda t: t[0])
+    top = [eid for _, eid, _ in screened[:TOP_K]]
+    for eid in list(top[:1]):
+        top += [a for a in CATALOG[eid].aliases if a in effect_ids and a not in top]
+    out = []
+    for dbic, eid, f in screened:
+        if screen is not session and eid in top:
+            session.progress(f'refining {eid}')
+            m = f.model
+            f = session.fit(m, names=f.names)
+            out.append(_evidence(session, base_fit, f, eid, base_val, True))
+        else:
+            c = _evidence(session, base_fit if screen is session else base_s, f, eid, base_val,
+                          screen is session)
+            out.append(c)
+    if screen is not session:
+        session.n_sim += screen.n_sim
+    for c in out:
+        c['_dr'] = _residual_vector(session if c['refined'] else screen, c['_fit'])
+    r_base = {id(session): _residual_vector(session, base_fit), id(screen): _residual_vector(screen, base_s)}
+    for c in out:
+        c['_dr'] = r_base[id(session if c['refined'] else screen)] - c['_dr']
+    out.sort(key=lambda c: (not c['refined'], c['delta_bic']))
+    _flag_alike(out)
+    for c in out:
+        c['worth_adding'] = worth(c)
+    return out
+
+
+def worth(c):
+    if c['delta_bic'] > -BIC_MARGIN:
+        return False
+    if c['heldout_gain'] is None:
+        return c['score'] > SCORE_MARGIN
+    return c['heldout_gain'] > HELDOUT_MARGIN
+
+
+def _residual_vector(session, fit):
+    from .prediction import Predictor
+    pred = Predictor(fit.model, (), dt=session.dt)
+    yhat, _ = pred.predict(session.W, fit.s0, np.zeros((1, 0)))
+    session.n_sim += pred.n_sim
+    e = np.where(session.W.fit_mask[:, :, None], (yhat - np.nan_to_num(session.W.y)) * session.weights, 0.0)
+    return e.ravel()
+
+
+def _flag_alike(cands):
+    for c in cands:
+        c['alike'] = []
+    for i, a in enumerate(cands):
+        for b in cands[i + 1:]:
+            if a['refined'] != b['refined']:
+                continue
+            na, nb = np.linalg.norm(a['_dr']), np.linalg.norm(b['_dr'])
+            cos = float(a['_dr'] @ b['_dr'] / (na * nb)) if na > 0 and nb > 0 else 0.0
+            close = a['score'] > 0 and b['score'] >= 0.7 * a['score']
+            declared = b['effect'] in CATALOG[a['effect']].aliases or a['effect'] in CATALOG[b['effect']].aliases
+            if close and (declared or cos > 0.9):
+                tell = CATALOG[a['effect']].tell_apart or CATALOG[b['effect']].tell_apart or \
+                    'an experiment exciting the two effects differently (other amplitudes, speeds or rest phases)'
+                for x, y in ((a, b), (b, a)):
+                    x['alike'].append({'effect': y['effect'], 'similarity': cos, 'declared_alias': bool(declared),
+                                       'tell_apart': tell})
+
+
+def public(c):
+    """A candidate dict without the private arrays (JSON-ready)."""
+    return {k: v for k, v in c.items() if not k.startswith('_')}

@@ -1,0 +1,231 @@
+"""One diagnosis session: the data split, the windows, the weights, and the model fits on them.
+
+* **Split**: runs are divided into estimation and held-out (validation) data once, here, and every
+  fit and every ranking uses the estimation part only; held-out fits are reported separately.
+  With three runs or more, every third run (the 3rd, 6th, ...) is held out; with fewer, each run's
+  last 30 % is held out (a later segment).
+* **Estimation** (:meth:`Session.fit`): multiple shooting over consecutive ``horizon_s`` windows
+  with the window initial states as nuisance unknowns (:mod:`.estimate`).
+* **Prediction fits** (:meth:`Session.prediction`): the state at each window origin is fitted on
+  the ``lookback_s`` seconds before it, then the model predicts ``horizon_s`` ahead; the fit in %
+  ((1 - NRMSE) * 100, :func:`pend_id.metrics.fit_pct`) is computed on these unseen samples.
+* **Weights**: the x and theta residuals are divided by the RMS residual of the first model fitted
+  in the session (so both signals weigh alike and costs of all candidates are comparable).
+"""
+from dataclasses import dataclass, replace
+import math
+
+import numpy as np
+
+from pend_plant.model import load_model
+
+from ..metrics import fit_pct
+from .estimate import Problem, initial_states, solve, solve_states
+from .prediction import Predictor, make_windows
+
+HORIZONS_S = (0.05, 0.2, 0.5)
+HORIZON_S = 0.25
+"""Estimation window (and main reported prediction horizon), s."""
+"""Prediction horizons reported by default, s."""
+LOOKBACK_S = 0.2
+"""State-estimation span before each prediction origin, s."""
+
+
+def split_runs(runs, holdout=True):
+    """(estimation runs, held-out runs). See the module docstring for the rule."""
+    runs = list(runs)
+    if not holdout:
+        return runs, []
+    if len(runs) >= 3:
+        return ([r for i, r in enumerate(runs) if i % 3 != 2], [r for i, r in enumerate(runs) if i % 3 == 2])
+    est, val = [], []
+    for r in runs:
+        n = len(r.t)
+        k = int(round(0.7 * n))
+        est.append(_segment(r, 0, k + 1))
+        val.append(_segment(r, k, n))
+    return est, val
+
+
+def _segment(run, a, b):
+    sp = None if run.setpoint is None else run.setpoint[a:b]
+    return replace(run, name=f'{run.name}[{a}:{b}]', t=run.t[a:b] - run.t[a], u=run.u[a:b],
+                   x=run.x[a:b], theta=run.theta[a:b], setpoint=sp)
+
+
+@dataclass
+class Fit:
+    """A fitted model: ``model`` (with the estimates set), ``names`` estimated, ``params``,
+    ``std`` (1 sigma, Jacobian), ``sse`` (weighted, estimation windows), ``n_residuals``,
+    ``converged``, ``message``, ``iterations``, ``s0`` (window initial states)."""
+
+    model: object
+    names: tuple
+    params: dict
+    std: dict
+    sse: float
+    n_residuals: int
+    converged: bool
+    message: str
+    iterations: int
+    s0: np.ndarray
+
+    def bic(self):
+        n = self.n_residuals
+        return n * math.log(max(self.sse, 1e-300) / n) + len(self.names) * math.log(n)
+
+
+def param_scale(model, name):
+    """A typical magnitude of a model parameter, for scaling the estimator."""
+    v = abs(model.get(name))
+    if v > 0:
+        return v
+    lo, hi, _ = model.bounds(name)
+    return max(abs(lo), abs(hi), 1.0) * 1e-3
+
+
+class Session:
+    """Data, windows and weights of one diagnosis of ``runs`` (list of Run) against models.
+
+    ``horizon_s``: estimation window length (s); ``dt``: the estimator's RK4 step (s, divides Ts);
+    ``holdout``: split off validation data; ``nuisance=False``: initial states fixed at the
+    measured ones (ablation, not for use); ``progress``: callable(str) for long work.
+    """
+
+    def __init__(self, runs, *, horizon_s=0.25, dt=2e-3, holdout=True, nuisance=True,
+                 lookback_s=LOOKBACK_S, progress=None):
+        if not runs:
+            raise ValueError('no runs')
+        self.runs = list(runs)
+        self.horizon_s = horizon_s
+        self.dt = dt
+        self.nuisance = nuisance
+        self.lookback_s = lookback_s
+        self.progress = progress or (lambda msg: None)
+        self.est_runs, self.val_runs = split_runs(self.runs, holdout)
+        self.W = make_windows(self.est_runs, horizon_s)
+        self.weights = None
+        self.n_sim = 0
+        self._val_windows = {}
+        self._s0_cache = None
+
+    def subset(self, step):
+        """A view on every ``step``-th estimation window (same weights, held-out data, counters
+        added back to this session by :meth:`merge_counts`)."""
+        import copy
+        sub = copy.copy(self)
+        sub.W = self.W.subset(np.arange(0, len(self.W), step))
+        sub.n_sim = 0
+        sub._parent = self
+        return sub
+
+    # --------------------------------------------------------------------------------- weights
+    def set_weights_from(self, model):
+        """Weights from the RMS residual of ``model`` (its free parameters at their values)."""
+        model = load_model(model)
+        pred = Predictor(model, (), dt=self.dt)
+        w0 = np.array([1.0 / 1e-3, 1.0 / 1e-2])
+        prob = Problem(pred, self.W, w0, np.zeros(0), nuisance=self.nuisance)
+        s0, _ = initial_states(prob, np.zeros(0), self.W.s0) if self.nuisance else solve_states(
+            prob, np.zeros(0), _measured(self.W))
+        yhat, _ = pred.predict(self.W, s0, np.zeros((1, 0)))
+        self.n_sim += pred.n_sim
+        e = np.where(self.W.fit_mask[:, :, None], yhat - np.nan_to_num(self.W.y), np.nan)
+        rms = np.sqrt(np.nanmean(e ** 2, axis=(0, 1)))
+        floor = np.array([1e-5, 1e-4])
+        self.weights = 1.0 / np.maximum(rms, floor)
+        self._s0_cache = s0
+        return self.weights
+
+    # ------------------------------------------------------------------------------------ fit
+    def fit(self, model, names=None, *, starts=(), max_iter=20, s0=None):
+        """Estimate ``names`` (default: the model's free parameters) of ``model``.
+
+        ``starts``: extra starting vectors (values of ``names``): each is scored by its projected
+        cost (initial states re-fitted) and LM starts from the best of them and the model's values.
+        """
+        model = load_model(model)
+        names = tuple(model.free if names is None else names)
+        if self.weights is None:
+            self.set_weights_from(model)
+        pred = Predictor(model, names, dt=self.dt)
+        values = np.array([model.get(n) for n in names], float)
+        lo = np.array([model.bounds(n)[0] for n in names], float)
+        hi = np.array([model.bounds(n)[1] for n in names], float)
+        scale = np.array([param_scale(model, n) for n in names], float)
+        prob = Problem(pred, self.W, self.weights, values, None, scale, lo, hi, nuisance=self.nuisance)
+        # Initial states always start from the data (by continuation on the horizon): states
+        # fitted for another model are poor starts once dry friction makes the cart stick.
+        best_p, best_s, best_c = values, None, None
+        for start in [values] + [np.asarray(v, float) for v in starts]:
+            start = np.clip(start, lo, hi)
+            if self.nuisance:
+                s, c = initial_states(prob, start, self.W.s0)
+            else:
+                s, c = solve_states(prob, start, _measured(self.W))
+            p_s, c = start, float(np.sum(c))
+            if starts and names:   # multi-start: a short LM from every start
+                r = solve(prob, start, s, max_iter=3, rounds=1)
+                p_s, s, c = r.p, r.s0, r.cost
+            if best_c is None or c < best_c:
+                best_p, best_s, best_c = p_s, s, c
+        res = solve(prob, best_p, best_s, max_iter=max_iter, tol=1e-4) if names else None
+        if res is None:
+            s, c = solve_states(prob, np.zeros(0), best_s, max_iter=15)
+            params, std, sse, conv, msg, it, s_fin = {}, {}, 2 * float(np.sum(c)), True, 'no free parameters', 0, s
+            n_res = int(self.W.fit_mask.sum()) * 2
+        else:
+            params, std, sse, conv, msg, it, s_fin = (res.params, res.std, res.sse, res.converged, res.message,
+                                                      res.iterations, res.s0)
+            n_res = res.n_residuals
+        self.n_sim += pred.n_sim
+        fitted = model.with_params(params) if params else model
+        return Fit(fitted, names, params, std, sse, n_res, conv, msg, it, s_fin)
+
+    # ----------------------------------------------------------------------------- prediction
+    def _windows(self, which, horizon_s):
+        key = (which, horizon_s)
+        if key not in self._val_windows:
+            runs = {'val': self.val_runs, 'est': self.est_runs, 'all': self.runs}[which]
+            self._val_windows[key] = make_windows(runs, horizon_s, lookback_s=self.lookback_s,
+                                                  stride_s=horizon_s) if runs else None
+        return self._val_windows[key]
+
+    def prediction(self, model, horizon_s=None, which='val'):
+        """H-step-ahead prediction of ``model`` on the held-out (``'val'``), estimation (``'est'``)
+        or all (``'all'``) runs: a dict with fit_pct {x, theta} (%), sse (weighted), and the arrays
+        (windows, yhat) for plots and regimes. None when there is no such data."""
+        model = load_model(model)
+        horizon_s = self.horizon_s if horizon_s is None else horizon_s
+        W = self._windows(which, horizon_s)
+        if W is None:
+            return None
+        if self.weights is None:
+            self.set_weights_from(model)
+        pred = Predictor(model, (), dt=self.dt)
+        prob = Problem(pred, W, self.weights, np.zeros(0), nuisance=self.nuisance)
+        if self.nuisance:
+            s0, _ = initial_states(prob, np.zeros(0), W.s0)
+        else:
+            s0 = _measured(W)
+        yhat, X = pred.predict(W, s0, np.zeros((1, 0)))
+        self.n_sim += pred.n_sim
+        return prediction_summary(W, yhat, X, self.weights, horizon_s)
+
+
+def _measured(W):
+    from .prediction import measured_initial_states
+    return measured_initial_states(W)
+
+
+def prediction_summary(W, yhat, X, weights, horizon_s):
+    m = W.eval_mask
+    y = W.y
+    out = {'horizon_s': horizon_s, 'fit_pct': {}, 'n_samples': int(m.sum()), 'windows': W,
+           'yhat': yhat, 'states': X}
+    for c, key in enumerate(('x', 'theta')):
+        out['fit_pct'][key] = float(fit_pct(y[:, :, c][m], yhat[:, :, c][m]))
+    e = np.where(m[:, :, None], (yhat - np.nan_to_num(y)) * weights, 0.0)
+    out['sse'] = float(np.sum(e ** 2))
+    out['window_sse'] = np.sum(e ** 2, axis=(1, 2))
+    return out
