@@ -12,6 +12,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import SetBool, Trigger
 
+pytestmark = pytest.mark.ros
+
 
 class Probe:
     """The test's own node: listens to pwm_cmd, joint_states and /diagnostics, calls services."""
@@ -24,11 +26,14 @@ class Probe:
         self.states = []         # (time, x, theta)
         self.diag = []           # DiagnosticStatus of the controller
         self.clients = {}
-        self.node.create_subscription(Float64, 'pwm_cmd', lambda m: self.pwm.append((time.monotonic(), m.data)), 50)
+        self.node.create_subscription(Float64, 'pwm_cmd', self._on_pwm, 50)
         self.node.create_subscription(JointState, 'joint_states', self._on_state, 50)
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 50)
         self.state_pub = self.node.create_publisher(JointState, 'joint_states', 10)
         self.setpoint_pub = self.node.create_publisher(Float64, 'setpoint', 10)
+
+    def _on_pwm(self, msg):
+        self.pwm.append((time.monotonic(), msg.data))
 
     def _on_state(self, msg):
         i, j = msg.name.index('cart'), msg.name.index('pole')

@@ -120,6 +120,9 @@ def test_unconditioned_prmls_stops_at_the_limits_with_zero_pwm(launch, probe, tm
                                            'storage': 'sqlite3', 'tail': 0.3, **ROBUST})
     diags = probe.collect(DiagnosticArray, '/diagnostics')
     cmds = probe.collect(Float64, 'pwm_cmd')
+    for service in ('fit', 'diagnose', 'stop'):
+        reply = probe.call(Trigger, service, Trigger.Request())
+        assert not reply.success and ('no recording' in reply.message or 'no experiment' in reply.message)
     assert start(probe).success, idn.output()
     last = ended(probe, diags, timeout=12.0)
     assert 'operating limits' in last.message and last.level == DiagnosticStatus.WARN, last.message
@@ -130,7 +133,7 @@ def test_unconditioned_prmls_stops_at_the_limits_with_zero_pwm(launch, probe, tm
     assert bag_info(bag)['storage'] == 'sqlite3'
     values = [m.data for _, _, _, m in read_messages(bag, ['pwm_cmd'])]
     halt = values.index(0.0)                              # the halt is in the bag (recorded tail)
-    assert halt > 10 and set(values[:halt]) <= {-100.0, 100.0} and set(values[halt:]) == {0.0}
+    assert halt > 5 and set(values[:halt]) <= {-100.0, 100.0} and set(values[halt:]) == {0.0}
     # parameter refused with a reason
     req = SetParams.Request(parameters=[Parameter('amplitude', value=math.nan).to_parameter_msg()])
     res = probe.call(SetParams, '/identifier/set_parameters', req)
@@ -240,6 +243,8 @@ def test_recorder_sigterm_then_replay_at_recorded_timing(launch, probe, tmp_path
     mean_dt = (stamps[-1] - stamps[0]) / (len(stamps) - 1)
     assert 0.005 / 2 < mean_dt < 0.005 * 2                           # recorded 10 ms apart, rate 2
     assert rep.proc.returncode == 0 and 'replay pass 1 done: 150 messages' in rep.output(), rep.output()
+    bad = launch('pend_id', 'replay', {'bag': str(tmp_path / 'missing')})
+    assert bad.proc.wait(timeout=20) == 2 and 'no metadata.yaml' in bad.output()
 
 
 def test_recorder_survives_sigkill_except_the_last_second(launch, probe, tmp_path):

@@ -12,7 +12,6 @@ Subcommands::
     pend-tune report  --out DIR                           everything above, with PNG plots
 """
 import argparse
-import math
 import os
 import sys
 
@@ -32,9 +31,9 @@ def _fmt_range(r):
 
 def cmd_ranges(args, out=print):
     for name in ([args.preset] if args.preset else ROOT_LOCUS_PRESETS):
-        inner, outer = tuning.preset_ranges(name)
+        inner, outer = tuning.preset_ranges(name, args.model)
         ref = tuning.RANGES[name]
-        out(f'{name}: inner {_fmt_range(inner)} (thesis {ref["inner"][0]} ... {ref["inner"][1]}); '
+        out(f'{name}{" on " + args.model if args.model else ""}: inner {_fmt_range(inner)} (thesis {ref["inner"][0]} ... {ref["inner"][1]}); '
             f'outer {_fmt_range(outer)} (thesis {ref["outer"][0]} ... {ref["outer"][1]})')
 
 
@@ -112,10 +111,10 @@ def plot_steps(path, c_outer=0.0):
 
 def cmd_step(args, out=print):
     for name in ([args.preset] if args.preset else ROOT_LOCUS_PRESETS):
-        info = tuning.preset_step_info(name, c_outer=args.c_outer)
+        info = tuning.preset_step_info(name, c_outer=args.c_outer, model=args.model)
         ref = tuning.TABLE20[name]
         imp = tuning.preset_impulse_info(name)
-        out(f'{name} (outer c = {args.c_outer:g}): peak {info["peak_time"]:.2f} s, settling '
+        out(f'{name}{" on " + args.model if args.model else ""} (outer c = {args.c_outer:g}): peak {info["peak_time"]:.2f} s, settling '
             f'{info["settling_time"]:.2f} s, overshoot {info["overshoot"]:.1f} % (Table 20: '
             f'{ref["peak_time"]} s, {ref["settling_time"]} s, {ref["overshoot"]:.0f} %); inner impulse '
             f'peak {imp["peak_time"]:.2f} s, settling {imp["settling_time"]:.2f} s')
@@ -160,12 +159,15 @@ def cmd_lqr(args, out=print):
 def cmd_report(args, out=print):
     os.makedirs(args.out, exist_ok=True)
     ns = argparse.Namespace
-    cmd_ranges(ns(preset=None), out)
+    cmd_ranges(ns(preset=None, model=None), out)
+    cmd_ranges(ns(preset='whitebox_rootlocus', model='utfpr2022'), out)
     for name in ROOT_LOCUS_PRESETS:
         for loop in ('inner', 'outer'):
             out(plot_rlocus(name, loop, os.path.join(args.out, f'rlocus_{name}_{loop}.png')))
-    cmd_step(ns(preset=None, c_outer=0.0, png=os.path.join(args.out, 'step_c0.png')), out)
-    cmd_step(ns(preset=None, c_outer=1.0, png=os.path.join(args.out, 'step_c1.png')), out)
+    cmd_step(ns(preset=None, c_outer=0.0, model=None, png=os.path.join(args.out, 'step_c0.png')), out)
+    cmd_step(ns(preset=None, c_outer=1.0, model=None, png=os.path.join(args.out, 'step_c1.png')), out)
+    for c_outer in (0.0, 1.0):
+        cmd_step(ns(preset='whitebox_rootlocus', c_outer=c_outer, model='utfpr2022', png=None), out)
     zn = ZIEGLER_NICHOLS_TEST
     cmd_zn(ns(kcr=zn['Kcr'], pcr=zn['Pcr_tables'], kind='PID', ts=0.01), out)
     for J in (None, 0.0129):
@@ -180,6 +182,7 @@ def build_parser():
     sub = p.add_subparsers(dest='command', required=True)
     s = sub.add_parser('ranges', help='stable root-locus gain ranges of the thesis tunings')
     s.add_argument('--preset', choices=ROOT_LOCUS_PRESETS)
+    s.add_argument('--model', help='pend_plant model (e.g. utfpr2022) instead of the printed TFs')
     s.set_defaults(run=cmd_ranges)
     s = sub.add_parser('rlocus', help='root-locus plot (PNG)')
     s.add_argument('--preset', choices=ROOT_LOCUS_PRESETS, default='armax_rootlocus')
@@ -189,6 +192,7 @@ def build_parser():
     s = sub.add_parser('step', help='cascade step metrics (Table 20), optional PNG')
     s.add_argument('--preset', choices=ROOT_LOCUS_PRESETS)
     s.add_argument('--c-outer', type=float, default=0.0)
+    s.add_argument('--model', help='pend_plant model (e.g. utfpr2022) instead of the printed TFs')
     s.add_argument('--png')
     s.set_defaults(run=cmd_step)
     s = sub.add_parser('zpk2pid', help='zpk controller -> Kp Ki Kd Tf')

@@ -31,7 +31,7 @@ from std_srvs.srv import SetBool, Trigger
 from pend_plant.limits import OperatingLimits
 from pend_plant.model import load_model
 
-from .supervisor import RUNNING, TRIPPED, Supervisor
+from .supervisor import TRIPPED, Supervisor
 
 
 class Spec:
@@ -239,4 +239,4 @@ def run(node_class, args=None):
         rclpy.try_shutdown()
 
 
-__all__ = ['ControllerNode', 'RUNNING', 'Spec', 'run']
+__all__ = ['ControllerNode', 'Spec', 'run']

@@ -86,3 +86,19 @@ def preset(name):
         raise KeyError(f'unknown preset {name!r}; presets: {", ".join(PRESETS)}')
     p = PRESETS[name]
     return {'inner': dict(p['inner']), 'outer': dict(p['outer'])}
+
+
+def si_design_to_percent(name='whitebox_rootlocus', actuator_gain=0.262, rail_length=0.866):
+    """The gains of a preset designed on SI transfer functions (rad/N, m/rad), converted to the
+    percent signals the controller runs on, so that the loops have the designed gains.
+
+    inner (u % PWM per theta %): K_SI [N/rad] * (pi/100) [rad/%] / actuator_gain [N/%];
+    outer (theta % per x %): K_SI [rad/m] * (rail/100) [m/%] * (100/pi) [%/rad]. Tf unchanged.
+    """
+    import math
+    g = preset(name)
+    k_in = (math.pi / 100.0) / float(actuator_gain)
+    k_out = (rail_length / 100.0) * (100.0 / math.pi)
+    for loop, k in (('inner', k_in), ('outer', k_out)):
+        g[loop] = {n: (v if n == 'Tf' else v * k) for n, v in g[loop].items()}
+    return g

@@ -39,32 +39,6 @@ def series(*tfs):
     return num, den
 
 
-def feedback(forward, loop):
-    """forward / (1 + loop), both (num, den): the closed loop with negative feedback."""
-    return _feedback(*forward, *loop)
-
-
-def _feedback(nf, df, nl, dl):
-    # forward = nf/df, loop = nl/dl: nf dl / (df (dl + nl)), with the shared df cancelled
-    # when the loop contains the forward path's denominator (callers minreal() the result)
-    return np.polymul(nf, dl), np.polymul(df, np.polyadd(dl, nl))
-
-
-def minreal(num, den, tol=1e-7):
-    """Cancel common roots (within ``tol``) of num and den."""
-    zs = list(np.roots(num)) if len(np.trim_zeros(num, 'f')) > 1 else []
-    ps = list(np.roots(den))
-    k = np.trim_zeros(np.asarray(num, float), 'f')[0] / np.trim_zeros(np.asarray(den, float), 'f')[0]
-    kept = []
-    for z in zs:
-        j = min(range(len(ps)), key=lambda i: abs(ps[i] - z)) if ps else None
-        if j is not None and abs(ps[j] - z) < tol * max(1.0, abs(z)):
-            ps.pop(j)
-        else:
-            kept.append(z)
-    return np.real(k * np.poly(kept)) if kept else np.array([k]), np.real(np.poly(ps))
-
-
 def poles(den):
     return np.roots(den)
 
@@ -153,10 +127,14 @@ def unit_gain_zpk(zpk):
 
 
 def model_tfs(model):
-    """(G_theta/u, G_x/theta) of a model: a name of :data:`MODELS` or a pair of (num, den)."""
-    if isinstance(model, str):
+    """(G_theta/u, G_x/theta) of a model: a name of :data:`MODELS` (the thesis' printed
+    transfer functions), a :mod:`pend_plant` model or model name (computed, force input), or a
+    pair of (num, den)."""
+    if isinstance(model, str) and model in MODELS:
         return as_tf(MODELS[model]['G_theta_u']), as_tf(MODELS[model]['G_x_theta'])
-    return tuple(as_tf(g) for g in model)
+    if isinstance(model, (tuple, list)):
+        return tuple(as_tf(g) for g in model)
+    return plant_tfs(model)
 
 
 def _two_dof_loop(C, Cr, P):
@@ -164,6 +142,30 @@ def _two_dof_loop(C, Cr, P):
     nCr nP / (dC dP + nC nP), built without cancelling anything numerically."""
     (nC, dC), (nCr, _), (nP, dP) = C, Cr, P
     return np.polymul(nCr, nP), np.polyadd(np.polymul(dC, dP), np.polymul(nC, nP))
+
+
+def cancel(num, den, tol=1e-6):
+    """Remove the common factors of num and den: (z - 1) factors exactly, other shared roots
+    within ``tol``. For transfer functions from ``ss2tf`` of a cart-pole (double poles at 1)."""
+    num = np.trim_zeros(np.asarray(num, float), 'f')
+    den = np.trim_zeros(np.asarray(den, float), 'f')
+    while len(num) > 1 and len(den) > 1 and abs(np.polyval(num, 1.0)) < tol * np.abs(num).sum() \
+            and abs(np.polyval(den, 1.0)) < tol * np.abs(den).sum():
+        num, den = np.polydiv(num, [1.0, -1.0])[0], np.polydiv(den, [1.0, -1.0])[0]
+    for r in (np.roots(num) if len(num) > 1 else []):
+        if abs(r.imag) < tol and abs(np.polyval(den, r.real)) < tol * np.abs(den).sum():
+            num, den = np.polydiv(num, [1.0, -r.real])[0], np.polydiv(den, [1.0, -r.real])[0]
+    return num / den[0], den / den[0]
+
+
+def plant_tfs(model, input='force'):
+    """(G_theta/u, G_x/theta) of a :mod:`pend_plant` model's ZOH discretisation at its Ts, SI
+    (rad per N or per % PWM, m per rad): the thesis' eqs. 87-88 recomputed without rounding."""
+    from pend_plant.linearize import discrete_model, ss2tf_z
+    Ad, Bd, _ = discrete_model(model, input)
+    n_th, den = ss2tf_z(Ad, Bd, 2)
+    n_x, _ = ss2tf_z(Ad, Bd, 0)
+    return cancel(n_th, den), cancel(n_x, n_th)
 
 
 def inner_closed_loop(model, inner):
@@ -196,9 +198,10 @@ def cascade_closed_loop(model, inner, outer, c_outer=0.0):
     return _two_dof_loop(*pidf_tfs(outer, c=c_outer), outer_plant(model, inner))
 
 
-def preset_ranges(name):
-    """Stable ranges of the inner and outer controller gains of a root-locus preset."""
-    model = PRESETS[name]['model']
+def preset_ranges(name, model=None):
+    """Stable ranges of the inner and outer controller gains of a root-locus preset, on the model
+    it was designed on (default) or on ``model`` (see :func:`model_tfs`)."""
+    model = PRESETS[name]['model'] if model is None else model
     z = ZPK[name]
     inner = stable_gain_ranges(*inner_loop_gain(model, z['inner']))
     outer = stable_gain_ranges(*outer_loop_gain(model, PRESETS[name]['inner'], z['outer']))
@@ -258,17 +261,19 @@ def dcgain(num, den):
     return float(np.polyval(num, 1.0) / np.polyval(den, 1.0))
 
 
-def preset_step(name, duration=40.0, c_outer=0.0):
-    """(t, x) unit step response of a preset's cascade on the model it was designed on."""
+def preset_step(name, duration=40.0, c_outer=0.0, model=None):
+    """(t, x) unit step response of a preset's cascade on the model it was designed on (or
+    ``model``)."""
     p = PRESETS[name]
-    num, den = cascade_closed_loop(p['model'], p['inner'], p['outer'], c_outer)
+    model = p['model'] if model is None else model
+    num, den = cascade_closed_loop(model, p['inner'], p['outer'], c_outer)
     return step_response(num, den, duration)
 
 
-def preset_step_info(name, duration=40.0, c_outer=0.0):
+def preset_step_info(name, duration=40.0, c_outer=0.0, model=None):
     """Table 20 metrics (peak time, 2 % settling time, overshoot) of a preset's cascade step,
     final value the DC gain (1: the loops have integrators), as Matlab's ``stepinfo``."""
-    t, y = preset_step(name, duration, c_outer)
+    t, y = preset_step(name, duration, c_outer, model)
     return step_info(t, y, final=1.0)
 
 

@@ -119,3 +119,42 @@ def test_lqr_gain_against_seed003():
     assert np.linalg.norm(k_table - SEED003_K) < np.linalg.norm(k_code - SEED003_K)
     assert k_table[1:3] == pytest.approx(SEED003_K[1:3], rel=0.04)           # xd and theta entries
     assert k_table[3] == pytest.approx(SEED003_K[3], rel=0.3)
+
+
+def test_whitebox_gains_in_the_units_they_were_designed_in():
+    """Converted from rad/N to % (x 0.12 inner), the white-box tuning balances without the limit
+    cycle, and its 39 % overshoot takes the cart past 95 % on the 20 % -> 80 % step, as the thesis
+    saw on the real plant."""
+    from pend_control.presets import si_design_to_percent
+    model = load_model('utfpr2022')
+    g = si_design_to_percent('whitebox_rootlocus', model.actuator.gain, model.plant.rail_length)
+    assert g['inner']['Kp'] == pytest.approx(-92.2 * 0.1199, rel=1e-3)
+    ctrl = make_controller('cascade_pidf', model, inner=g['inner'], outer=g['outer'])
+    r = closed_loop(model, ctrl, 10.0, x0=[0.433, 0, math.radians(5), 0])
+    assert balanced(r, 0.433) and np.abs(r.u[-300:]).max() < 0.1
+    step = closed_loop(model, ctrl, 15.0, x0=[0.2 * 0.866, 0, 0, 0], setpoint=0.8 * 0.866)
+    lim = OperatingLimits.for_rail(model.plant.rail_length)
+    assert step.states[:, 0].max() > lim.cart_max
+
+
+def test_lqr_integral_action_removes_the_offset_of_a_constant_force():
+    from pend_plant.effects import make_effect
+    model = load_model('utfpr2022').with_effects(make_effect('cart_bias_force', f_b=0.1))
+    x0 = [0.433, 0, 0, 0]
+    plain = closed_loop(model, make_controller('lqr', model), 30.0, x0=x0)
+    K = design(model)[0]
+    # without integral action the cart settles where the position gain balances the bias
+    assert plain.states[-1, 0] - 0.433 == pytest.approx(0.1 / K[0], rel=0.05)
+    integral = closed_loop(model, make_controller('lqr', model, q_int=1.0), 30.0, x0=x0)
+    assert abs(integral.states[-1, 0] - 0.433) < 1e-3
+
+
+def test_every_controller_balances_with_quantised_noisy_sensors():
+    """Encoders (11547 counts/m, 2400 counts/rev), noise, velocities by backward difference."""
+    from pend_plant.effects import make_effect
+    model = load_model('utfpr2022').with_effects(make_effect('encoder_quantization'))
+    for kind in ('cascade_pidf', 'lqr', 'smc'):
+        r = closed_loop(model, make_controller(kind, model), 10.0, x0=[0.433, 0, math.radians(5), 0],
+                        noise=(0.0005, 0.002), seed=1)
+        assert np.abs(r.states[-300:, 2]).max() < math.radians(1.5), kind
+        assert np.abs(r.states[-300:, 0] - 0.433).max() < 0.06, kind

@@ -44,7 +44,8 @@ def test_presets_round_trip_with_the_root_locus_controllers(name, loop):
     assert sorted(zeros.real) == pytest.approx(sorted(z['zeros']), abs=0.002)
     assert k == pytest.approx(z['k'], rel=0.01)
     # and exactly back again
-    assert zpk_to_gains(zeros, poles.real.min(), k, 0.01) == pytest.approx((g['Kp'], g['Ki'], g['Kd'], g['Tf']))
+    back = zpk_to_gains(zeros, poles.real.min(), k, 0.01)
+    assert back == pytest.approx((g['Kp'], g['Ki'], g['Kd'], g['Tf']))
 
 
 def test_anti_windup_limits_the_integral_and_recovers_fast():

@@ -35,14 +35,27 @@ def test_table20_armax_cascade_step():
 
 
 def test_table20_whitebox_cascade_step_matches_a_one_dof_outer_loop():
-    """The printed white-box numbers follow the outer controller acting on the error (c = 1)."""
-    info = tuning.preset_step_info('whitebox_rootlocus', c_outer=1.0)
+    """The printed white-box numbers follow the outer controller acting on the error (c = 1),
+    closest on the unrounded white-box model (utfpr2022): 1.26 s, 4.40 s, 38.8 %."""
     ref = tuning.TABLE20['whitebox_rootlocus']
-    assert info['peak_time'] == pytest.approx(ref['peak_time'], rel=0.1)
-    assert info['settling_time'] == pytest.approx(ref['settling_time'], rel=0.1)
-    assert info['overshoot'] == pytest.approx(ref['overshoot'], abs=4.0)
-    pid_d = tuning.preset_step_info('whitebox_rootlocus')       # SPEC's c = 0: slower, less overshoot
-    assert pid_d['settling_time'] > info['settling_time'] and pid_d['overshoot'] < info['overshoot']
+    exact = tuning.preset_step_info('whitebox_rootlocus', c_outer=1.0, model='utfpr2022')
+    assert exact['peak_time'] == pytest.approx(ref['peak_time'], rel=0.05)
+    assert exact['settling_time'] == pytest.approx(ref['settling_time'], rel=0.05)
+    assert exact['overshoot'] == pytest.approx(ref['overshoot'], abs=1.0)
+    printed = tuning.preset_step_info('whitebox_rootlocus', c_outer=1.0)   # 4-digit eqs. 87-88
+    assert printed['settling_time'] == pytest.approx(ref['settling_time'], rel=0.1)
+    pid_d = tuning.preset_step_info('whitebox_rootlocus', model='utfpr2022')   # SPEC's c = 0
+    assert pid_d['settling_time'] > 1.5 * exact['settling_time']
+
+
+def test_our_white_box_model_gives_the_thesis_transfer_functions():
+    """utfpr2022 discretised (ZOH, 10 ms) is eqs. 87-88 to their printed digits."""
+    (nt, dt), (nx, dx) = tuning.plant_tfs('utfpr2022')
+    assert nt == pytest.approx([-2.387e-4, -2.387e-4], rel=1e-3)
+    assert dt == pytest.approx([1.0, -2.003, 1.0], abs=5e-4)
+    assert nx / nx[0] * -0.3057 == pytest.approx([-0.3057, 0.3057 * 2.001, -0.3057 * 0.998], abs=2e-3)
+    assert nx[0] == pytest.approx(-0.3057, rel=1e-3)
+    assert dx == pytest.approx([1.0, -2.0, 1.0])
 
 
 @pytest.mark.parametrize('name,peak,settle', [('whitebox_rootlocus', 0.05, 0.91),

@@ -96,7 +96,8 @@ PARAMS = {
                        (0.01, 5.0)),
     'command_timeout': (0.2, 'on_controller: s without pwm_ctrl that stops the experiment',
                         number_in(0.01, 5.0, 's'), (0.01, 5.0)),
-    'tail': (0.2, 's recorded after the excitation stops', number_in(0.0, 5.0, 's'), (0.0, 5.0)),
+    'tail': (0.2, 's recorded after the excitation stops (counted in joint_states samples)',
+             number_in(0.0, 5.0, 's'), (0.0, 5.0)),
     'bag_folder': ('bags', 'folder for new bags (id_<UTC time>)', _nonempty, None),
     'storage': ('mcap', 'rosbag2 storage: mcap or sqlite3', one_of(*STORAGES), None),
     'chunk_duration': (0.5, 's of record time per bag file: what a SIGKILL can lose',
@@ -130,6 +131,7 @@ class Identifier(Node):
         self._exp = None
         self._t0 = None
         self._stop_info = None
+        self._tail_states = 0
         self._warned = set()
         self._pub = self.create_publisher(Float64, 'pwm_cmd', 10)
         self._pub_exc = self.create_publisher(Float64, 'excitation', 10)
@@ -137,6 +139,8 @@ class Identifier(Node):
         self.create_subscription(JointState, 'joint_states', self._on_joints, 10, raw=True)
         self.create_subscription(Float64, 'pwm_ctrl', self._on_ctrl, 10, raw=True)
         self._topic_cmd = self.resolve_topic_name('pwm_cmd')
+        self._topic_joints = self.resolve_topic_name('joint_states')
+        self._topic_ctrl = self.resolve_topic_name('pwm_ctrl')
         for topic in ('pwm_cmd', 'setpoint', 'excitation'):
             name = self.resolve_topic_name(topic)
             self.create_subscription(Float64, topic, lambda d, n=name: self._record(n, FLOAT, d), 10, raw=True)
@@ -206,11 +210,13 @@ class Identifier(Node):
         stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec or now
         with self._lock:
             self._joint = (now, stamp, x, theta)
-            self._record(self.resolve_topic_name('joint_states'), JOINTS, data)
+            self._record(self._topic_joints, JOINTS, data)
             if self._state == 'running':
                 self._step_running(stamp, x, theta)
-            elif self._state == 'tail' and self.p('mode') == 'open_loop':
-                self._publish(0.0, 0.0)
+            elif self._state == 'tail':
+                self._tail_states -= 1
+                if self.p('mode') == 'open_loop':
+                    self._publish(0.0, 0.0)
 
     def _step_running(self, stamp, x, theta):
         if self._t0 is None:
@@ -228,7 +234,7 @@ class Identifier(Node):
         now = self._now()
         value = deserialize_message(data, Float64).data
         with self._lock:
-            self._record(self.resolve_topic_name('pwm_ctrl'), FLOAT, data)
+            self._record(self._topic_ctrl, FLOAT, data)
             if self.p('mode') != 'on_controller':
                 self._warn_once('ctrl', 'pwm_ctrl received but mode is open_loop: ignored')
                 return
@@ -342,7 +348,10 @@ class Identifier(Node):
         if halt or self.p('mode') == 'open_loop':
             self._publish(0.0, 0.0)
         self._state = 'tail'
-        self._stop_info = (reason, level, self._now() + int(self.p('tail') * 1e9))
+        # the tail ends after `tail` s worth of states (a stalled machine delays them, it does not
+        # drop them), or after tail + sensor_timeout s of wall time if the states stopped
+        self._tail_states = int(round(self.p('tail') / self.p('sample_time')))
+        self._stop_info = (reason, level, self._now() + int((self.p('tail') + self.p('sensor_timeout')) * 1e9))
         self._log(level, f'experiment stopped: {reason}')
 
     def _log(self, level, text):
@@ -382,7 +391,7 @@ class Identifier(Node):
                     self._finish(f'no joint_states for {age:.2f} s', 'error', halt=True)
                 elif self.p('mode') == 'on_controller' and (now - self._ctrl[0]) * 1e-9 > self.p('command_timeout'):
                     self._finish(f'no pwm_ctrl for {(now - self._ctrl[0]) * 1e-9:.2f} s', 'error', halt=True)
-            if self._state == 'tail' and now >= self._stop_info[2]:
+            if self._state == 'tail' and (self._tail_states < 0 or now >= self._stop_info[2]):
                 self._close_bag()
 
     def shutdown(self):

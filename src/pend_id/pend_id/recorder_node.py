@@ -7,7 +7,7 @@ it cleanly; after a SIGKILL all but the last ``chunk_duration`` (+0.1) s are sti
 
 Parameters (read-only, set at start): ``topics`` (string[]), ``bag`` (output folder; empty: a new
 ``rec_<UTC time>`` folder in ``bag_folder``), ``bag_folder``, ``storage`` (mcap | sqlite3),
-``chunk_duration`` (s).
+``chunk_duration`` (s). The bag is created when the first message arrives (no empty bags).
 """
 import datetime
 import os
@@ -55,15 +55,24 @@ class Recorder(Node):
         if not topics:
             raise ValueError('parameter topics is empty: nothing to record')
         self._wanted = {self.resolve_topic_name(t): None for t in topics}
+        self._p = p
+        self.bag = None                  # created with the first message: no empty bags
+        self._closed = False
+        self._subs = []
+        self.create_timer(0.1, self._tick)
+        where = p['bag'] or os.path.join(p['bag_folder'], 'rec_<UTC time>')
+        self.get_logger().info(f'recording {", ".join(self._wanted)} to {where} ({p["storage"]}); '
+                               'the bag is created with the first message')
+        self._discover()
+
+    def _open(self):
+        p = self._p
         path = Path(os.path.expanduser(p['bag'])) if p['bag'] else new_bag_path(p['bag_folder'], 'rec')
         path.parent.mkdir(parents=True, exist_ok=True)
         self.bag = BagRecorder(path, p['storage'], p['chunk_duration'],
                                custom_data={'recorder': 'pend_id recorder', 'topics': ','.join(self._wanted)},
                                threaded=True)
-        self._subs = []
-        self.create_timer(0.1, self._tick)
-        self.get_logger().info(f'recording {", ".join(self._wanted)} to {path} ({p["storage"]})')
-        self._discover()
+        self.get_logger().info(f'bag opened: {path}')
 
     def _discover(self):
         for name, types in self.get_topic_names_and_types():
@@ -85,25 +94,42 @@ class Recorder(Node):
                 self.get_logger().info(f'subscribed {name} [{msgtype}]')
 
     def _on_msg(self, topic, msgtype, data):
-        if not self.bag.closed:
+        if self._closed:
+            return
+        if self.bag is None:
             try:
-                self.bag.write(topic, msgtype, data, self.get_clock().now().nanoseconds)
-            except BagError as err:
-                self.get_logger().error(str(err))
+                self._open()
+            except (BagError, OSError) as err:
+                self.get_logger().error(f'cannot create the bag, nothing is recorded: {err}')
+                self._closed = True
+                return
+        try:
+            self.bag.write(topic, msgtype, data, self.get_clock().now().nanoseconds)
+        except BagError as err:
+            self.get_logger().error(str(err))
 
     def _tick(self):
         try:
-            self.bag.tick(self.get_clock().now().nanoseconds)
+            if self.bag is not None and not self._closed:
+                self.bag.tick(self.get_clock().now().nanoseconds)
         except BagError as err:
             self.get_logger().error(str(err))
         if any(v is None for v in self._wanted.values()):
             self._discover()
 
     def close(self):
-        if not self.bag.closed:
+        if self._closed:
+            return
+        self._closed = True
+        if self.bag is None:
+            self.get_logger().info('no message arrived: no bag written')
+            return
+        try:
             self.bag.close()
-            counts = ', '.join(f'{t}: {n}' for t, n in sorted(self.bag.counts.items())) or 'no messages'
-            self.get_logger().info(f'bag closed: {self.bag.path} ({counts})')
+        except BagError as err:
+            self.get_logger().error(str(err))
+        counts = ', '.join(f'{t}: {n}' for t, n in sorted(self.bag.counts.items())) or 'no messages'
+        self.get_logger().info(f'bag closed: {self.bag.path} ({counts})')
 
 
 def main(args=None):

@@ -6,9 +6,10 @@ stamps keep their recorded values. Message ``k`` goes out ``(t_k - t_0) / rate``
 (``t`` the recorded receive time). With ``loop`` the bag restarts after its last message; otherwise
 the node exits when the bag is done.
 
-Parameters: ``bag`` (folder, required), ``topics`` (string[]; empty = all), ``rate`` (time factor
-> 0, 2 = twice as fast; may be changed while playing), ``loop`` (bool, may be changed while playing),
-``delay`` (s to wait before the first message, for subscribers to connect).
+Parameters: ``bag`` (folder; if empty at start, the node waits until it is set, then plays it),
+``topics`` (string[]; empty = all), ``rate`` (time factor > 0, 2 = twice as fast; may be changed while
+playing), ``loop`` (bool, may be changed while playing), ``delay`` (s to wait before the first message,
+for subscribers to connect).
 """
 import os
 import threading
@@ -30,7 +31,8 @@ RULES = {'rate': number_in(0.0, 100.0, '(time factor)', open_low=True), 'delay':
 class Replay(Node):
     def __init__(self):
         super().__init__('replay')
-        self.declare_parameter('bag', '', describe('bag folder to play (required)', read_only=True))
+        self.declare_parameter('bag', '', describe(
+            'bag folder to play; empty: wait until it is set (then play it)'))
         self.declare_parameter('topics', [''], describe('topics to play; empty: all', read_only=True))
         self.declare_parameter('rate', 1.0, describe('time factor: 2 plays twice as fast', lo=0.01, hi=100.0))
         self.declare_parameter('loop', False, describe('restart the bag after its last message'))
@@ -40,42 +42,63 @@ class Replay(Node):
         reason = validate(RULES, p)
         if reason:
             raise ValueError(reason)
-        if not p['bag']:
-            raise ValueError('parameter bag is required: the bag folder to play')
-        self.path = Path(os.path.expanduser(p['bag']))
-        info = bag_info(self.path)
-        wanted = {t.strip().lstrip('/') for t in p['topics'] if t.strip()}
-        missing = wanted - {t.lstrip('/') for t in info['topics']}
-        if missing:
-            raise ValueError(f'{self.path} has no topic {", ".join(sorted(missing))} '
-                             f'(it has {", ".join(sorted(info["topics"]))})')
-        self.topics = [t for t in info['topics'] if not wanted or t.lstrip('/') in wanted]
-        if not self.topics or sum(info['topics'][t]['count'] for t in self.topics) == 0:
-            raise ValueError(f'{self.path}: no messages to play')
-        qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-        self.pubs = {t: self.create_publisher(message_class(info['topics'][t]['type']), t, qos)
-                     for t in self.topics}
         self.rate = p['rate']
         self.loop = p['loop']
         self._reanchor = False
         self.done = threading.Event()
         self._stop = threading.Event()
+        self._thread = None
+        self.path = None
+        if p['bag']:
+            self._begin(*self._open(p['bag']))
+        else:
+            self.get_logger().warn('no bag to play yet: set the parameter bag')
         self.add_on_set_parameters_callback(self._on_params)
-        self.get_logger().info(f'playing {self.path} ({info["duration_s"]:.2f} s, '
-                               f'{", ".join(self.topics)}) at rate {self.rate:g}'
-                               f'{", looping" if self.loop else ""}')
-        self._thread = threading.Thread(target=self._play, args=(p['delay'],), daemon=True)
+
+    def _open(self, bag):
+        """Check the bag and the topics to play: (path, {topic: type}, duration s) or ValueError/BagError."""
+        path = Path(os.path.expanduser(bag))
+        info = bag_info(path)
+        wanted = {t.strip().lstrip('/') for t in self.get_parameter('topics').value if t.strip()}
+        missing = wanted - {t.lstrip('/') for t in info['topics']}
+        if missing:
+            raise ValueError(f'{path} has no topic {", ".join(sorted(missing))} '
+                             f'(it has {", ".join(sorted(info["topics"]))})')
+        topics = {t: v['type'] for t, v in info['topics'].items() if not wanted or t.lstrip('/') in wanted}
+        if not topics or sum(info['topics'][t]['count'] for t in topics) == 0:
+            raise ValueError(f'{path}: no messages to play')
+        return path, topics, info['duration_s']
+
+    def _begin(self, path, topics, duration):
+        qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        self.path, self.topics = path, list(topics)
+        self.pubs = {t: self.create_publisher(message_class(typ), t, qos) for t, typ in topics.items()}
+        self.get_logger().info(f'playing {path} ({duration:.2f} s, {", ".join(self.topics)}) at rate '
+                               f'{self.rate:g}{", looping" if self.loop else ""}')
+        self._thread = threading.Thread(target=self._play, args=(self.get_parameter('delay').value,),
+                                        daemon=True)
         self._thread.start()
 
     def _on_params(self, params):
         values = {q.name: q.value for q in params}
         reason = validate(RULES, values)
+        opened = None
+        if reason is None and 'bag' in values:
+            if self._thread is not None:
+                reason = f'already playing {self.path}: start another replay node for another bag'
+            elif values['bag']:
+                try:
+                    opened = self._open(values['bag'])
+                except (ValueError, BagError) as err:
+                    reason = str(err)
         if reason is None:
             if 'rate' in values:
                 self.rate = float(values['rate'])
                 self._reanchor = True
             if 'loop' in values:
                 self.loop = bool(values['loop'])
+            if opened:
+                self._begin(*opened)
         return set_result(reason)
 
     def _wait_until(self, target):
@@ -127,7 +150,8 @@ class Replay(Node):
 
     def stop(self):
         self._stop.set()
-        self._thread.join(timeout=2.0)
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
 
 
 def main(args=None):

@@ -26,7 +26,7 @@ def _fits(session, model, horizons, which):
     return out
 
 
-def compare(runs, model, *, horizon_s=HORIZON_S, horizons=HORIZONS_S, dt=2e-3, progress=None, session=None):
+def compare(runs, model, *, horizon_s=HORIZON_S, horizons=HORIZONS_S, dt=2.5e-3, progress=None, session=None):
     """How far ``model`` is from the measurements, and where: H-step prediction fits of x and
     theta on all the data, for each horizon, the residual by regime, the worst windows."""
     t0 = time.perf_counter()
@@ -51,7 +51,7 @@ def _base(session, model):
     return base, session.prediction(base.model)
 
 
-def diagnose(runs, model, *, horizon_s=HORIZON_S, dt=2e-3, include=None, exclude=(), holdout=True,
+def diagnose(runs, model, *, horizon_s=HORIZON_S, dt=2.5e-3, include=None, exclude=(), holdout=True,
              nuisance=True, progress=None, session=None):
     """Rank the catalog's effects missing from ``model`` by the evidence of the data (best first).
 
@@ -91,7 +91,7 @@ def _with_added(model, effect_specs):
     return model
 
 
-def fit(runs, model, add=(), *, horizon_s=HORIZON_S, dt=2e-3, progress=None, session=None, out=None):
+def fit(runs, model, add=(), *, horizon_s=HORIZON_S, dt=2.5e-3, progress=None, session=None, out=None):
     """Re-estimate the free parameters of ``model`` plus the effects ``add`` (ids); report the
     held-out H-step fit before (model as given, its free parameters refitted) and after.
 
@@ -144,7 +144,7 @@ def save_model(model, path, result):
     return path
 
 
-def ladder(runs, model, *, horizon_s=HORIZON_S, dt=2e-3, max_steps=4, include=None, progress=None,
+def ladder(runs, model, *, horizon_s=HORIZON_S, dt=2.5e-3, max_steps=4, include=None, progress=None,
            min_gain=cand.HELDOUT_MARGIN):
     """Add the best effect, refit everything free, repeat while the held-out error falls.
 
@@ -203,3 +203,73 @@ def jsonable(obj):
     if isinstance(obj, float) and not np.isfinite(obj):
         return None
     return obj
+
+
+def make_controller_spec(spec, model):
+    """A controller from ``spec``: a cascade PI-DF preset name (e.g. ``armax_rootlocus``) or a
+    controller kind of :func:`pend_control.make_controller` (``lqr``, ``smc``)."""
+    try:
+        from pend_control import KINDS, make_controller
+        from pend_control.presets import PRESETS
+    except ImportError as err:
+        raise ValueError(f'--controller needs the pend_control package: {err}') from None
+    if spec in PRESETS:
+        return make_controller('cascade_pidf', model, preset=spec)
+    if spec in KINDS:
+        return make_controller(spec, model)
+    raise ValueError(f'unknown controller {spec!r}: presets {", ".join(PRESETS)} or kinds {", ".join(KINDS)}')
+
+
+def compare_closed_loop(runs, model, controller, *, dt=1e-3):
+    """Simulate ``model`` with ``controller`` in the loop from each run's recorded set-points and
+    initial position, and compare x and theta over the whole run (the protocol of the thesis'
+    Table 22: the same controller and set-points on the model and on the plant)."""
+    from pend_plant.simulate import closed_loop
+    from ..metrics import fit_pct
+    model = load_model(model)
+    ys = {'x': ([], []), 'theta': ([], [])}
+    per_run = []
+    for r in runs:
+        if r.setpoint is None:
+            raise ValueError(f'{r.name}: no set-point column: closed-loop comparison needs one')
+        m = model.with_params({'plant.sample_time': r.Ts}) if abs(model.plant.sample_time - r.Ts) > 1e-9 else model
+        ctrl = make_controller_spec(controller, m) if isinstance(controller, str) else controller
+        K = len(r.t) - 1
+        x0 = [r.x[0], 0.0, r.theta[0], 0.0]
+        resp = closed_loop(m, ctrl, K * r.Ts, x0, setpoint=np.asarray(r.setpoint[:K], float), dt=dt)
+        n = min(len(resp.t), len(r.t))
+        row = {'run': r.name, 'n_samples': int(n)}
+        for key, c in (('x', 0), ('theta', 2)):
+            y, yh = np.asarray(getattr(r, key)[:n]), resp.states[:n, c]
+            ys[key][0].append(y)
+            ys[key][1].append(yh)
+            row[f'fit_{key}_pct'] = float(fit_pct(y, yh))
+        per_run.append(row)
+    fp = {k: float(fit_pct(np.concatenate(a), np.concatenate(b))) for k, (a, b) in ys.items()}
+    return {'command': 'compare', 'mode': 'closed_loop', 'model': model.name,
+            'controller': controller if isinstance(controller, str) else type(controller).__name__,
+            'fit_pct': fp, 'horizon_s': None, 'runs': per_run, 'regimes': []}
+
+
+def run_ladder(runs, model, out_dir, *, horizon_s=HORIZON_S, max_steps=4, progress=None, **kw):
+    """The whole loop for a caller such as the identifier node: ladder, comparison of the start
+    model, JSON, PNGs and the HTML report written into ``out_dir``. Returns the ladder result
+    (JSON-ready, plus ``report``: the HTML path, ``summary``: one line for /diagnostics)."""
+    import json
+    import os
+    from . import report
+    os.makedirs(out_dir, exist_ok=True)
+    lad = ladder(runs, model, horizon_s=horizon_s, max_steps=max_steps, progress=progress, **kw)
+    cmp = compare(runs, model, horizon_s=horizon_s)
+    html_path = report.html_report(os.path.join(out_dir, 'ladder_report.html'), ladder=lad, compare=cmp,
+                                   runs=runs)
+    report.write_pngs(out_dir, runs, compare=cmp, ladder=lad)
+    lad['_model'].save(os.path.join(out_dir, 'improved.yaml'))
+    out = jsonable(lad)
+    out['report'] = html_path
+    first, last = lad['steps'][0]['fit_pct'], lad['steps'][-1]['fit_pct']
+    out['summary'] = (f'added {", ".join(lad["added"]) or "nothing"}; held-out {horizon_s:g} s fit '
+                      f'x {first["x"]:.1f} -> {last["x"]:.1f} %, theta {first["theta"]:.1f} -> {last["theta"]:.1f} %')
+    with open(os.path.join(out_dir, 'ladder.json'), 'w') as f:
+        json.dump(out, f, indent=1)
+    return out

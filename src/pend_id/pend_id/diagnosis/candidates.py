@@ -82,6 +82,17 @@ def grid(effect_id, s, dt):
     return {p.name: [p.default * k for k in (1 / 3, 1.0, 3.0)] for p in cls.params}
 
 
+def bounds(effect_id, s):
+    """Estimator bounds narrower than the catalog's, where a parameter beyond them makes the effect
+    indistinguishable from a simpler one in this data: a Stribeck speed far above the speeds
+    reached is plain Coulomb friction."""
+    if effect_id == 'cart_stribeck':
+        return {'cart_stribeck.eta_s': (1e-4, 3.0 * s['v'])}
+    if effect_id == 'pole_stribeck':
+        return {'pole_stribeck.eta_s': (1e-4, 3.0 * s['w'])}
+    return {}
+
+
 DISCRETE = {'input_delay.delay'}
 """Parameters with a piecewise-constant effect on the prediction (resolved on the grid only)."""
 
@@ -169,7 +180,7 @@ def fit_candidate(session, base_fit, effect_id, scales):
             costs.append(f.sse)
         p = pts[int(np.argmin(costs))]
         m = model.with_effects(make_effect(effect_id, **p))
-        best = session.fit(m, names=tuple(free + cont), s0=base_fit.s0)
+        best = session.fit(m, names=tuple(free + cont), s0=base_fit.s0, bounds=bounds(effect_id, scales))
         best.std.update({n: session.dt / math.sqrt(12.0) for n in disc})
         best.params.update({n: m.get(n) for n in disc})
     else:
@@ -177,13 +188,16 @@ def fit_candidate(session, base_fit, effect_id, scales):
         m = model.with_effects(make_effect(effect_id, **first))
         fv = [model.get(n) for n in free]
         st = [np.array(fv + [p[k.split('.', 1)[1]] for k in cont]) for p in pts[1:]]
-        best = session.fit(m, names=tuple(free + cont), starts=st, s0=base_fit.s0)
+        best = session.fit(m, names=tuple(free + cont), starts=st, s0=base_fit.s0,
+                           bounds=bounds(effect_id, scales))
     return best
 
 
 TOP_K = 3
 """Candidates refitted on all estimation windows after the screening (plus their aliases)."""
 SCREEN_MIN_WINDOWS = 60
+SCREEN_WINDOWS = 50
+"""Screening uses every k-th window, about this many."""
 
 
 def _evidence(session, base_fit, f, eid, base_val, refined):
@@ -210,7 +224,8 @@ def rank(session, base_fit, effect_ids, scales, base_val=None):
     windows from their screening estimates. Unrefined candidates keep their screening numbers
     (``refined`` False) and rank after the refined ones.
     """
-    screen = session.subset(2) if len(session.W) >= SCREEN_MIN_WINDOWS else session
+    step = max(2, int(np.ceil(len(session.W) / SCREEN_WINDOWS)))
+    screen = session.subset(step) if len(session.W) >= SCREEN_MIN_WINDOWS else session
     base_s = screen.fit(base_fit.model) if screen is not session else base_fit
     screened = []
     for eid in effect_ids:
@@ -226,7 +241,7 @@ def rank(session, base_fit, effect_ids, scales, base_val=None):
         if screen is not session and eid in top:
             session.progress(f'refining {eid}')
             m = f.model
-            f = session.fit(m, names=f.names)
+            f = session.fit(m, names=f.names, bounds=bounds(eid, scales))
             out.append(_evidence(session, base_fit, f, eid, base_val, True))
         else:
             c = _evidence(session, base_fit if screen is session else base_s, f, eid, base_val,

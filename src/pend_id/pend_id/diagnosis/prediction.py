@@ -161,7 +161,7 @@ class Predictor:
     ``cart_coulomb.b_c``, ``belt_backlash.gap``); ``dt``: RK4 step of the estimator, s.
     """
 
-    def __init__(self, model, names=(), dt=2e-3):
+    def __init__(self, model, names=(), dt=2.5e-3):
         self.model = load_model(model)
         self.names = tuple(names)
         self.dt = dt

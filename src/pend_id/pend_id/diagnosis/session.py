@@ -92,7 +92,7 @@ class Session:
     measured ones (ablation, not for use); ``progress``: callable(str) for long work.
     """
 
-    def __init__(self, runs, *, horizon_s=0.25, dt=2e-3, holdout=True, nuisance=True,
+    def __init__(self, runs, *, horizon_s=0.25, dt=2.5e-3, holdout=True, nuisance=True,
                  lookback_s=LOOKBACK_S, progress=None):
         if not runs:
             raise ValueError('no runs')
@@ -138,7 +138,7 @@ class Session:
         return self.weights
 
     # ------------------------------------------------------------------------------------ fit
-    def fit(self, model, names=None, *, starts=(), max_iter=20, s0=None):
+    def fit(self, model, names=None, *, starts=(), max_iter=20, s0=None, bounds=None):
         """Estimate ``names`` (default: the model's free parameters) of ``model``.
 
         ``starts``: extra starting vectors (values of ``names``): each is scored by its projected
@@ -152,6 +152,10 @@ class Session:
         values = np.array([model.get(n) for n in names], float)
         lo = np.array([model.bounds(n)[0] for n in names], float)
         hi = np.array([model.bounds(n)[1] for n in names], float)
+        for i, n in enumerate(names):
+            if bounds and n in bounds:
+                lo[i] = max(lo[i], bounds[n][0])
+                hi[i] = min(hi[i], bounds[n][1])
         scale = np.array([param_scale(model, n) for n in names], float)
         prob = Problem(pred, self.W, self.weights, values, None, scale, lo, hi, nuisance=self.nuisance)
         # Initial states always start from the data (by continuation on the horizon): states

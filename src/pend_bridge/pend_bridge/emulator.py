@@ -1,0 +1,400 @@
+"""A firmware emulator: the Arduino Due of the plant on the far side of a pseudo-terminal.
+
+:class:`FirmwareEmulator` opens a pty pair and serves protocol version 1 on the slave side, the
+way the real firmware serves its USB serial port: every Ts (the model's sample time, 10 ms) it runs
+the thesis' main loop (SPEC section 4): getSerialData() -> updateInfo() -> checkLimits() ->
+controlPlant() or goTo() or the host PWM -> INFO frame, advancing a
+:class:`pend_plant.simulate.PlantSimulator`. Anything that opens :attr:`FirmwareEmulator.port`
+(pyserial, ``serial_bridge``, a terminal program) talks to it as to the real board.
+
+Firmware behaviour emulated:
+
+* Encoders count from power-up: until ``<SETX>`` / ``<SET0>`` the reported cart position and pole
+  angle are relative to where they were at boot (``isREFX`` / ``isREFT1`` clear). Referencing
+  removes the offsets, instantly (the real board's homing takes time).
+* ``isAble`` = both encoders referenced and the plant inside the operating limits (cart 5-95 %
+  of the rail, |theta| <= 36 deg, :class:`pend_plant.limits.OperatingLimits`). The motor is
+  driven only while ``isAble`` (``goTo()`` needs only the cart reference and range). Leaving the
+  limits while the motor is driven stops it, switches on-board control off and latches
+  ``LIMIT_TRIP``: the motor stays off until the next ``<START>``.
+* The motor moves only while ``isConnected`` (``<START>``, cleared by ``<STOP>``). Host PWM
+  (``<PWM#pct>``) applies while fresh: no PWM frame for ``pwm_timeout`` s (0.1 s) zeroes it.
+  ``<CTRL#1>`` runs the on-board cascade PI-DF (:class:`pend_control.cascade.CascadePIDF`, gains
+  from ``<GAIN#...>``, set-point from ``<SPX#...>``, output limit 70 %); ``<POSX#pct>`` moves the
+  cart there with a proportional law (isManual) while control is off.
+* Fault injection for tests: :meth:`inject` raw bytes, :meth:`drop_info`, :meth:`truncate_info`,
+  :meth:`mute` (no output for a while), and random garbage / drops at given rates.
+"""
+import argparse
+from collections import deque
+import math
+import os
+import pty
+import signal
+import sys
+import threading
+import time
+import tty
+
+import numpy as np
+
+from pend_plant import units
+from pend_plant.limits import OperatingLimits
+from pend_plant.model import load_model
+from pend_plant.simulate import PlantSimulator, upright
+
+from .kinematics import angle_to_unit_range
+from .protocol import (PROTOCOL_VERSION, SEQ_MODULUS, Flags, FrameParser, Info, encode)
+
+DEFAULT_GAINS = (-95.7, -445.0, -1.27, 0.010, 0.088, 0.008, 0.078, 0.250)
+"""Boot gains: the thesis' ARMAX root-locus tuning (Table 14), inner then outer Kp, Ki, Kd, Tf."""
+
+CONTROL_LIMIT_PCT = 70.0
+"""Output clamp of the on-board controller (thesis Fig. 38), % PWM."""
+
+GOTO_GAIN = 4.0           # % PWM per % of rail, goTo() proportional law
+GOTO_LIMIT_PCT = 25.0     # % PWM
+GOTO_TOLERANCE_PCT = 0.5  # % of rail
+
+
+class FirmwareEmulator:
+    """The firmware and plant behind a pty; :attr:`port` is the device path to open.
+
+    model: model name/path or Model; x0: initial true state (x m, xdot, theta rad, thetadot),
+    default mid-rail and upright; noise: (x m, theta rad) sensor noise std; pwm_timeout: firmware
+    PWM watchdog, s; garbage_rate / drop_rate: probability per INFO frame of sending a burst of
+    garbage / of not sending it; link: optional symlink path to the pty.
+    """
+
+    def __init__(self, model='utfpr2022', x0=None, *, noise=None, seed=None, pwm_timeout=0.1,
+                 garbage_rate=0.0, drop_rate=0.0, link=None):
+        self.model = load_model(model)
+        rail = self.model.plant.rail_length
+        self.rail_length = rail if rail > 0 else units.RAIL_LENGTH_M
+        x0 = upright(self.model) if x0 is None else np.asarray(x0, dtype=float)
+        self.sim = PlantSimulator(self.model, x0, noise=noise, seed=seed)
+        self.Ts = self.sim.Ts
+        self.limits = OperatingLimits.for_rail(self.rail_length)
+        self.pwm_timeout = float(pwm_timeout)
+        self.garbage_rate, self.drop_rate = float(garbage_rate), float(drop_rate)
+        self._rng = np.random.default_rng(seed)
+        self._master, self._slave = pty.openpty()
+        tty.setraw(self._slave)
+        os.set_blocking(self._master, False)
+        self.port = os.ttyname(self._slave)
+        self.link = link
+        if link:
+            if os.path.islink(link):
+                os.unlink(link)
+            os.symlink(self.port, link)
+        self._parser = FrameParser()
+        self._lock = threading.Lock()
+        self._thread = None
+        self._running = False
+        self.received = deque(maxlen=20000)   # (firmware time s, Frame) of every command
+        self.history = deque(maxlen=20000)    # (seq, measurement (4,) SI, pwm applied %)
+        self._boot = self.sim.last_measurement.copy()
+        self.seq = 0
+        self.connected = self.control_on = self.manual = False
+        self.ref_x = self.ref_theta = False
+        self.trip = False
+        self.able = False
+        self.setpoint_pct = 50.0
+        self.goto_pct = None
+        self.fan_pct = 0
+        self.gains = tuple(DEFAULT_GAINS)
+        self._controller = None
+        self.host_pwm = 0.0
+        self._host_pwm_t = -math.inf
+        self.pwm = 0.0
+        self.sent_bytes = 0
+        self._pending = bytearray()
+        self._drop = self._truncate = 0
+        self._mute_until = -math.inf
+
+    # --- fault injection (thread-safe) -----------------------------------------------------
+    def inject(self, data):
+        """Send raw bytes before the next INFO frame."""
+        with self._lock:
+            self._pending += bytes(data)
+
+    def drop_info(self, n):
+        """Skip the next ``n`` INFO frames (their seq numbers are used up)."""
+        with self._lock:
+            self._drop += int(n)
+
+    def truncate_info(self, n):
+        """Send the next ``n`` INFO frames cut in the middle (no closing ``>``)."""
+        with self._lock:
+            self._truncate += int(n)
+
+    def mute(self, seconds):
+        """Send nothing for ``seconds`` of firmware time; commands are still read and obeyed."""
+        with self._lock:
+            self._mute_until = self.sim.t + float(seconds)
+
+    @property
+    def muted(self):
+        return self.sim.t < self._mute_until
+
+    # --- the firmware -------------------------------------------------------------------------
+    @property
+    def flags(self):
+        f = Flags(0)
+        for bit, on in ((Flags.CONNECTED, self.connected), (Flags.CONTROL_ON, self.control_on),
+                        (Flags.ABLE, self.able), (Flags.MANUAL, self.manual),
+                        (Flags.REF_X, self.ref_x), (Flags.REF_THETA, self.ref_theta),
+                        (Flags.PWM_FRESH, self._pwm_fresh()), (Flags.LIMIT_TRIP, self.trip)):
+            if on:
+                f |= bit
+        return f
+
+    def _pwm_fresh(self):
+        return self.sim.t - self._host_pwm_t <= self.pwm_timeout + 1e-9
+
+    def _write(self, data):
+        try:
+            n = os.write(self._master, data)
+        except (BlockingIOError, OSError):   # nobody reads: the bytes are lost, as on USB CDC
+            return
+        self.sent_bytes += n
+
+    def _reply(self, *frame):
+        if not self.muted:
+            self._write(encode(*frame))
+
+    def _read_commands(self):
+        """getSerialData(): every complete frame received since the last cycle."""
+        frames = []
+        while True:
+            try:
+                chunk = os.read(self._master, 4096)
+            except (BlockingIOError, OSError):
+                break
+            if not chunk:
+                break
+            frames += self._parser.feed(chunk)
+        for frame in frames:
+            self.received.append((self.sim.t, frame))
+            self._obey(frame)
+
+    def _obey(self, frame):
+        cmd, v = frame.command, frame.values
+        if cmd == 'START':
+            self.connected, self.trip = True, False
+            self._reply('VER', PROTOCOL_VERSION)
+            self._reply('GAIN', *self.gains)
+        elif cmd == 'STOP':
+            self.connected = self.control_on = self.manual = False
+            self.host_pwm, self._host_pwm_t = 0.0, -math.inf
+        elif cmd == 'VER':
+            self._reply('VER', PROTOCOL_VERSION)
+        elif cmd == 'SETX':
+            self.ref_x = True
+        elif cmd == 'SET0':
+            self.ref_theta = True
+        elif cmd == 'SPX':
+            self.setpoint_pct = v[0]
+        elif cmd == 'POSX':
+            if self.connected and self.ref_x and not self.control_on:
+                self.goto_pct, self.manual = v[0], True
+        elif cmd == 'FAN_SPD':
+            self.fan_pct = int(v[0])
+        elif cmd == 'PWM':
+            self.host_pwm, self._host_pwm_t = v[0], self.sim.t
+        elif cmd == 'CTRL':
+            if v[0] and self.connected and self.able:
+                self.control_on, self.manual = True, False
+                self._controller = self._build_controller()
+            elif not v[0]:
+                self.control_on = False
+        elif cmd == 'GAIN':
+            self.gains = tuple(v)
+            if self._controller is not None:
+                self._controller = self._build_controller()
+            self._reply('GAIN', *self.gains)
+
+    def _build_controller(self):
+        from pend_control.cascade import CascadePIDF
+        g = self.gains
+        inner = dict(zip(('Kp', 'Ki', 'Kd', 'Tf'), g[:4]))
+        outer = dict(zip(('Kp', 'Ki', 'Kd', 'Tf'), g[4:]))
+        return CascadePIDF(inner, outer, Ts=self.Ts, u_max=CONTROL_LIMIT_PCT,
+                           rail_length=self.rail_length)
+
+    def reading(self):
+        """updateInfo(): (x m, xdot, theta rad, thetadot) as the encoders report them now."""
+        y = self.sim.last_measurement.copy()
+        if not self.ref_x:
+            y[0] -= self._boot[0]
+        if not self.ref_theta:
+            y[2] -= self._boot[2]
+        y[2] = angle_to_unit_range(y[2])
+        return y
+
+    def _motor(self, y):
+        """checkLimits() then controlPlant() / goTo() / host PWM: the PWM for the next Ts, %."""
+        x_pct = float(units.cart_m_to_pct(y[0], self.rail_length))
+        cart_ok = self.ref_x and self.limits.cart_min <= y[0] <= self.limits.cart_max
+        was_able = self.able
+        self.able = cart_ok and self.ref_theta and abs(y[2]) <= self.limits.theta_max
+        fresh = self._pwm_fresh()
+        driving = self.control_on or self.manual or (fresh and self.host_pwm != 0.0)
+        if not self.connected or self.trip:
+            return 0.0
+        if self.manual:
+            if not cart_ok:
+                self.manual, self.trip = False, True
+                return 0.0
+            err = self.goto_pct - x_pct
+            if abs(err) < GOTO_TOLERANCE_PCT and abs(y[1]) < 0.01:
+                self.manual = False
+                return 0.0
+            return float(np.clip(GOTO_GAIN * err, -GOTO_LIMIT_PCT, GOTO_LIMIT_PCT))
+        if not self.able:
+            if driving and was_able:      # left the limits under power: stop and latch
+                self.control_on, self.trip = False, True
+            return 0.0
+        if self.control_on:
+            sp = float(units.cart_pct_to_m(self.setpoint_pct, self.rail_length))
+            return float(self._controller.step(y, sp))
+        return float(np.clip(self.host_pwm, -100.0, 100.0)) if fresh else 0.0
+
+    def _send_info(self, y):
+        info = Info(self.seq, int(round(self.sim.t * 1000)) % SEQ_MODULUS,
+                    float(units.cart_m_to_pct(y[0], self.rail_length)),
+                    float(units.angle_rad_to_pct(y[2])), self.pwm, self.setpoint_pct, self.flags)
+        self.history.append((self.seq, y.copy(), self.pwm))
+        self.seq = (self.seq + 1) % SEQ_MODULUS
+        with self._lock:
+            pending, self._pending = bytes(self._pending), bytearray()
+            drop = self._drop > 0 or self._rng.random() < self.drop_rate
+            truncate = self._truncate > 0
+            self._drop = max(0, self._drop - 1)
+            if not drop:
+                self._truncate = max(0, self._truncate - 1)
+        if self.muted:
+            return
+        if self.garbage_rate and self._rng.random() < self.garbage_rate:
+            pending += bytes(self._rng.integers(0, 256, int(self._rng.integers(1, 40)),
+                                                dtype=np.uint8))
+        if pending:
+            self._write(pending)
+        if drop:
+            return
+        data = info.encode()
+        self._write(data[:len(data) // 2] if truncate else data + b'\r\n')
+
+    def step(self):
+        """One firmware cycle (Ts): read commands, sense, decide the PWM, report, advance."""
+        self._read_commands()
+        y = self.reading()
+        self.pwm = self._motor(y)
+        self._send_info(y)
+        self.sim.step(self.pwm)
+
+    # --- running in real time ---------------------------------------------------------------
+    def start(self):
+        """Run :meth:`step` every Ts of wall time in a background thread."""
+        self._running = True
+        self._thread = threading.Thread(target=self._run, name='firmware', daemon=True)
+        self._thread.start()
+        return self
+
+    def _run(self):
+        next_t = time.monotonic()
+        while self._running:
+            self.step()
+            next_t += self.Ts
+            delay = next_t - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            elif delay < -5 * self.Ts:        # fell behind (a loaded machine): resynchronise
+                next_t = time.monotonic()
+
+    def stop(self):
+        self._running = False
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+        self._thread = None
+
+    def close(self):
+        self.stop()
+        for fd in (self._master, self._slave):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+        if self.link and os.path.islink(self.link):
+            os.unlink(self.link)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def last_pwm_command(self):
+        """(firmware time s, %) of the last PWM frame received, or None."""
+        for t, frame in reversed(self.received):
+            if frame.command == 'PWM':
+                return t, frame.values[0]
+        return None
+
+    def commands(self, name):
+        """Firmware times at which command ``name`` was received."""
+        return [t for t, f in self.received if f.command == name]
+
+
+def _floats(text, n, what):
+    try:
+        values = [float(v) for v in text.split(',')]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{what}: {text!r} is not {n} comma-separated numbers')
+    if len(values) != n or not all(map(math.isfinite, values)):
+        raise argparse.ArgumentTypeError(f'{what}: need {n} finite numbers, got {text!r}')
+    return values
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(
+        prog='firmware_emulator',
+        description='Emulate the plant\'s Arduino Due firmware (protocol v%d) on a pseudo-terminal; '
+                    'run serial_bridge with port:=<the printed path>.' % PROTOCOL_VERSION)
+    p.add_argument('--model', default='utfpr2022', help='plant model (shipped name or YAML path)')
+    p.add_argument('--initial-state', type=lambda s: _floats(s, 4, '--initial-state'),
+                   help='x m, xdot m/s, theta rad, thetadot rad/s (default: mid-rail, upright)')
+    p.add_argument('--noise', type=lambda s: _floats(s, 2, '--noise'), default=None,
+                   help='sensor noise std: x m, theta rad')
+    p.add_argument('--seed', type=int, default=None)
+    p.add_argument('--link', default=None, help='also create this symlink to the pty')
+    p.add_argument('--garbage-rate', type=float, default=0.0,
+                   help='probability per INFO of a burst of garbage bytes (fault injection)')
+    p.add_argument('--drop-rate', type=float, default=0.0,
+                   help='probability per INFO of not sending it (fault injection)')
+    args = p.parse_args(argv)
+    for name in ('garbage_rate', 'drop_rate'):
+        if not 0.0 <= getattr(args, name) <= 1.0:
+            p.error(f'--{name.replace("_", "-")} must be within [0, 1]')
+    emu = FirmwareEmulator(args.model, args.initial_state, noise=args.noise, seed=args.seed,
+                           garbage_rate=args.garbage_rate, drop_rate=args.drop_rate,
+                           link=args.link)
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    where = f'{emu.port} (link {args.link})' if args.link else emu.port
+    print(f'firmware emulator, protocol v{PROTOCOL_VERSION}, model {emu.model.name}: '
+          f'serving on {where}', flush=True)
+    emu.start()
+    try:
+        while not stop.wait(1.0):
+            pass
+    except KeyboardInterrupt:
+        pass
+    finally:
+        emu.close()
+    print('firmware emulator stopped', flush=True)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

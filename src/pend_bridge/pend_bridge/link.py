@@ -1,0 +1,133 @@
+"""The serial port side of the bridge (no ROS): connect, reconnect, read frames, send frames.
+
+:class:`SerialLink` owns a pyserial port and a reader thread. The thread opens the port (retrying
+every ``reconnect_period`` s while it is missing or cannot be opened), reads whatever arrives,
+feeds it to a :class:`~pend_bridge.protocol.FrameParser` and hands every good frame to
+``on_frame(frame)``. A read or write error (cable pulled, board reset, emulator gone) closes the
+port and the thread goes back to reconnecting. ``on_connect()`` runs after each successful open,
+in the reader thread, before any frame of the new connection is delivered.
+"""
+import threading
+import time
+
+import serial
+
+from .protocol import FrameParser, encode
+
+NO_PORT = 'no port'
+CLOSED = 'closed'
+OPEN = 'open'
+
+
+class SerialLink:
+    """Thread-safe serial link; ``send(command, *values)`` returns False if the port is closed."""
+
+    def __init__(self, on_frame, on_connect=None, *, port='', baud=115200, reconnect_period=1.0,
+                 read_timeout=0.02):
+        self.on_frame = on_frame
+        self.on_connect = on_connect
+        self.port, self.baud = port, int(baud)
+        self.reconnect_period = float(reconnect_period)
+        self.read_timeout = float(read_timeout)
+        self.parser = FrameParser()
+        self.error = ''                  # why the port is not open, or the last I/O error
+        self.opens = 0                   # successful opens (reconnections + 1)
+        self._ser = None
+        self._write_lock = threading.Lock()
+        self._running = False
+        self._thread = None
+        self._next_try = 0.0
+        self._reconfigure = False
+
+    @property
+    def state(self):
+        if not self.port:
+            return NO_PORT
+        return OPEN if self._ser is not None else CLOSED
+
+    def configure(self, port=None, baud=None):
+        """Change the port and/or baud rate; the link reconnects."""
+        if port is not None:
+            self.port = port
+        if baud is not None:
+            self.baud = int(baud)
+        self._reconfigure = True
+        self._next_try = 0.0
+
+    def start(self):
+        self._running = True
+        self._thread = threading.Thread(target=self._run, name='serial-reader', daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self):
+        self._running = False
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join(timeout=2.0)
+        self._close('stopped')
+
+    def send(self, command, *values):
+        data = encode(command, *values)
+        with self._write_lock:
+            ser = self._ser
+            if ser is None:
+                return False
+            try:
+                ser.write(data)
+                return True
+            except (serial.SerialException, OSError) as exc:
+                self.error = f'write failed: {exc}'
+                return False
+
+    def _close(self, why):
+        with self._write_lock:
+            ser, self._ser = self._ser, None
+        if ser is not None:
+            self.error = why
+            try:
+                ser.close()
+            except (serial.SerialException, OSError):
+                pass
+
+    def _open(self):
+        now = time.monotonic()
+        if not self.port:
+            self.error = 'no port set (parameter port)'
+            time.sleep(0.05)
+            return
+        if now < self._next_try:
+            time.sleep(min(0.05, self._next_try - now))
+            return
+        self._next_try = now + self.reconnect_period
+        try:
+            ser = serial.Serial(self.port, self.baud, timeout=self.read_timeout,
+                                write_timeout=0.5)
+        except (serial.SerialException, OSError, ValueError) as exc:
+            self.error = f'cannot open {self.port}: {exc}'
+            return
+        ser.reset_input_buffer()
+        self.parser.discard_partial()
+        with self._write_lock:
+            self._ser = ser
+        self.opens += 1
+        self.error = ''
+        if self.on_connect is not None:
+            self.on_connect()
+
+    def _run(self):
+        while self._running:
+            if self._reconfigure:
+                self._reconfigure = False
+                self._close('reconfigured')
+            ser = self._ser
+            if ser is None:
+                self._open()
+                continue
+            try:
+                data = ser.read(max(1, ser.in_waiting))
+            except (serial.SerialException, OSError, TypeError) as exc:
+                self._close(f'read failed: {exc}')
+                continue
+            if data:
+                for frame in self.parser.feed(data):
+                    self.on_frame(frame)

@@ -1,0 +1,231 @@
+"""``pend-id compare|diagnose|fit|ladder``: the physical model against the measurements.
+
+Imported by :func:`pend_id.cli.build_parser` (listed in ``pend_id.cli.PLUGINS``); it registers its
+subcommands there. ``compare`` keeps the polynomial comparison of :mod:`pend_id.cli` and adds the
+physical one when ``--model`` names a physical model (a shipped name or a YAML file)::
+
+    pend-id compare  DATA --model utfpr2022 [--horizon-s 0.25] [--plot DIR] [--json FILE]
+    pend-id compare  DATA --model utfpr2022 --controller armax_rootlocus    # closed loop, Table 22
+    pend-id diagnose DATA --model utfpr2022 [--include cart_coulomb ...] --json diag.json
+    pend-id fit      DATA --model utfpr2022 --add cart_coulomb [--add ...] --out improved.yaml
+    pend-id ladder   DATA --model utfpr2022 --report report.html [--max-steps 4]
+
+DATA is a thesis CSV file or folder or a rosbag2 bag; runs are cut before |theta| exceeds
+``--angle-limit`` (% of 180 deg, default the thesis' 18.64 %, 0 = no cut). JSON schemas:
+docs/diagnosis.md. Progress goes to stderr.
+"""
+import json
+import sys
+from pathlib import Path
+
+from .. import cli as base
+
+
+def _progress(msg):
+    print(f'pend-id: {msg}', file=sys.stderr, flush=True)
+
+
+def _common(p, model_required=True):
+    p.add_argument('data', help='CSV file/folder, rosbag2 bag (dir, .mcap, .db3) or folder of bags')
+    p.add_argument('--model', required=model_required, default=None,
+                   help='physical model: shipped name (utfpr2022, ...) or YAML path')
+    _options(p)
+
+
+def _options(p, horizon=True):
+    p.add_argument('--kind', choices=('csv', 'bag'), help='force the data format')
+    p.add_argument('--angle-limit', type=float, default=None, metavar='PCT',
+                   help='cut runs before |theta| > PCT %% of 180 deg (default 18.64, 0 = no cut)')
+    p.add_argument('--json', metavar='FILE', help='write the result as JSON')
+    p.add_argument('--plot', metavar='DIR', help='write PNG figures into DIR')
+    if horizon:
+        p.add_argument('--horizon-s', type=float, default=None, metavar='S',
+                       help='estimation window and main prediction horizon, s (default 0.25)')
+    p.add_argument('--dt', type=float, default=2.5e-3, help="estimator's RK4 step, s (divides Ts)")
+
+
+def _runs(args):
+    from ..data import THESIS_ANGLE_LIMIT_PCT, load_runs, select
+    runs = load_runs(args.data, kind=args.kind)
+    limit = THESIS_ANGLE_LIMIT_PCT if args.angle_limit is None else args.angle_limit
+    if limit > 0:
+        runs = select(runs, limit)
+    if not runs:
+        raise SystemExit('pend-id: no run left after the angle cut')
+    return runs
+
+
+def _kw(args):
+    from .session import HORIZON_S
+    return {'horizon_s': args.horizon_s or HORIZON_S, 'dt': args.dt}
+
+
+def _write_json(args, result):
+    from .api import jsonable
+    if args.json:
+        Path(args.json).write_text(json.dumps(jsonable(result), indent=1))
+
+
+def _is_physical(spec):
+    from pend_plant.model import ModelError, load_model
+    try:
+        load_model(spec)
+        return True
+    except (ModelError, OSError, ValueError):
+        return False
+
+
+# ------------------------------------------------------------------------------------ compare
+_poly_compare = base.SUBCOMMANDS.get('compare')
+
+
+def _add_compare(p):
+    if _poly_compare is not None:
+        _poly_compare[0](p)           # the polynomial options (DATA, --model, --horizon, ...)
+        p.add_argument('--horizon-s', type=float, default=None, metavar='S',
+                       help='physical model: main prediction horizon, s (default 0.25)')
+        p.add_argument('--dt', type=float, default=2.5e-3, help="estimator's RK4 step, s")
+    else:
+        _common(p, model_required=False)
+    p.add_argument('--controller', metavar='PRESET',
+                   help='closed-loop data: simulate the model with this controller (cascade preset '
+                        'such as armax_rootlocus, or lqr/smc) from the recorded set-points')
+
+
+def _print_compare(res):
+    if res.get('mode') == 'closed_loop':
+        print(f'closed loop with {res["controller"]}: fit x {res["fit_pct"]["x"]:.2f} %, '
+              f'theta {res["fit_pct"]["theta"]:.2f} %')
+        for r in res['runs']:
+            print(f'  {r["run"]}: x {r["fit_x_pct"]:.2f} %  theta {r["fit_theta_pct"]:.2f} %')
+        return
+    print(f'{res["model"]}: k-step prediction fit (states estimated from the {0.2:g} s before each origin)')
+    for h, v in res['fit_pct_by_horizon'].items():
+        print(f'  {h:>5s} s ahead: x {v["x"]:7.2f} %   theta {v["theta"]:7.2f} %')
+    print('residual by regime (ratio > 1: the model does worse there):')
+    print(f'  {"regime":22s} {"share":>6s} {"rms x mm":>9s} {"rms th deg":>10s} {"ratio":>6s}')
+    for r in res['regimes']:
+        print(f'  {r["regime"]:22s} {100 * r["share"]:5.1f}% {1e3 * r["rms_x_m"]:9.2f} '
+              f'{57.29578 * r["rms_theta_rad"]:10.3f} {r["ratio"]:6.2f}')
+    print('worst windows:', ', '.join(f'{w["run"]} {w["t0_s"]:.2f}-{w["t1_s"]:.2f} s' for w in res['worst_windows']))
+
+
+def _run_compare(args):
+    if not (args.model and _is_physical(args.model)):
+        if _poly_compare is None:
+            raise SystemExit('pend-id: compare needs --model with a physical model')
+        return _poly_compare[1](args)
+    from . import api, report
+    runs = _runs(args)
+    if args.controller:
+        res = api.compare_closed_loop(runs, args.model, args.controller)
+    else:
+        res = api.compare(runs, args.model, horizon_s=args.horizon_s or api.HORIZON_S, dt=args.dt,
+                          progress=_progress)
+        if args.plot:
+            report.write_pngs(args.plot, runs, compare=res)
+    _print_compare(res)
+    _write_json(args, res)
+    return 0
+
+
+# ----------------------------------------------------------------------------------- diagnose
+def _add_diagnose(p):
+    _common(p)
+    p.add_argument('--include', nargs='+', metavar='EFFECT', help='only these candidate effects')
+    p.add_argument('--exclude', nargs='+', default=(), metavar='EFFECT', help='leave these out')
+
+
+def _print_candidates(cands, n=8):
+    print(f'  {"effect":16s} {"explained":>9s} {"dBIC":>9s} {"held-out":>8s}  estimates')
+    for c in cands[:n]:
+        ho = '' if c['heldout_gain'] is None else f'{100 * c["heldout_gain"]:7.1f}%'
+        est = ', '.join(f'{k.split(".", 1)[1]} = {v:.3g} ± {(c["std"].get(k) or 0):.2g}' for k, v in c['params'].items())
+        flag = '' if c['converged'] else '  (NOT converged: ' + c['message'] + ')'
+        print(f'  {c["effect"]:16s} {100 * c["score"]:8.1f}% {c["delta_bic"]:9.0f} {ho:>8s}  {est}{flag}')
+        print(f'      {c["explanation"]}')
+        for a in c['alike']:
+            print(f'      looks alike to the data: {a["effect"]} - tell apart by: {a["tell_apart"]}')
+
+
+def _run_diagnose(args):
+    from . import api, report
+    runs = _runs(args)
+    res = api.diagnose(runs, args.model, include=args.include, exclude=args.exclude, progress=_progress,
+                       **_kw(args))
+    print(f'{res["model"]}: ' + (f'missing effect found: {res["best"]}' if res['needed']
+                                 else 'no candidate effect is worth adding'))
+    _print_candidates(res['candidates'])
+    if args.plot:
+        report.write_pngs(args.plot, runs, diagnose=res)
+    _write_json(args, res)
+    return 0
+
+
+# ---------------------------------------------------------------------------------------- fit
+def _add_fit(p):
+    _common(p)
+    p.add_argument('--add', action='append', default=[], metavar='EFFECT',
+                   help='effect to add (repeatable); EFFECT or EFFECT:param=value,... to start there')
+    p.add_argument('--out', metavar='YAML', help='write the fitted model (plant_sim and tuning tools load it)')
+
+
+def _run_fit(args):
+    from . import api
+    runs = _runs(args)
+    res = api.fit(runs, args.model, args.add, out=args.out, progress=_progress, **_kw(args))
+    b, a = res['before']['fit_pct'], res['after']['fit_pct']
+    where = 'held-out' if res['after']['heldout'] else 'estimation'
+    print(f'{where} {res["horizon_s"]:g} s prediction fit: x {b["x"]:.2f} -> {a["x"]:.2f} %, '
+          f'theta {b["theta"]:.2f} -> {a["theta"]:.2f} %')
+    for k, v in res['params'].items():
+        print(f'  {k} = {v:.5g} ± {(res["std"].get(k) or 0):.2g}')
+    if not res['converged']:
+        print(f'pend-id: warning: the estimator did not converge ({res["message"]})', file=sys.stderr)
+    if args.out:
+        print(f'wrote {args.out}')
+    _write_json(args, res)
+    return 0
+
+
+# ------------------------------------------------------------------------------------- ladder
+def _add_ladder(p):
+    _common(p)
+    p.add_argument('--max-steps', type=int, default=4)
+    p.add_argument('--report', metavar='HTML', help='write the self-contained HTML report')
+    p.add_argument('--out', metavar='YAML', help='write the final model')
+    p.add_argument('--include', nargs='+', metavar='EFFECT', help='only these candidate effects')
+
+
+def _run_ladder(args):
+    from . import api, report
+    runs = _runs(args)
+    res = api.ladder(runs, args.model, max_steps=args.max_steps, include=args.include,
+                     progress=_progress, **_kw(args))
+    print(f'{"step":22s} {"fit x %":>8s} {"fit theta %":>11s}   (held-out, {res["horizon_s"]:g} s ahead)')
+    for s in res['steps']:
+        print(f'{(s["effect"] and "+" + s["effect"]) or "start (" + res["model"] + ")":22s} '
+              f'{s["fit_pct"]["x"]:8.2f} {s["fit_pct"]["theta"]:11.2f}   {s.get("explanation", "")}')
+    if args.report:
+        cmp = api.compare(runs, args.model, horizon_s=res['horizon_s'], dt=args.dt)
+        report.html_report(args.report, ladder=res, compare=cmp, runs=runs)
+        print(f'wrote {args.report}')
+    if args.plot:
+        report.write_pngs(args.plot, runs, ladder=res)
+    if args.out:
+        res['_model'].save(args.out)
+        print(f'wrote {args.out}')
+    _write_json(args, res)
+    return 0
+
+
+def register_subcommands(register):
+    """Register the subcommands with ``register(name, add_arguments, run, help)``."""
+    register('compare', _add_compare, _run_compare,
+             'fit of a model: polynomial (k-step, simulation) or physical (--model NAME|YAML)')
+    register('diagnose', _add_diagnose, _run_diagnose, 'rank the effects missing from a physical model')
+    register('fit', _add_fit, _run_fit, 're-estimate a physical model with added effects')
+    register('ladder', _add_ladder, _run_ladder, 'add effects one by one while the held-out error falls')
+
+
+register_subcommands(base.register)

@@ -1,0 +1,97 @@
+"""Multiple-shooting prediction and estimation: windows, backlash, convergence, nuisance states.
+
+"Measured" data: pend_id.diagnosis.synthetic (0.25 ms RK4, noise and encoder quantisation, LQR
+designed on the nominal model plus a PRMLS excitation); the estimator integrates with 2.5 ms steps.
+"""
+from functools import lru_cache
+
+import numpy as np
+import pytest
+
+from pend_plant.effects import make_effect
+from pend_plant.model import load_model
+
+from pend_id.diagnosis import api, synthetic
+from pend_id.diagnosis.estimate import Problem, solve
+from pend_id.diagnosis.prediction import Predictor, backlash, make_windows
+from pend_id.diagnosis.session import Session, split_runs
+
+NOMINAL = load_model('utfpr2022')
+
+
+@lru_cache(maxsize=None)
+def nominal_runs():
+    return tuple(synthetic.experiments(NOMINAL, 2, 15.0, seed=40))
+
+
+def test_backlash_operator_matches_the_plant_sensor():
+    rng = np.random.default_rng(1)
+    x = np.cumsum(rng.normal(0, 1e-3, 300)) + 0.4
+    eff = make_effect('belt_backlash', gap=2e-3)
+    state = {'belt_backlash': x[0]}
+    ref, _ = eff.measure(0.0, x, np.zeros_like(x), state)
+    ours = backlash(x[None, :], 2e-3, np.array([x[0]]))[0]
+    assert np.allclose(ours, ref)
+
+
+def test_windows_cover_the_runs_and_prediction_masks_hide_the_fitted_part():
+    runs = list(nominal_runs())
+    W = make_windows(runs, 0.25)
+    assert W.n == 25
+    assert len(W) == sum((len(r.t) - 1) // 25 for r in runs)
+    assert W.fit_mask.all() and W.eval_mask.all()
+    P = make_windows(runs, 0.5, lookback_s=0.2)
+    assert P.n == 70
+    assert not (P.fit_mask & P.eval_mask).any()      # scored samples were never fitted
+    assert P.fit_mask[:, :21].all() and P.eval_mask[:, 21:].all()
+
+
+def test_split_holds_out_every_third_run_or_the_last_30_percent():
+    runs = list(nominal_runs())
+    est, val = split_runs(runs)
+    assert len(est) == 2 and len(val) == 2
+    assert len(val[0].t) == pytest.approx(0.3 * len(runs[0].t), abs=2)
+    est3, val3 = split_runs(runs + runs[:1])
+    assert [r.name for r in val3] == [runs[0].name]
+
+
+def test_estimator_recovers_the_actuator_gain_from_a_wrong_start():
+    runs = list(nominal_runs())
+    s = Session(runs)
+    wrong = NOMINAL.with_params({'actuator.gain': 0.18})
+    f = s.fit(wrong)
+    assert f.converged, f.message
+    assert f.params['actuator.gain'] == pytest.approx(0.262, rel=0.03)
+    assert 0 < f.std['actuator.gain'] < 0.01
+
+
+def test_non_convergence_is_reported():
+    runs = list(nominal_runs())
+    s = Session(runs)
+    s.set_weights_from(NOMINAL)
+    pred = Predictor(NOMINAL, ('actuator.gain',), dt=s.dt)
+    prob = Problem(pred, s.W, s.weights, [0.1], None, [0.1], [0.01], [2.0])
+    res = solve(prob, max_iter=1, rounds=1)
+    assert not res.converged
+    assert 'maximum number of iterations' in res.message
+
+
+def test_correct_model_needs_nothing_but_measured_initial_states_invent_damping():
+    """The trap of the issue: start every window from measured positions and differentiated
+    velocities, and damping effects 'explain' the initial-state error; with the initial states
+    estimated as nuisance unknowns, the correct model needs nothing."""
+    runs = list(nominal_runs())
+    include = ['cart_viscous', 'pole_viscous', 'pole_air_drag', 'cart_coulomb']
+    good = api.diagnose(runs, NOMINAL, include=include)
+    assert good['needed'] is False, [(c['effect'], c['delta_bic'], c['heldout_gain']) for c in good['candidates']]
+    naive = api.diagnose(runs, NOMINAL, include=include, nuisance=False)
+    assert naive['needed'] is True
+    assert naive['best'] in ('cart_viscous', 'pole_viscous', 'pole_air_drag')
+
+
+def test_model_that_already_has_the_true_effect_needs_nothing():
+    true = NOMINAL.with_effects(make_effect('cart_coulomb', b_c=0.8))
+    runs = synthetic.experiments(true, 2, 15.0, seed=60)
+    d = api.diagnose(runs, true.with_free('cart_coulomb.b_c'),
+                     include=['cart_viscous', 'cart_stribeck', 'pole_viscous', 'pwm_deadband'])
+    assert d['needed'] is False, [(c['effect'], c['delta_bic'], c['heldout_gain']) for c in d['candidates']]
