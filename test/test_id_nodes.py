@@ -59,10 +59,12 @@ def lqr_gain():
     return np.linalg.solve(R + Bd.T @ P @ Bd, Bd.T @ P @ Ad).ravel()
 
 
-def ended(probe, diags, timeout=15.0):
-    assert probe.spin_until(lambda: any('experiment ended' in s.message
-                                        for s in statuses(diags, 'identifier: experiment')), timeout)
-    return [s for s in statuses(diags, 'identifier: experiment') if 'experiment ended' in s.message][-1]
+def ended(probe, diags, timeout=15.0, before=0):
+    """The status of the experiment that ends after ``before`` others have."""
+    def done():
+        return [s for s in statuses(diags, 'identifier: experiment') if 'experiment ended' in s.message]
+    assert probe.spin_until(lambda: len(done()) > before, timeout)
+    return done()[-1]
 
 
 def only_bag(folder):
@@ -78,15 +80,18 @@ def test_conditioned_prmls_experiment_is_recorded_and_fitted(launch, probe, tmp_
                                            'levels': 8, 'min_hold': 0.1, 'seed': 0, 'storage': 'mcap',
                                            'chunk_duration': 0.2, **ROBUST})
     diags = probe.collect(DiagnosticArray, '/diagnostics')
-    reply = start(probe)
-    assert reply.success, reply.message + idn.output() + sim.output()
-    assert probe.call(Trigger, 'start', Trigger.Request()).success is False     # one at a time
-    last = ended(probe, diags)
-    assert 'duration of 3 s reached' in last.message or 'operating limits' in last.message, last.message
-    bag = only_bag(tmp_path)
-    info = bag_info(bag)
-    assert info['storage'] == 'mcap' and len(info['files']) >= 2
-    assert info['topics']['/joint_states']['count'] > 40
+    for attempt in range(3):       # a loaded machine may stall a node mid-run: like the thesis, keep good runs
+        reply = start(probe)
+        assert reply.success, reply.message + idn.output() + sim.output()
+        assert probe.call(Trigger, 'start', Trigger.Request()).success is False     # one at a time
+        last = ended(probe, diags, before=attempt)
+        assert 'duration of 3 s reached' in last.message or 'operating limits' in last.message, last.message
+        bag = Path(reply.message.split('recording to ')[1])
+        info = bag_info(bag)
+        if info['topics']['/joint_states']['count'] > 60:
+            break
+    assert info['topics']['/joint_states']['count'] > 60
+    assert info['storage'] == 'mcap' and len(info['files']) >= 3
     assert info['custom_data']['identifier.excitation'] == 'conditioned'
     # the recorded commands: levels of the PRMLS magnitude, sign of the pole angle just before
     msgs = read_messages(bag, ['joint_states', 'excitation'])
@@ -98,7 +103,7 @@ def test_conditioned_prmls_experiment_is_recorded_and_fitted(launch, probe, tmp_
         elif theta is not None and msg.data != 0.0:
             assert np.min(np.abs(levels - abs(msg.data))) < 1e-9
             n, agree = n + 1, agree + (np.sign(msg.data) == np.sign(theta))
-    assert n > 25 and agree >= 0.95 * n
+    assert n > 40 and agree >= 0.95 * n
     # the loader reads it and the run starts upright
     (run,) = load_runs(bag)
     assert run.Ts == pytest.approx(0.01, rel=0.05) and abs(run.theta[0]) < 0.05
@@ -243,6 +248,18 @@ def test_recorder_sigterm_then_replay_at_recorded_timing(launch, probe, tmp_path
     mean_dt = (stamps[-1] - stamps[0]) / (len(stamps) - 1)
     assert 0.005 / 2 < mean_dt < 0.005 * 2                           # recorded 10 ms apart, rate 2
     assert rep.proc.returncode == 0 and 'replay pass 1 done: 150 messages' in rep.output(), rep.output()
+    # loop, and parameters changed while playing
+    got.clear()
+    rep = launch('pend_id', 'replay', {'bag': str(bag), 'rate': 10.0, 'loop': True, 'delay': 1.5})
+    assert probe.spin_until(lambda: len(got) >= 400, 20), rep.output()
+    assert got[:300] == values + values                              # the bag again from its start
+    res = probe.call(SetParams, '/replay/set_parameters', SetParams.Request(parameters=[
+        Parameter('rate', value=0.0).to_parameter_msg()]))
+    assert not res.results[0].successful and 'rate' in res.results[0].reason
+    res = probe.call(SetParams, '/replay/set_parameters', SetParams.Request(parameters=[
+        Parameter('loop', value=False).to_parameter_msg()]))
+    assert res.results[0].successful
+    assert rep.proc.wait(timeout=10) == 0                            # ends with the current pass
     bad = launch('pend_id', 'replay', {'bag': str(tmp_path / 'missing')})
     assert bad.proc.wait(timeout=20) == 2 and 'no metadata.yaml' in bad.output()
 

@@ -13,6 +13,7 @@
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>pend_plant</exec_depend>
+  <exec_depend>pend_control</exec_depend>
   <exec_depend>python3-serial</exec_depend>
 
   <test_depend>python3-pytest</test_depend>

@@ -21,7 +21,8 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            
+            'serial_bridge = pend_bridge.bridge_node:main',
+            'firmware_emulator = pend_bridge.emulator:main',
         ],
     },
 )

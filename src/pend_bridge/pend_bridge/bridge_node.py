@@ -17,6 +17,7 @@ STOP. Without a port, or while the port cannot be opened, the node keeps retryin
 ``reconnect_period`` s and reports the reason as ERROR on /diagnostics. See docs/bridge.md.
 """
 import math
+import signal
 import threading
 import time
 
@@ -27,6 +28,7 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import SetBool, Trigger
@@ -122,6 +124,7 @@ class SerialBridge(Node):
         self.link = SerialLink(self._on_frame, self._on_connect, port=self.p['port'],
                                baud=self.p['baud'], reconnect_period=self.p['reconnect_period'])
         self._was_open = False
+        self._auto_pending = False
         self.create_timer(0.01, self._watchdog)
         self.create_timer(0.5, self._publish_diagnostics)
         if not self.p['port']:
@@ -136,21 +139,28 @@ class SerialBridge(Node):
         return time.monotonic()
 
     def _on_connect(self):
+        """A new connection: motor off and disarmed until the firmware proves alive (INFO, VER)."""
         with self._lock:
             self.version = None
+            self.info = None
             self.kin.reset()
             self.safety.watch(self._now())
+            self._auto_pending = bool(self.get_parameter('auto_enable').value)
+        if self.safety.armed:
+            self.safety.disarm('not enabled (call enable)')
         self.get_logger().info(f'connected to {self.link.port}; asking the firmware version')
         self.link.send('PWM', 0.0)
+        self.link.send('STOP')
         self.link.send('VER')
-        if self.get_parameter('auto_enable').value:
-            self.link.send('START')
-            self.safety.arm(self._now())
-        else:
-            self.link.send('STOP')
-            self.safety.disarm('not enabled (call enable)')
         self.link.send('GAIN', *self.p['gains'])
         self.link.send('FAN_SPD', self.p['fan_pct'])
+
+    def _maybe_auto_enable(self):
+        if self._auto_pending and self.version == PROTOCOL_VERSION and self.info is not None:
+            self._auto_pending = False
+            self.link.send('START')
+            self.safety.arm(self._now())
+            self.get_logger().info('auto_enable: sent START, pwm_cmd drives the motor')
 
     def _on_frame(self, frame):
         if frame.command == 'INFO':
@@ -168,6 +178,7 @@ class SerialBridge(Node):
             msg.velocity = [reading.xdot, reading.thetadot]
             self._pub_js.publish(msg)
             self._pub_pwm.publish(Float64(data=reading.pwm_pct))
+            self._maybe_auto_enable()
         elif frame.command == 'VER':
             self.version = frame.values[0] if frame.values else None
             if self.version != PROTOCOL_VERSION:
@@ -385,7 +396,7 @@ class SerialBridge(Node):
             'info_age_s': '' if age is None else f'{age:.3f}',
             'armed': self.safety.armed, 'tripped': self.safety.tripped,
             'reason': self.safety.reason,
-            'firmware_flags': '' if info is None else ' '.join(flag_names(info.flags)),
+            'firmware_flags': '' if info is None else ' '.join(flag_names(info.flags)) or 'none',
             'firmware_flags_raw': '' if info is None else int(info.flags),
             'pwm_applied_pct': '' if info is None else info.pwm_pct,
             'firmware_gains': '' if self.firmware_gains is None else
@@ -408,8 +419,14 @@ class SerialBridge(Node):
         self.link.stop()
 
 
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
 def main(args=None):
-    rclpy.init(args=args)
+    # Python's own Ctrl-C handling keeps the context valid until PWM 0 and STOP are sent
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGTERM, _interrupt)
     node = SerialBridge()
     try:
         rclpy.spin(node, executor=MultiThreadedExecutor(num_threads=2))

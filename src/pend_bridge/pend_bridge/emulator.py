@@ -73,6 +73,8 @@ class FirmwareEmulator:
         self.rail_length = rail if rail > 0 else units.RAIL_LENGTH_M
         x0 = upright(self.model) if x0 is None else np.asarray(x0, dtype=float)
         self.sim = PlantSimulator(self.model, x0, noise=noise, seed=seed)
+        self.sim.step(0.0)        # compile the simulation kernel before serving (numba)
+        self.sim.reset(x0)
         self.Ts = self.sim.Ts
         self.limits = OperatingLimits.for_rail(self.rail_length)
         self.pwm_timeout = float(pwm_timeout)

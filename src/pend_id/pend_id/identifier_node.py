@@ -52,6 +52,8 @@ from .recorder_node import new_bag_path
 FLOAT = 'std_msgs/msg/Float64'
 JOINTS = 'sensor_msgs/msg/JointState'
 NAME = 'identifier'
+DEPTH = 100
+"""Subscription queue depth: a stalled node catches up instead of losing samples of the recording."""
 
 
 def _orders(v):
@@ -136,14 +138,15 @@ class Identifier(Node):
         self._pub = self.create_publisher(Float64, 'pwm_cmd', 10)
         self._pub_exc = self.create_publisher(Float64, 'excitation', 10)
         self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_subscription(JointState, 'joint_states', self._on_joints, 10, raw=True)
-        self.create_subscription(Float64, 'pwm_ctrl', self._on_ctrl, 10, raw=True)
+        self.create_subscription(JointState, 'joint_states', self._on_joints, DEPTH, raw=True)
+        self.create_subscription(Float64, 'pwm_ctrl', self._on_ctrl, DEPTH, raw=True)
         self._topic_cmd = self.resolve_topic_name('pwm_cmd')
         self._topic_joints = self.resolve_topic_name('joint_states')
         self._topic_ctrl = self.resolve_topic_name('pwm_ctrl')
         for topic in ('pwm_cmd', 'setpoint', 'excitation'):
             name = self.resolve_topic_name(topic)
-            self.create_subscription(Float64, topic, lambda d, n=name: self._record(n, FLOAT, d), 10, raw=True)
+            self.create_subscription(Float64, topic, lambda d, n=name: self._record(n, FLOAT, d), DEPTH,
+                                     raw=True)
         self.create_service(Trigger, 'start', self._on_start)
         self.create_service(Trigger, 'stop', self._on_stop)
         slow = MutuallyExclusiveCallbackGroup()
@@ -450,8 +453,9 @@ class Identifier(Node):
             self.get_logger().info(text + '; theta/u poles ' + values['theta_u.poles'])
             self._diag('model', 'ok', text, values)
             response.success, response.message = True, text
-        except ValueError as err:       # DataError, IdentificationError: bad or too short data
-            text = f'fit failed on {bag}: {err}'
+        except Exception as err:        # DataError, IdentificationError (bad or too short data), ...
+            text = f'fit failed on {bag}: {err}' if isinstance(err, ValueError) else \
+                f'fit failed on {bag}: {type(err).__name__}: {err}'
             self.get_logger().error(text)
             self._diag('model', 'error', text, {'bag': bag})
             response.success, response.message = False, text
@@ -472,8 +476,8 @@ class Identifier(Node):
             self.get_logger().info(text)
             self._diag('diagnosis', 'ok', text, values)
             response.success, response.message = True, text
-        except (ValueError, ImportError, OSError) as err:
-            text = f'diagnosis failed on {bag}: {err}'
+        except Exception as err:        # reported to the caller, whatever it is: the node stays up
+            text = f'diagnosis failed on {bag}: {type(err).__name__}: {err}'
             self.get_logger().error(text)
             self._diag('diagnosis', 'error', text, {'bag': bag})
             response.success, response.message = False, text

@@ -22,7 +22,7 @@ import numpy as np
 import yaml
 
 from .effects import CATALOG, Effect, EffectError, make_effect
-from .kernel import NPAR, NPLANT
+from .kernel import NPAR
 
 PLANT_KEYS = {
     # name: (unit, lower, upper, meaning)
@@ -203,8 +203,6 @@ class Model:
             yaml.safe_dump(self.to_dict(), f, sort_keys=False)
         return path
 
-
-assert NPLANT == 8
 
 
 def models_dirs():

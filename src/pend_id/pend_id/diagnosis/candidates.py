@@ -61,10 +61,10 @@ def grid(effect_id, s, dt):
         'cart_viscous': {'b_v': [M * k for k in (0.5, 2.0, 8.0)]},
         'motor_back_emf': {'k_e': [M * k for k in (0.5, 2.0, 8.0)]},
         'cart_coulomb': {'b_c': [F * k for k in (0.05, 0.15, 0.4, 1.0)]},
-        'cart_stribeck': {'b_s': [F * k for k in (0.05, 0.2)], 'eta_s': [v * k for k in (0.1, 0.5)]},
+        'cart_stribeck': {'b_s': [F * k for k in (0.05, 0.3)], 'eta_s': [v * k for k in (0.2, 1.0)]},
         'pole_viscous': {'b_v': [J * k for k in (0.1, 0.5, 2.0)]},
-        'pole_coulomb': {'b_c': [mgl * k for k in (0.003, 0.01, 0.03)]},
-        'pole_stribeck': {'b_s': [mgl * k for k in (0.005, 0.02)], 'eta_s': [w * k for k in (0.1, 0.5)]},
+        'pole_coulomb': {'b_c': [mgl * k for k in (0.005, 0.02, 0.06)]},
+        'pole_stribeck': {'b_s': [mgl * k for k in (0.01, 0.05)], 'eta_s': [w * k for k in (0.2, 1.0)]},
         'pole_air_drag': {'c_d': [J * k / max(w, 1e-3) for k in (0.1, 0.5, 2.0)]},
         'cart_bias_force': {'f_b': [F * k for k in (-0.05, 0.05)]},
         'pwm_deadband': {'width': [s['u_rms'] * k for k in (0.03, 0.1, 0.3)]},
@@ -162,7 +162,7 @@ def candidate_ids(model, include=None, exclude=()):
     return ids
 
 
-def fit_candidate(session, base_fit, effect_id, scales):
+def fit_candidate(session, base_fit, effect_id, scales, max_iter=20):
     """Add ``effect_id`` to the baseline fit's model and estimate it with the free parameters."""
     model = base_fit.model
     pts = starts(effect_id, scales, session.dt, None)
@@ -180,7 +180,8 @@ def fit_candidate(session, base_fit, effect_id, scales):
             costs.append(f.sse)
         p = pts[int(np.argmin(costs))]
         m = model.with_effects(make_effect(effect_id, **p))
-        best = session.fit(m, names=tuple(free + cont), s0=base_fit.s0, bounds=bounds(effect_id, scales))
+        best = session.fit(m, names=tuple(free + cont), s0=base_fit.s0, bounds=bounds(effect_id, scales),
+                           max_iter=max_iter)
         best.std.update({n: session.dt / math.sqrt(12.0) for n in disc})
         best.params.update({n: m.get(n) for n in disc})
     else:
@@ -189,7 +190,7 @@ def fit_candidate(session, base_fit, effect_id, scales):
         fv = [model.get(n) for n in free]
         st = [np.array(fv + [p[k.split('.', 1)[1]] for k in cont]) for p in pts[1:]]
         best = session.fit(m, names=tuple(free + cont), starts=st, s0=base_fit.s0,
-                           bounds=bounds(effect_id, scales))
+                           bounds=bounds(effect_id, scales), max_iter=max_iter)
     return best
 
 
@@ -197,6 +198,7 @@ TOP_K = 3
 """Candidates refitted on all estimation windows after the screening (plus their aliases)."""
 SCREEN_MIN_WINDOWS = 60
 SCREEN_WINDOWS = 50
+SCREEN_ITER = 6
 """Screening uses every k-th window, about this many."""
 
 
@@ -206,12 +208,18 @@ def _evidence(session, base_fit, f, eid, base_val, refined):
     gain = None
     if val is not None and base_val is not None and base_val['sse'] > 0:
         gain = 1.0 - val['sse'] / base_val['sse']
-    eff_params = {k: v for k, v in f.params.items() if k.startswith(eid + '.')}
+    eff_params = {f'{eid}.{p.name}': float(f.model.get(f'{eid}.{p.name}')) for p in CATALOG[eid].params}
+    std = {k: f.std.get(k, session.dt / math.sqrt(12.0) if k in DISCRETE else None) for k in eff_params}
+    converged, message = bool(f.converged), f.message
+    if score < -0.01:   # adding an effect cannot make the best fit worse: the estimator failed
+        converged = False
+        message = ('the fit is worse than without the effect: the estimator did not reach this '
+                   'effect\'s minimum (non-smooth cost); ' + message)
     return {'effect': eid, 'score': float(score), 'delta_bic': float(f.bic() - base_fit.bic()),
             'heldout_gain': gain, 'heldout_fit_pct': None if val is None else val['fit_pct'],
-            'params': eff_params, 'std': {k: f.std.get(k) for k in eff_params},
+            'params': eff_params, 'std': std,
             'free_params': {k: v for k, v in f.params.items() if k not in eff_params},
-            'converged': bool(f.converged), 'message': f.message, 'iterations': f.iterations,
+            'converged': converged, 'message': message, 'iterations': f.iterations,
             'refined': refined, 'explanation': explanation(eid, f.params, f.model),
             'story': CATALOG[eid].story, '_fit': f}
 
@@ -230,7 +238,7 @@ def rank(session, base_fit, effect_ids, scales, base_val=None):
     screened = []
     for eid in effect_ids:
         session.progress(f'screening {eid}')
-        f = fit_candidate(screen, base_s, eid, scales)
+        f = fit_candidate(screen, base_s, eid, scales, max_iter=SCREEN_ITER if screen is not session else 20)
         screened.append((f.bic() - base_s.bic(), eid, f))
     screened.sort(key=lambda t: t[0])
     top = [eid for _, eid, _ in screened[:TOP_K]]
@@ -278,7 +286,25 @@ def _residual_vector(session, fit):
     return e.ravel()
 
 
+DRY = ('coulomb', 'stribeck', 'deadband')
+
+
+def _tell_apart(a, b):
+    """The experiment that separates effects a and b: the catalog's, else one from their laws."""
+    t = CATALOG[a].tell_apart or CATALOG[b].tell_apart
+    if t and (b in CATALOG[a].aliases or a in CATALOG[b].aliases):
+        return t
+    dry = [any(k in e for k in DRY) for e in (a, b)]
+    if dry[0] != dry[1]:
+        return ('runs at clearly different speeds (slow and fast pushes or swings, and rests): viscous '
+                'resistance grows with speed, dry friction does not and holds the body at rest')
+    return t or 'an experiment exciting the two effects differently (other amplitudes, speeds or rest phases)'
+
+
 def _flag_alike(cands):
+    """Mark pairs the data can hardly tell apart: a declared alias or a nearly identical
+    correction of the residual (cosine > 0.9) with a close score, or - for effects acting on the
+    same body - the same share of the held-out error removed (within 5 points)."""
     for c in cands:
         c['alike'] = []
     for i, a in enumerate(cands):
@@ -289,12 +315,15 @@ def _flag_alike(cands):
             cos = float(a['_dr'] @ b['_dr'] / (na * nb)) if na > 0 and nb > 0 else 0.0
             close = a['score'] > 0 and b['score'] >= 0.7 * a['score']
             declared = b['effect'] in CATALOG[a['effect']].aliases or a['effect'] in CATALOG[b['effect']].aliases
-            if close and (declared or cos > 0.9):
-                tell = CATALOG[a['effect']].tell_apart or CATALOG[b['effect']].tell_apart or \
-                    'an experiment exciting the two effects differently (other amplitudes, speeds or rest phases)'
+            ha, hb = a['heldout_gain'], b['heldout_gain']
+            same_body = CATALOG[a['effect']].kind == CATALOG[b['effect']].kind
+            held = (same_body and ha is not None and hb is not None and ha > HELDOUT_MARGIN
+                    and hb > HELDOUT_MARGIN and abs(ha - hb) <= 0.05)
+            if (close and (declared or cos > 0.9)) or held:
+                tell = _tell_apart(a['effect'], b['effect'])
                 for x, y in ((a, b), (b, a)):
                     x['alike'].append({'effect': y['effect'], 'similarity': cos, 'declared_alias': bool(declared),
-                                       'tell_apart': tell})
+                                       'same_heldout_gain': bool(held), 'tell_apart': tell})
 
 
 def public(c):

@@ -1,0 +1,113 @@
+"""``pend-id compare|diagnose|fit|ladder`` end to end on a thesis-format CSV folder."""
+import base64
+import csv
+import json
+from functools import lru_cache
+
+import pytest
+
+from pend_plant.effects import make_effect
+from pend_plant.model import load_model
+from pend_plant.units import angle_rad_to_pct, cart_m_to_pct
+
+from pend_id.cli import main
+from pend_id.data import load_runs
+from pend_id.diagnosis import synthetic
+
+NOMINAL = load_model('utfpr2022')
+
+
+@lru_cache(maxsize=None)
+def _runs():
+    true = NOMINAL.with_effects(make_effect('cart_viscous', b_v=3.0))
+    return tuple(synthetic.experiments(true, 2, 10.0, seed=30))
+
+
+def write_csv_folder(folder, runs):
+    folder.mkdir(exist_ok=True)
+    for r in runs:
+        with open(folder / f'{r.name}.csv', 'w', newline='') as f:
+            w = csv.writer(f)
+            w.writerow(['t_ms', 'pwm_pct', 'x_pct', 'theta_pct', 'x_setpoint_pct'])
+            for k in range(len(r.t)):
+                w.writerow([round(1000 * r.t[k]), r.u[k], float(cart_m_to_pct(r.x[k])),
+                            float(angle_rad_to_pct(r.theta[k])), float(cart_m_to_pct(r.setpoint[k]))])
+    return folder
+
+
+@pytest.fixture(scope='module')
+def data_dir(tmp_path_factory):
+    return write_csv_folder(tmp_path_factory.mktemp('diag') / 'runs', _runs())
+
+
+def test_csv_round_trip_keeps_the_signals(data_dir):
+    runs = load_runs(data_dir)
+    assert len(runs) == 2 and runs[0].setpoint is not None
+    assert abs(runs[0].x - _runs()[0].x).max() < 1e-6
+
+
+def test_compare_writes_fits_regimes_and_plots(data_dir, tmp_path, capsys):
+    js = tmp_path / 'c.json'
+    assert main(['compare', str(data_dir), '--model', 'utfpr2022', '--angle-limit', '0',
+                 '--json', str(js), '--plot', str(tmp_path / 'png')]) == 0
+    d = json.loads(js.read_text())
+    assert set(d['fit_pct']) == {'x', 'theta'} and d['horizon_s'] == 0.25
+    names = {r['regime'] for r in d['regimes']}
+    assert {'all', 'stuck', 'moving', 'reversal', 'high_speed', 'large_angle', 'saturated',
+            'after_setpoint_step'} <= names
+    assert set(d['fit_pct_by_horizon']) == {'0.05', '0.2', '0.5'}
+    assert len(d['worst_windows']) == 5
+    assert (tmp_path / 'png' / 'compare_prediction.png').stat().st_size > 10000
+    assert 'residual by regime' in capsys.readouterr().out
+
+
+def test_compare_closed_loop_with_a_controller(data_dir, tmp_path):
+    js = tmp_path / 'cl.json'
+    assert main(['compare', str(data_dir), '--model', 'utfpr2022', '--angle-limit', '0',
+                 '--controller', 'lqr', '--json', str(js)]) == 0
+    d = json.loads(js.read_text())
+    assert d['mode'] == 'closed_loop' and set(d['fit_pct']) == {'x', 'theta'}
+    assert d['fit_pct']['x'] > 0   # the simulated loop follows the recorded set-point steps
+
+
+def test_diagnose_fit_ladder_from_the_command_line(data_dir, tmp_path, capsys):
+    inc = ['cart_viscous', 'motor_back_emf', 'cart_coulomb', 'pole_viscous']
+    js = tmp_path / 'd.json'
+    assert main(['diagnose', str(data_dir), '--model', 'utfpr2022', '--angle-limit', '0',
+                 '--include', *inc, '--json', str(js)]) == 0
+    d = json.loads(js.read_text())
+    assert d['needed'] is True
+    c = d['candidates']
+    assert c[0]['effect'] in ('cart_viscous', 'motor_back_emf')
+    assert {'effect', 'score', 'params', 'std', 'delta_bic', 'heldout_gain', 'explanation', 'alike'} <= set(c[0])
+    assert c[0]['alike'] and c[0]['alike'][0]['tell_apart']
+    assert 'looks alike to the data' in capsys.readouterr().out
+
+    yaml_out = tmp_path / 'improved.yaml'
+    js = tmp_path / 'f.json'
+    assert main(['fit', str(data_dir), '--model', 'utfpr2022', '--angle-limit', '0', '--add', 'cart_viscous',
+                 '--out', str(yaml_out), '--json', str(js)]) == 0
+    f = json.loads(js.read_text())
+    assert f['after']['fit_pct']['x'] > f['before']['fit_pct']['x']
+    assert f['params']['cart_viscous.b_v'] == pytest.approx(3.0, rel=0.15)
+    assert load_model(str(yaml_out)).get('cart_viscous.b_v') == pytest.approx(f['params']['cart_viscous.b_v'])
+
+    html = tmp_path / 'r.html'
+    js = tmp_path / 'l.json'
+    assert main(['ladder', str(data_dir), '--model', 'utfpr2022', '--angle-limit', '0', '--include', *inc,
+                 '--report', str(html), '--json', str(js)]) == 0
+    lad = json.loads(js.read_text())
+    assert lad['steps'][0]['effect'] is None
+    assert lad['steps'][1]['effect'] in ('cart_viscous', 'motor_back_emf')
+    assert lad['steps'][1]['fit_pct']['theta'] > lad['steps'][0]['fit_pct']['theta']
+    text = html.read_text()
+    assert 'src="data:image/png;base64,' in text and 'src="http' not in text
+    b64 = text.split('src="data:image/png;base64,')[1].split('"')[0]
+    assert base64.b64decode(b64)[:8] == b'\x89PNG\r\n\x1a\n'
+
+
+def test_bad_model_and_bad_effect_give_clear_errors(data_dir, capsys):
+    with pytest.raises(SystemExit):
+        main(['diagnose', str(data_dir), '--model'])
+    with pytest.raises(ValueError, match='unknown effect'):
+        main(['fit', str(data_dir), '--model', 'utfpr2022', '--add', 'warp_drive'])
