@@ -426,6 +426,7 @@ def _interrupt(signum, frame):
 def main(args=None):
     # Python's own Ctrl-C handling keeps the context valid until PWM 0 and STOP are sent
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGINT, signal.default_int_handler)   # even if started with SIGINT ignored
     signal.signal(signal.SIGTERM, _interrupt)
     node = SerialBridge()
     try:

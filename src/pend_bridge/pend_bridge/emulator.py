@@ -21,7 +21,7 @@ Firmware behaviour emulated:
   (``<PWM#pct>``) applies while fresh: no PWM frame for ``pwm_timeout`` s (0.1 s) zeroes it.
   ``<CTRL#1>`` runs the on-board cascade PI-DF (:class:`pend_control.cascade.CascadePIDF`, gains
   from ``<GAIN#...>``, set-point from ``<SPX#...>``, output limit 70 %); ``<POSX#pct>`` moves the
-  cart there with a proportional law (isManual) while control is off.
+  cart there with a PD law (isManual) while control is off.
 * Fault injection for tests: :meth:`inject` raw bytes, :meth:`drop_info`, :meth:`truncate_info`,
   :meth:`mute` (no output for a while), and random garbage / drops at given rates.
 """
@@ -52,9 +52,10 @@ DEFAULT_GAINS = (-95.7, -445.0, -1.27, 0.010, 0.088, 0.008, 0.078, 0.250)
 CONTROL_LIMIT_PCT = 70.0
 """Output clamp of the on-board controller (thesis Fig. 38), % PWM."""
 
-GOTO_GAIN = 4.0           # % PWM per % of rail, goTo() proportional law
+GOTO_KP = 0.5             # % PWM per % of rail, goTo() PD law
+GOTO_KD = 0.2             # % PWM per (% of rail)/s
 GOTO_LIMIT_PCT = 25.0     # % PWM
-GOTO_TOLERANCE_PCT = 0.5  # % of rail
+GOTO_TOLERANCE_PCT = 0.5  # % of rail (and 0.5 %/s) to call the move done
 
 
 class FirmwareEmulator:
@@ -249,10 +250,11 @@ class FirmwareEmulator:
                 self.manual, self.trip = False, True
                 return 0.0
             err = self.goto_pct - x_pct
-            if abs(err) < GOTO_TOLERANCE_PCT and abs(y[1]) < 0.01:
+            v_pct = float(units.cart_m_to_pct(y[1], self.rail_length))
+            if abs(err) < GOTO_TOLERANCE_PCT and abs(v_pct) < GOTO_TOLERANCE_PCT:
                 self.manual = False
                 return 0.0
-            return float(np.clip(GOTO_GAIN * err, -GOTO_LIMIT_PCT, GOTO_LIMIT_PCT))
+            return float(np.clip(GOTO_KP * err - GOTO_KD * v_pct, -GOTO_LIMIT_PCT, GOTO_LIMIT_PCT))
         if not self.able:
             if driving and was_able:      # left the limits under power: stop and latch
                 self.control_on, self.trip = False, True
@@ -383,6 +385,7 @@ def main(argv=None):
                            link=args.link)
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    signal.signal(signal.SIGINT, signal.default_int_handler)   # even if started with SIGINT ignored
     where = f'{emu.port} (link {args.link})' if args.link else emu.port
     print(f'firmware emulator, protocol v{PROTOCOL_VERSION}, model {emu.model.name}: '
           f'serving on {where}', flush=True)

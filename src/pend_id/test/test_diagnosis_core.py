@@ -38,7 +38,9 @@ def test_windows_cover_the_runs_and_prediction_masks_hide_the_fitted_part():
     runs = list(nominal_runs())
     W = make_windows(runs, 0.25)
     assert W.n == 25
-    assert len(W) == sum((len(r.t) - 1) // 25 for r in runs)
+    # full windows, plus a last partial one when it holds at least half a window
+    assert len(W) == sum(len([s for s in range(0, len(r.t) - 1, 25) if len(r.t) - 1 - s >= 13]) for r in runs)
+    assert W.fit_mask[-1].sum() < 26 or (len(runs[-1].t) - 1) % 25 == 0
     assert W.fit_mask.all() and W.eval_mask.all()
     P = make_windows(runs, 0.5, lookback_s=0.2)
     assert P.n == 70

@@ -4,7 +4,8 @@ Publishes ``joint_states`` (sensor_msgs/JointState: ``cart`` position m / veloci
 ``pole`` position rad / velocity rad/s) every ``1/rate_hz`` s of wall time, advancing the plant
 by the same simulated time; subscribes ``pwm_cmd`` (std_msgs/Float64, % PWM). If no command
 arrives for ``watchdog_timeout`` s the command is zeroed and a warning logged once per outage.
-Service ``reset`` (std_srvs/Trigger) puts the plant back to ``initial_state``. Parameter changes
+Service ``reset`` (std_srvs/Trigger) puts the plant back to ``initial_state``. Message stamps are
+the simulated sample times (start time + n * period), so recordings have uniform samples. Parameter changes
 to the model, effects, noise or initial state rebuild the simulator and reset it.
 """
 import math
@@ -53,6 +54,7 @@ class PlantSim(Node):
         self.create_subscription(Float64, 'pwm_cmd', self._on_cmd, 10)
         self.create_service(Trigger, 'reset', self._on_reset)
         self.add_on_set_parameters_callback(self._on_params)
+        self._restart_clock()
         self._timer = self.create_timer(1.0 / self.get_parameter('rate_hz').value, self._tick)
         self.get_logger().info(f'plant_sim running model {self._sim.model.name} '
                                f'with effects {[e.id for e in self._sim.model.effects]}')
@@ -87,7 +89,14 @@ class PlantSim(Node):
         if 'rate_hz' in overrides:
             self._timer.timer_period_ns = int(1e9 / overrides['rate_hz'])
             self._substeps = max(1, int(round(1.0 / overrides['rate_hz'] / self._sim.Ts)))
+            self._restart_clock()
         return SetParametersResult(successful=True)
+
+    def _restart_clock(self):
+        # Stamps are the simulated sample times, anchored to the clock at start or reset, so a
+        # recording has exactly uniform samples whatever the timer's jitter on a loaded machine.
+        self._t0_ns = self.get_clock().now().nanoseconds
+        self._ticks = 0
 
     def _on_cmd(self, msg):
         if not math.isfinite(msg.data):
@@ -102,6 +111,7 @@ class PlantSim(Node):
     def _on_reset(self, request, response):
         self._sim.reset(np.array(self._sim_x0()))
         self._cmd = 0.0
+        self._restart_clock()
         response.success = True
         response.message = f'plant reset to {self._sim_x0()}'
         return response
@@ -122,8 +132,10 @@ class PlantSim(Node):
             self._cmd = 0.0
         for _ in range(self._substeps):
             y = self._sim.step(self._cmd)
+        self._ticks += 1
+        stamp = self._t0_ns + int(round(self._ticks * self._sim.Ts * self._substeps * 1e9))
         msg = JointState()
-        msg.header.stamp = now.to_msg()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
         msg.name = ['cart', 'pole']
         msg.position = [float(y[0]), float(y[2])]
         msg.velocity = [float(y[1]), float(y[3])]

@@ -106,6 +106,8 @@ def fit(runs, model, add=(), *, horizon_s=HORIZON_S, dt=2.5e-3, progress=None, s
     scales = cand.data_scales(before.model, s.est_runs)
     for spec in add:
         eid = spec.partition(':')[0]
+        if eid not in CATALOG:
+            raise ValueError(f'unknown effect {eid!r}; known: {", ".join(CATALOG)}')
         if ':' in spec:
             m = _with_added(current.model, [spec])
             current = s.fit(m, s0=current.s0)

@@ -15,8 +15,11 @@ on the estimation windows. Evidence per candidate:
   same, cosine > 0.9), with the experiment that tells them apart.
 
 Ranking is by ``delta_bic`` on the user's data. A candidate is worth adding (``needed``) when it
-lowers the BIC by more than :data:`BIC_MARGIN` AND removes more than :data:`HELDOUT_MARGIN` of the
-held-out error (or, without held-out data, more than :data:`SCORE_MARGIN` of the residual).
+lowers the BIC by more than :data:`BIC_MARGIN` AND removes more than :data:`HELDOUT_MARGIN` (20 %)
+of the held-out error (or, without held-out data, more than :data:`SCORE_MARGIN` of the residual).
+The held-out margin is large on purpose: with dry friction the state fitted at each prediction
+origin has local minima, and the held-out error of one model moves by about 10 % under tiny
+parameter changes; an effect worth adding must stand out of that.
 
 Starting grids are built from the plant's own scales, not from any particular simulator: the
 drive force F = gain * rms(u), the cart mass M + m, the pole's inertia about the pivot I + m l^2,
@@ -32,7 +35,10 @@ import numpy as np
 from pend_plant.effects import CATALOG, make_effect
 
 BIC_MARGIN = 10.0
-HELDOUT_MARGIN = 0.02
+HELDOUT_MARGIN = 0.2
+HELDOUT_ALIKE = 0.15
+"""Same-body candidates whose held-out gains differ by less than this look alike (the noise of
+held-out errors under stick-slip is about 0.1)."""
 SCORE_MARGIN = 0.05
 NOT_CANDIDATES = ('encoder_quantization',)
 
@@ -48,7 +54,10 @@ def data_scales(model, runs):
     u = np.concatenate([r.u for r in runs])
     v = np.concatenate([np.gradient(r.x, r.Ts) for r in runs])
     w = np.concatenate([np.gradient(r.theta, r.Ts) for r in runs])
+    res = resolution(runs)
+    Ts = runs[0].Ts
     return {'F': max(model.actuator.gain * _rms(u), 1e-3), 'u_rms': max(_rms(u), 1e-3),
+            'dv': max(res['x'], 1e-6) / Ts, 'dw': max(res['theta'], 1e-6) / Ts,
             'M': p.cart_mass + p.pole_mass, 'J': p.pole_inertia + p.pole_mass * p.pole_com_distance ** 2,
             'mgl': p.pole_mass * p.gravity * p.pole_com_distance, 'v': max(_rms(v), 1e-3),
             'w': max(_rms(w), 1e-3), 'Ts': runs[0].Ts}
@@ -83,13 +92,14 @@ def grid(effect_id, s, dt):
 
 
 def bounds(effect_id, s):
-    """Estimator bounds narrower than the catalog's, where a parameter beyond them makes the effect
-    indistinguishable from a simpler one in this data: a Stribeck speed far above the speeds
-    reached is plain Coulomb friction."""
+    """Estimator bounds narrower than the catalog's, where a parameter beyond them cannot be seen
+    in this data: a Stribeck speed far above the speeds reached is plain Coulomb friction, one
+    below the velocity resolution of the encoders (one count per sample period) is unobservable
+    (and would only absorb the integrator's stick-slip timing)."""
     if effect_id == 'cart_stribeck':
-        return {'cart_stribeck.eta_s': (1e-4, 3.0 * s['v'])}
+        return {'cart_stribeck.eta_s': (s['dv'], max(3.0 * s['v'], 2 * s['dv']))}
     if effect_id == 'pole_stribeck':
-        return {'pole_stribeck.eta_s': (1e-4, 3.0 * s['w'])}
+        return {'pole_stribeck.eta_s': (s['dw'], max(3.0 * s['w'], 2 * s['dw']))}
     return {}
 
 
@@ -154,6 +164,9 @@ def resolution(runs):
 
 
 def candidate_ids(model, include=None, exclude=()):
+    unknown = [e for e in list(include or ()) + list(exclude) if e not in CATALOG]
+    if unknown:
+        raise ValueError(f'unknown effect(s) {unknown}; known: {", ".join(CATALOG)}')
     ids = [e for e in (include or CATALOG) if e not in NOT_CANDIDATES and not model.has(e)
            and e not in exclude]
     unknown = [e for e in ids if e not in CATALOG]
@@ -304,7 +317,7 @@ def _tell_apart(a, b):
 def _flag_alike(cands):
     """Mark pairs the data can hardly tell apart: a declared alias or a nearly identical
     correction of the residual (cosine > 0.9) with a close score, or - for effects acting on the
-    same body - the same share of the held-out error removed (within 5 points)."""
+    same body - the same share of the held-out error removed (within HELDOUT_ALIKE)."""
     for c in cands:
         c['alike'] = []
     for i, a in enumerate(cands):
@@ -318,7 +331,7 @@ def _flag_alike(cands):
             ha, hb = a['heldout_gain'], b['heldout_gain']
             same_body = CATALOG[a['effect']].kind == CATALOG[b['effect']].kind
             held = (same_body and ha is not None and hb is not None and ha > HELDOUT_MARGIN
-                    and hb > HELDOUT_MARGIN and abs(ha - hb) <= 0.05)
+                    and hb > HELDOUT_MARGIN and abs(ha - hb) <= HELDOUT_ALIKE)
             if (close and (declared or cos > 0.9)) or held:
                 tell = _tell_apart(a['effect'], b['effect'])
                 for x, y in ((a, b), (b, a)):

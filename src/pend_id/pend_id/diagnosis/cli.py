@@ -105,6 +105,9 @@ def _print_compare(res):
     print('residual by regime (ratio > 1: the model does worse there):')
     print(f'  {"regime":22s} {"share":>6s} {"rms x mm":>9s} {"rms th deg":>10s} {"ratio":>6s}')
     for r in res['regimes']:
+        if r['n'] == 0:
+            print(f'  {r["regime"]:22s}   0.0%   (no samples)')
+            continue
         print(f'  {r["regime"]:22s} {100 * r["share"]:5.1f}% {1e3 * r["rms_x_m"]:9.2f} '
               f'{57.29578 * r["rms_theta_rad"]:10.3f} {r["ratio"]:6.2f}')
     print('worst windows:', ', '.join(f'{w["run"]} {w["t0_s"]:.2f}-{w["t1_s"]:.2f} s' for w in res['worst_windows']))

@@ -216,7 +216,7 @@ def solve(prob, p_init=None, s0_init=None, *, max_iter=20, tol=1e-3, lam=1e-3, p
     Windows whose states fell into a poor basin while the parameters moved are caught by up to
     ``rounds`` restarts: at the LM solution every window's state is re-fitted from the data by
     continuation, kept where better, and LM continues while that lowers the cost by > 1 %."""
-    per_round = max(4, max_iter // rounds) if prob.nuisance else max_iter
+    per_round = min(max_iter, max(4, max_iter // rounds)) if prob.nuisance else max_iter
     res = _solve(prob, p_init, s0_init, max_iter=per_round, tol=tol, lam=lam, progress=progress,
                  inner_iter=inner_iter)
     total_it = res.iterations

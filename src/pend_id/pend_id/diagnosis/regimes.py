@@ -84,6 +84,8 @@ def regime_table(runs, pred, saturation=100.0):
         sel = np.array([per_run[i][k] if i in per_run and k < len(per_run[i]) else False
                         for i, k in zip(ri, ki)], bool)
         if sel.sum() == 0:
+            rows.append({'regime': name, 'share': 0.0, 'n': 0, 'rms_x_m': None, 'rms_theta_rad': None,
+                         'ratio': None})
             continue
         es = e[sel]
         rms = np.sqrt(np.mean(es ** 2, axis=0))

@@ -59,7 +59,7 @@ def plot_prediction(runs, result, path, max_runs=3):
 
 def plot_regimes(result, path):
     plt = _plt()
-    rows = [r for r in result['regimes'] if r['regime'] != 'all']
+    rows = [r for r in result['regimes'] if r['regime'] != 'all' and r['n'] > 0]
     fig, ax = plt.subplots(figsize=(7, 3.5))
     ax.bar([r['regime'] for r in rows], [r['ratio'] for r in rows], color='tab:blue')
     ax.axhline(1.0, color='k', lw=1)
@@ -127,8 +127,10 @@ def html_report(path, *, ladder=None, compare=None, runs=None, title='Model agai
         parts.append(_table([[h, _f(v['x']), _f(v['theta'])] for h, v in compare['fit_pct_by_horizon'].items()],
                             ['horizon (s)', 'fit x (%)', 'fit theta (%)']))
         parts.append('<h3>Residual by regime</h3>')
-        parts.append(_table([[r['regime'], _f(100 * r['share'], '.1f'), _f(1e3 * r['rms_x_m'], '.2f'),
-                              _f(np.degrees(r['rms_theta_rad']), '.2f'), _f(r['ratio'])] for r in compare['regimes']],
+        parts.append(_table([[r['regime'], _f(100 * r['share'], '.1f'),
+                              _f(None if r['n'] == 0 else 1e3 * r['rms_x_m'], '.2f'),
+                              _f(None if r['n'] == 0 else np.degrees(r['rms_theta_rad']), '.2f'),
+                              _f(r['ratio'])] for r in compare['regimes']],
                             ['regime', 'share (%)', 'rms x (mm)', 'rms theta (deg)', 'ratio']))
         if runs is not None:
             p = os.path.join(out_dir, '.diag_prediction.png')

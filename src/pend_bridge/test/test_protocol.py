@@ -1,0 +1,147 @@
+"""Protocol v1: encode/decode, the streaming parser under chunking, malformed input and garbage."""
+import math
+
+import numpy as np
+import pytest
+
+from pend_bridge.kinematics import InfoToJoint, wrap_pct
+from pend_bridge.protocol import (COMMANDS, MAX_FRAME_LEN, PROTOCOL_VERSION, Flags, Frame,
+                                  FrameError, FrameParser, Info, decode, encode, flag_names)
+from pend_plant import units
+
+SAMPLES = [
+    Frame('START'), Frame('STOP'), Frame('VER'), Frame('VER', (PROTOCOL_VERSION,)),
+    Frame('SETX'), Frame('SET0'), Frame('SPX', (35.5,)), Frame('POSX', (80.25,)),
+    Frame('FAN_SPD', (40,)), Frame('PWM', (-12.5,)), Frame('CTRL', (1,)),
+    Frame('GAIN', (-95.7, -445.0, -1.27, 0.01, 0.088, 0.008, 0.078, 0.25)),
+    Frame('INFO', (7, 70, 49.875, -3.125, 12.5, 50.0, 53)),
+]
+
+
+def stream():
+    return b''.join(f.encode() + b'\r\n' for f in SAMPLES)
+
+
+def test_every_command_round_trips():
+    assert {f.command for f in SAMPLES} == set(COMMANDS)
+    for frame in SAMPLES:
+        data = frame.encode()
+        assert data.startswith(b'<') and data.endswith(b'>')
+        assert decode(data[1:-1]) == frame
+    assert encode('PWM', 10) == b'<PWM#10.00>'
+    assert encode('START') == b'<START>'
+    assert encode('INFO', 1, 2, 3.14159, 0, 0, 50, 5) == b'<INFO#1,2,3.142,0.000,0.00,50.00,5>'
+
+
+@pytest.mark.parametrize('command, values, why', [
+    ('PWM', (), 'takes 1'), ('PWM', (150.0,), 'outside'), ('PWM', (math.nan,), 'not finite'),
+    ('CTRL', (0.5,), 'integer'), ('NOPE', (), 'unknown'), ('START', (1,), 'takes 0'),
+])
+def test_encode_refuses_bad_values(command, values, why):
+    with pytest.raises(FrameError, match=why):
+        encode(command, *values)
+
+
+@pytest.mark.parametrize('body, why', [
+    ('PWM#abc', 'not a number'), ('PWM#nan', 'not a number'), ('PWM#1,2', 'needs 1'),
+    ('INFO#1,2,3', 'needs 7'), ('HELLO', 'unknown'), ('pwm#1', 'bad command'),
+    ('', 'bad command'), ('INFO#1.5,2,3,4,5,6,7', 'not an integer'),
+    ('INFO#1,2,3,4,5,6,999', 'outside'), ('PWM#1e999', 'not finite'),
+    (b'PWM#\xff', 'non-ASCII'), ('GAIN#1,2,3,0,1,2,3,4', 'outside'),
+])
+def test_decode_says_why_a_frame_is_malformed(body, why):
+    with pytest.raises(FrameError, match=why):
+        decode(body)
+
+
+def test_parser_gives_the_same_frames_for_every_split_point():
+    data = stream()
+    for cut in range(len(data) + 1):
+        p = FrameParser()
+        frames = p.feed(data[:cut]) + p.feed(data[cut:])
+        assert frames == SAMPLES, cut
+        assert p.malformed == 0 and p.skipped_bytes == 0
+    p = FrameParser()   # byte by byte
+    assert [f for b in data for f in p.feed(bytes([b]))] == SAMPLES
+
+
+def test_malformed_frames_are_counted_and_skipped_keeping_the_good_ones():
+    good = [Frame('PWM', (1.0,)), Frame('STOP'), Frame('SPX', (20.0,))]
+    data = (b'noise' + good[0].encode() + b'<PWM#x>' + b'<INFO#1,2' + good[1].encode()
+            + b'<BOGUS#1>' + b'<' + b'A' * (MAX_FRAME_LEN + 10) + b'>' + b'>>' + good[2].encode()
+            + b'<PWM#1,2>')
+    p = FrameParser()
+    frames = []
+    for i in range(0, len(data), 7):
+        frames += p.feed(data[i:i + 7])
+    assert frames == good
+    # PWM#x, truncated INFO, BOGUS, over-long, PWM with two fields
+    assert p.malformed == 5
+    assert p.frames == 3
+    assert p.skipped_bytes == len(b'noise') + 10 + 1 + 2   # outside frames: the 10 extra A's, > and >>
+    assert 'needs 1' in p.last_error
+    assert p.errors['truncated frame b\'INFO#1,2\''] == 1
+
+
+def test_random_garbage_between_frames_never_loses_a_good_frame():
+    rng = np.random.default_rng(7)
+    expected, data = [], bytearray()
+    for k in range(400):
+        if rng.random() < 0.5:
+            data += rng.integers(0, 256, int(rng.integers(1, 60)), dtype=np.uint8).tobytes()
+        f = Frame('INFO', (k, 10 * k, round(rng.uniform(0, 100), 3),
+                           round(rng.uniform(-100, 100), 3), round(rng.uniform(-100, 100), 2),
+                           50.0, int(rng.integers(0, 256))))
+        expected.append(f)
+        data += f.encode()
+    p = FrameParser()
+    frames = []
+    pos = 0
+    while pos < len(data):
+        n = int(rng.integers(1, 50))
+        frames += p.feed(bytes(data[pos:pos + n]))
+        pos += n
+    assert frames == expected
+    assert p.malformed + p.skipped_bytes > 0
+
+
+def test_pure_garbage_never_raises():
+    rng = np.random.default_rng(3)
+    p = FrameParser()
+    for _ in range(200):
+        p.feed(rng.integers(0, 256, 256, dtype=np.uint8).tobytes())
+    p.feed(b'<' + bytes(range(256)) + b'>')
+    assert p.feed(b'<STOP>') == [Frame('STOP')]
+
+
+def test_info_fields_and_flags():
+    info = Info.from_frame(decode('INFO#5,50,25.000,10.000,-3.50,60.00,53'))
+    assert info.flags == Flags.CONNECTED | Flags.ABLE | Flags.REF_X | Flags.REF_THETA
+    assert flag_names(info.flags) == ['CONNECTED', 'ABLE', 'REF_X', 'REF_THETA']
+    assert Info.from_frame(decode(info.encode()[1:-1])) == info
+    with pytest.raises(FrameError):
+        Info.from_frame(Frame('STOP'))
+
+
+def test_info_to_joint_state_in_si_with_backward_differences():
+    conv = InfoToJoint(rail_length=0.866)
+    a = conv.update(Info(0, 1000, 50.0, 10.0, 5.0, 40.0, Flags(0)))
+    assert a.x == pytest.approx(0.433)
+    assert a.theta == pytest.approx(math.radians(18.0))
+    assert a.xdot == 0.0 and a.thetadot == 0.0           # first sample: no difference yet
+    assert a.setpoint == pytest.approx(float(units.cart_pct_to_m(40.0)))
+    b = conv.update(Info(1, 1010, 51.0, 9.0, 5.0, 40.0, Flags(0)))
+    assert b.xdot == pytest.approx(0.00866 / 0.01)
+    assert b.thetadot == pytest.approx(-math.radians(1.8) / 0.01)
+    # a frame lost: the difference spans the real 20 ms, the drop is counted
+    c = conv.update(Info(3, 1030, 53.0, 9.0, 0.0, 40.0, Flags(0)))
+    assert c.xdot == pytest.approx(2 * 0.00866 / 0.02) and c.dropped == 1
+    # the pole swings through the bottom: +99.5 % -> -99.5 % is 1 % of 180 deg, not -199 %
+    conv.update(Info(4, 1040, 53.0, 99.5, 0.0, 40.0, Flags(0)))
+    d = conv.update(Info(5, 1050, 53.0, -99.5, 0.0, 40.0, Flags(0)))
+    assert d.thetadot == pytest.approx(math.radians(1.8) / 0.01)
+    assert d.theta == pytest.approx(-math.pi * 0.995)
+    # after a long silence velocities restart at 0
+    e = conv.update(Info(6, 3050, 60.0, -99.5, 0.0, 40.0, Flags(0)))
+    assert e.xdot == 0.0 and conv.dropped == 1
+    assert wrap_pct(100.0) == -100.0 and wrap_pct(-150.0) == 50.0

@@ -1,0 +1,166 @@
+"""serial_bridge on real DDS against the firmware emulator on a real pty (no mocks).
+
+The emulator runs in the test process (so the test can look inside the "firmware" and inject
+faults); the bridge is the installed executable, started as `ros2 run` would.
+"""
+import math
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+from std_srvs.srv import SetBool, Trigger
+
+from pend_bridge.emulator import FirmwareEmulator
+from rosprobe import Probe
+
+pytestmark = pytest.mark.ros
+
+
+@pytest.fixture
+def probe(ros_domain):
+    p = Probe()
+    yield p
+    p.close()
+
+
+@pytest.fixture
+def emulator():
+    emu = FirmwareEmulator('utfpr2022', [0.433, 0.0, 0.0, 0.0]).start()
+    yield emu
+    emu.close()
+
+
+def bridge_status(diags):
+    """The bridge's last DiagnosticStatus as (level, message, {key: value})."""
+    for arr in reversed(diags):
+        for s in arr.status:
+            if s.name == 'pend_bridge: serial link':
+                return s.level[0] if isinstance(s.level, bytes) else s.level, s.message, {
+                    kv.key: kv.value for kv in s.values}
+    return None, '', {}
+
+
+def test_bridge_streams_si_states_obeys_commands_and_stops_safely(launch, probe, emulator):
+    emu = emulator
+    bridge = launch('pend_bridge', 'serial_bridge', {
+        'port': emu.port, 'sensor_timeout': 0.5, 'command_timeout': 0.2})
+    states = probe.collect(JointState, 'joint_states')
+    diags = probe.collect(DiagnosticArray, '/diagnostics')
+    assert probe.spin_until(lambda: len(states) >= 20, 20), bridge.output()
+    assert list(states[-1].name) == ['cart', 'pole']
+    assert states[-1].position[0] == pytest.approx(0.0, abs=1e-9)   # not referenced: boot offset
+    assert 'not referenced' in bridge_status(diags)[1] or probe.spin_until(
+        lambda: 'not referenced' in bridge_status(diags)[1], 3)
+
+    reply = probe.call(Trigger, 'reference', Trigger.Request())
+    assert reply.success, reply.message
+    n = len(states)
+    assert probe.spin_until(lambda: len(states) > n + 5)
+    assert states[-1].position[0] == pytest.approx(0.433, abs=2e-5)     # SI, m
+    assert states[-1].position[1] == pytest.approx(0.0, abs=2e-5)       # rad
+
+    # not enabled yet: commands are not forwarded
+    pub = probe.node.create_publisher(Float64, 'pwm_cmd', 10)
+    pub.publish(Float64(data=25.0))
+    probe.spin_for(0.1)
+    assert all(f.values[0] == 0.0 for _, f in emu.received if f.command == 'PWM')
+
+    reply = probe.call(SetBool, 'enable', SetBool.Request(data=True))
+    assert reply.success, reply.message
+    n0 = len(states)
+    x_start = states[-1].position[0]
+    for _ in range(25):                                # 0.25 s of +25 % PWM at 100 Hz
+        pub.publish(Float64(data=25.0))
+        probe.spin_for(0.01)
+    assert any(f.command == 'PWM' and f.values[0] == 25.0 for _, f in emu.received)
+    probe.spin_for(0.6)                                # stop commanding
+    moved = states[n0:]
+    assert max(s.position[0] for s in moved) > x_start + 0.005
+    t_zero, last = emu.last_pwm_command()
+    assert last == 0.0
+    t_last_25 = max(t for t, f in emu.received if f.command == 'PWM' and f.values[0] == 25.0)
+    assert 0.0 < t_zero - t_last_25 < 0.2 + 0.15      # command_timeout plus one watchdog tick
+    assert 'no pwm_cmd for 0.2 s' in bridge.output()
+
+    # the published states are the emulator's plant, in SI, velocities by backward difference
+    hist = np.array([np.r_[y, pwm] for _, y, pwm in emu.history])
+    checked = 0
+    for s in moved:
+        err = np.abs(hist[:, 0] - s.position[0]) + np.abs(hist[:, 2] - s.position[1])
+        k = int(np.argmin(err))
+        assert err[k] < 4e-5
+        if k > 0 and abs(hist[k, 0] - hist[k - 1, 0]) > 1e-4:   # a moving sample
+            assert s.velocity[0] == pytest.approx(hist[k, 1], abs=2e-3)
+            assert s.velocity[1] == pytest.approx(hist[k, 3], abs=4e-3)
+            checked += 1
+    assert checked >= 10
+
+    # garbage on the line: counted on /diagnostics, the stream goes on
+    probe.spin_until(lambda: bridge_status(diags)[2].get('frames_malformed') is not None, 2)
+    bad0 = int(bridge_status(diags)[2]['frames_malformed'])
+    emu.inject(b'<PWM#oops><INFO#1,2>\xff\xfe<GAIN#1,2')
+    n = len(states)
+    assert probe.spin_until(lambda: int(bridge_status(diags)[2]['frames_malformed']) >= bad0 + 3, 3)
+    assert probe.spin_until(lambda: len(states) > n + 20, 3)
+
+    # the firmware goes silent: ERROR on /diagnostics, PWM 0 and STOP sent, trip latched
+    reply = probe.call(SetBool, 'enable', SetBool.Request(data=True))
+    assert reply.success, reply.message
+    t_mute = emu.sim.t
+    emu.mute(1.5)
+    assert probe.spin_until(lambda: 'no INFO' in bridge_status(diags)[1], 3), bridge.output()
+    assert bridge_status(diags)[0] == 2               # DiagnosticStatus.ERROR
+    assert emu.last_pwm_command()[1] == 0.0
+    assert any(t > t_mute for t in emu.commands('STOP'))
+    assert not emu.connected
+    n = len(states)
+    assert probe.spin_until(lambda: len(states) > n + 10, 4)          # data back...
+    probe.spin_for(0.3)
+    level, message, values = bridge_status(diags)
+    assert values['tripped'] == 'True' and values['armed'] == 'False'   # ...motor stays off
+    pub.publish(Float64(data=25.0))
+    probe.spin_for(0.1)
+    assert emu.last_pwm_command()[1] == 0.0
+
+    # Ctrl-C: PWM 0 and STOP, exit 0
+    n_stop = len(emu.commands('STOP'))
+    assert bridge.stop() == 0, bridge.output()
+    assert 'sent PWM 0 and STOP' in bridge.output()
+    probe.spin_for(0.1)
+    assert len(emu.commands('STOP')) > n_stop
+
+
+def set_param(probe, name, value):
+    v = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=value) if isinstance(
+        value, str) else ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
+    req = SetParameters.Request(parameters=[Parameter(name=name, value=v)])
+    return probe.call(SetParameters, '/serial_bridge/set_parameters', req).results[0]
+
+
+def test_emulator_executable_and_a_bridge_started_without_port(launch, probe, tmp_path):
+    link = str(tmp_path / 'due')
+    emu = launch('pend_bridge', 'firmware_emulator', args=['--link', link])
+    assert emu.wait_for_output('serving on', 20), emu.output()
+    bridge = launch('pend_bridge', 'serial_bridge', {'auto_enable': True})
+    states = probe.collect(JointState, 'joint_states')
+    diags = probe.collect(DiagnosticArray, '/diagnostics')
+    assert probe.spin_until(lambda: 'no port' in bridge_status(diags)[1], 10), bridge.output()
+    assert bridge_status(diags)[0] == 2
+    assert not states
+
+    bad = set_param(probe, 'sensor_timeout', math.nan)
+    assert not bad.successful and 'finite' in bad.reason
+    ok = set_param(probe, 'port', link)
+    assert ok.successful, ok.reason
+    assert probe.spin_until(lambda: len(states) >= 20, 10), bridge.output()
+    assert probe.spin_until(lambda: 'CONNECTED' in bridge_status(diags)[2].get(
+        'firmware_flags', ''), 5), bridge_status(diags)
+    assert bridge_status(diags)[2]['protocol_firmware'] == '1'
+    reply = probe.call(SetBool, 'enable', SetBool.Request(data=False))
+    assert reply.success, reply.message
+    assert emu.stop() == 0
+    assert probe.spin_until(lambda: bridge_status(diags)[0] == 2, 5)   # link or data lost
