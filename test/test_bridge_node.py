@@ -15,6 +15,8 @@ from std_msgs.msg import Float64
 from std_srvs.srv import SetBool, Trigger
 
 from pend_bridge.emulator import FirmwareEmulator
+from pend_plant.effect_spec import parse_effect
+from pend_plant.model import load_model
 from rosprobe import Probe
 
 pytestmark = pytest.mark.ros
@@ -29,7 +31,9 @@ def probe(ros_domain):
 
 @pytest.fixture
 def emulator():
-    emu = FirmwareEmulator('utfpr2022', [0.433, 0.0, 0.0, 0.0]).start()
+    # a viscous cart, so that a short push does not coast into the end stop
+    model = load_model('utfpr2022').with_effects(parse_effect('cart_viscous:b_v=2.0'))
+    emu = FirmwareEmulator(model, [0.433, 0.0, 0.0, 0.0]).start()
     yield emu
     emu.close()
 
@@ -65,7 +69,7 @@ def test_bridge_streams_si_states_obeys_commands_and_stops_safely(launch, probe,
 
     # not enabled yet: commands are not forwarded
     pub = probe.node.create_publisher(Float64, 'pwm_cmd', 10)
-    pub.publish(Float64(data=25.0))
+    pub.publish(Float64(data=10.0))
     probe.spin_for(0.1)
     assert all(f.values[0] == 0.0 for _, f in emu.received if f.command == 'PWM')
 
@@ -73,17 +77,17 @@ def test_bridge_streams_si_states_obeys_commands_and_stops_safely(launch, probe,
     assert reply.success, reply.message
     n0 = len(states)
     x_start = states[-1].position[0]
-    for _ in range(25):                                # 0.25 s of +25 % PWM at 100 Hz
-        pub.publish(Float64(data=25.0))
+    for _ in range(25):                                # 0.25 s of +10 % PWM at 100 Hz
+        pub.publish(Float64(data=10.0))
         probe.spin_for(0.01)
-    assert any(f.command == 'PWM' and f.values[0] == 25.0 for _, f in emu.received)
+    assert any(f.command == 'PWM' and f.values[0] == 10.0 for _, f in emu.received)
     probe.spin_for(0.6)                                # stop commanding
     moved = states[n0:]
     assert max(s.position[0] for s in moved) > x_start + 0.005
     t_zero, last = emu.last_pwm_command()
     assert last == 0.0
-    t_last_25 = max(t for t, f in emu.received if f.command == 'PWM' and f.values[0] == 25.0)
-    assert 0.0 < t_zero - t_last_25 < 0.2 + 0.15      # command_timeout plus one watchdog tick
+    t_last_10 = max(t for t, f in emu.received if f.command == 'PWM' and f.values[0] == 10.0)
+    assert 0.0 < t_zero - t_last_10 < 0.2 + 0.15      # command_timeout plus one watchdog tick
     assert 'no pwm_cmd for 0.2 s' in bridge.output()
 
     # the published states are the emulator's plant, in SI, velocities by backward difference
@@ -114,29 +118,33 @@ def test_bridge_streams_si_states_obeys_commands_and_stops_safely(launch, probe,
     emu.mute(1.5)
     assert probe.spin_until(lambda: 'no INFO' in bridge_status(diags)[1], 3), bridge.output()
     assert bridge_status(diags)[0] == 2               # DiagnosticStatus.ERROR
-    assert emu.last_pwm_command()[1] == 0.0
-    assert any(t > t_mute for t in emu.commands('STOP'))
+    assert probe.spin_until(lambda: any(t > t_mute for t in emu.commands('STOP')), 1)
+    assert [f.values[0] for t, f in emu.received if t > t_mute and f.command == 'PWM'] == [0.0]
     assert not emu.connected
     n = len(states)
     assert probe.spin_until(lambda: len(states) > n + 10, 4)          # data back...
     probe.spin_for(0.3)
     level, message, values = bridge_status(diags)
     assert values['tripped'] == 'True' and values['armed'] == 'False'   # ...motor stays off
-    pub.publish(Float64(data=25.0))
+    pub.publish(Float64(data=10.0))
     probe.spin_for(0.1)
     assert emu.last_pwm_command()[1] == 0.0
 
     # Ctrl-C: PWM 0 and STOP, exit 0
     n_stop = len(emu.commands('STOP'))
-    assert bridge.stop() == 0, bridge.output()
-    assert 'sent PWM 0 and STOP' in bridge.output()
+    assert bridge.stop() == 0, bridge.log_path.read_text()
+    assert 'sent PWM 0 and STOP' in bridge.log_path.read_text()
     probe.spin_for(0.1)
     assert len(emu.commands('STOP')) > n_stop
 
 
 def set_param(probe, name, value):
-    v = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=value) if isinstance(
-        value, str) else ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
+    if isinstance(value, str):
+        v = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=value)
+    elif isinstance(value, list):
+        v = ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=value)
+    else:
+        v = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
     req = SetParameters.Request(parameters=[Parameter(name=name, value=v)])
     return probe.call(SetParameters, '/serial_bridge/set_parameters', req).results[0]
 
@@ -153,7 +161,9 @@ def test_emulator_executable_and_a_bridge_started_without_port(launch, probe, tm
     assert not states
 
     bad = set_param(probe, 'sensor_timeout', math.nan)
-    assert not bad.successful and 'finite' in bad.reason
+    assert not bad.successful and 'nan' in bad.reason
+    bad = set_param(probe, 'gains', [1.0, 2.0, 3.0])
+    assert not bad.successful and 'gains must be 8' in bad.reason
     ok = set_param(probe, 'port', link)
     assert ok.successful, ok.reason
     assert probe.spin_until(lambda: len(states) >= 20, 10), bridge.output()

@@ -23,7 +23,8 @@ def test_all_packages_are_in_the_ament_index():
         prefix = get_package_prefix(pkg)
         assert os.path.exists(os.path.join(prefix, 'share', pkg, 'package.xml'))
     names = {name for _, name in executables()}
-    assert {'plant_sim', 'pend-plant', 'pend-demo'} <= names
+    assert {'plant_sim', 'pend-plant', 'pend-demo', 'pend-id', 'pend-tune', 'identifier', 'recorder',
+            'replay', 'cascade_pidf', 'lqr', 'smc'} <= names
 
 
 @pytest.mark.parametrize('pkg, name', executables())

@@ -12,6 +12,9 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
+        # the real runs of the thesis plant (repository data/, with their README and provenance)
+        (os.path.join('share', PACKAGE, 'data', 'tcc_identification'),
+         glob(os.path.join('..', '..', 'data', 'tcc_identification', '*'))),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
@@ -22,6 +25,7 @@ setup(
     entry_points={
         'console_scripts': [
             'pend-id = pend_id.cli:main',
+            'pend-demo = pend_id.demo:main',
             'identifier = pend_id.identifier_node:main',
             'recorder = pend_id.recorder_node:main',
             'replay = pend_id.replay_node:main',

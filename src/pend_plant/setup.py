@@ -23,8 +23,7 @@ setup(
     entry_points={
         'console_scripts': [
             'plant_sim = pend_plant.sim_node:main',
-            'pend-plant = pend_plant.cli:main',
-            'pend-demo = pend_plant.demo:main'
+            'pend-plant = pend_plant.cli:main'
         ],
     },
 )

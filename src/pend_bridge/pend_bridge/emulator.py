@@ -39,6 +39,7 @@ import tty
 import numpy as np
 
 from pend_plant import units
+from pend_plant.effect_spec import parse_effect
 from pend_plant.limits import OperatingLimits
 from pend_plant.model import load_model
 from pend_plant.simulate import PlantSimulator, upright
@@ -366,6 +367,8 @@ def main(argv=None):
         description='Emulate the plant\'s Arduino Due firmware (protocol v%d) on a pseudo-terminal; '
                     'run serial_bridge with port:=<the printed path>.' % PROTOCOL_VERSION)
     p.add_argument('--model', default='utfpr2022', help='plant model (shipped name or YAML path)')
+    p.add_argument('--effect', action='append', default=[], metavar='ID[:NAME=VALUE,...]',
+                   help='add a physical effect to the model, e.g. cart_coulomb:b_c=0.3 (repeatable)')
     p.add_argument('--initial-state', type=lambda s: _floats(s, 4, '--initial-state'),
                    help='x m, xdot m/s, theta rad, thetadot rad/s (default: mid-rail, upright)')
     p.add_argument('--noise', type=lambda s: _floats(s, 2, '--noise'), default=None,
@@ -380,14 +383,20 @@ def main(argv=None):
     for name in ('garbage_rate', 'drop_rate'):
         if not 0.0 <= getattr(args, name) <= 1.0:
             p.error(f'--{name.replace("_", "-")} must be within [0, 1]')
-    emu = FirmwareEmulator(args.model, args.initial_state, noise=args.noise, seed=args.seed,
+    try:
+        model = load_model(args.model).with_effects(*[parse_effect(e) for e in args.effect])
+    except (ValueError, KeyError) as exc:
+        p.error(str(exc))
+    emu = FirmwareEmulator(model, args.initial_state, noise=args.noise, seed=args.seed,
                            garbage_rate=args.garbage_rate, drop_rate=args.drop_rate,
                            link=args.link)
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     signal.signal(signal.SIGINT, signal.default_int_handler)   # even if started with SIGINT ignored
     where = f'{emu.port} (link {args.link})' if args.link else emu.port
-    print(f'firmware emulator, protocol v{PROTOCOL_VERSION}, model {emu.model.name}: '
+    effects = ', '.join(e.id for e in emu.model.effects) or 'none'
+    print(f'firmware emulator, protocol v{PROTOCOL_VERSION}, model {emu.model.name} '
+          f'(effects: {effects}): '
           f'serving on {where}', flush=True)
     emu.start()
     try:

@@ -40,8 +40,9 @@ def test_windows_cover_the_runs_and_prediction_masks_hide_the_fitted_part():
     assert W.n == 25
     # full windows, plus a last partial one when it holds at least half a window
     assert len(W) == sum(len([s for s in range(0, len(r.t) - 1, 25) if len(r.t) - 1 - s >= 13]) for r in runs)
-    assert W.fit_mask[-1].sum() < 26 or (len(runs[-1].t) - 1) % 25 == 0
-    assert W.fit_mask.all() and W.eval_mask.all()
+    assert (W.fit_mask == W.eval_mask).all()
+    last = [i for i in range(len(W)) if i == len(W) - 1 or W.run[i + 1] != W.run[i]]
+    assert all(W.fit_mask[i].all() for i in range(len(W)) if i not in last)   # only last ones partial
     P = make_windows(runs, 0.5, lookback_s=0.2)
     assert P.n == 70
     assert not (P.fit_mask & P.eval_mask).any()      # scored samples were never fitted

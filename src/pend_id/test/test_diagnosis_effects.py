@@ -36,7 +36,7 @@ HIDDEN = {
     'cart_coulomb': ({'b_c': 0.8}, {'b_c': 0.15}),
     'cart_stribeck': ({'b_s': 0.8, 'eta_s': 0.08}, {'b_s': 0.4, 'eta_s': 0.6}),
     'pole_viscous': ({'b_v': 3e-3}, {'b_v': 0.2}),
-    'pole_coulomb': ({'b_c': 3e-3}, {'b_c': 0.3}),
+    'pole_coulomb': ({'b_c': 3e-3}, {'b_c': 0.6}),
     'pole_stribeck': ({'b_s': 5e-3, 'eta_s': 0.5}, {'b_s': 0.5, 'eta_s': 0.8}),
     'pole_air_drag': ({'c_d': 2e-3}, {'c_d': 0.3}),
     'cart_bias_force': ({'f_b': 0.5}, {'f_b': 0.1}),

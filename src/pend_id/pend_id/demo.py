@@ -1,0 +1,259 @@
+"""``pend-demo``: the project's main job on the built-in simulator, headless, in five sections.
+
+1. plant      the white-box model: linearisation, and seed 003's plant released near the upright;
+2. control    the thesis' ARMAX cascade following 20 -> 35 -> 20 -> 80 % of the rail (simulator core);
+3. live       real ROS 2 nodes on DDS: ``plant_sim`` with effects the nominal model lacks, the
+              ``cascade_pidf`` controller and the ``identifier`` exciting the closed loop; the recording
+              (a rosbag2 bag) is fitted (ARMAX) and diagnosed against the nominal model;
+4. thesis     the thesis' identification protocol reproduced on its 28 real runs;
+5. real       the diagnosis ladder on the real runs: which effects the real plant needs.
+
+Everything is written into ``--out``: PNG plots, the bag, JSON results and HTML reports.
+"""
+import argparse
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+
+def _plot(path, t, series, title):
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(len(series), 1, sharex=True, figsize=(9, 2.2 * len(series)))
+    for ax, (label, ys) in zip(np.atleast_1d(axes), series):
+        for name, y in ys:
+            ax.plot(t[:len(y)], y, label=name)
+        ax.set_ylabel(label)
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc='best', fontsize=8)
+    np.atleast_1d(axes)[-1].set_xlabel('t [s]')
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def _say(section, text):
+    print(f'[{section}] {text}', flush=True)
+
+
+def plant_section(out, quick):
+    from pend_plant.linearize import discrete_model
+    from pend_plant.model import load_model
+    from pend_plant.simulate import forced_response
+    Ad, _, Ts = discrete_model('utfpr2022')
+    poles = ', '.join(f'{p.real:.3f}' for p in np.linalg.eigvals(Ad))
+    _say('plant', f'utfpr2022 discrete poles at Ts = {Ts} s: {poles} (thesis: 1.059, 0.944, 1, 1)')
+    x0 = [0, 0, math.radians(5), 0]
+    r = forced_response(load_model('londrina2022:general'), np.zeros(3000), x0)
+    r0 = forced_response(load_model('londrina2022:frictionless'), np.zeros(3000), x0)
+    _say('plant', f'seed 003 pole released at 5 deg: after 30 s at {math.degrees(r.states[-1, 2]):.1f} deg '
+                  f'with friction, still swinging through {math.degrees(np.ptp(r0.states[-300:, 2])):.0f} '
+                  'deg without')
+    path = _plot(os.path.join(out, 'plant_open_loop.png'), r.t,
+                 [('theta [deg]', [('general friction', np.degrees(r.states[:, 2])),
+                                   ('frictionless', np.degrees(r0.states[:, 2]))]),
+                  ('x [m]', [('general friction', r.states[:, 0]), ('frictionless', r0.states[:, 0])])],
+                 'seed 003 plant released near the upright')
+    _say('plant', f'plot: {path}')
+
+
+def control_section(out, quick):
+    from pend_control import make_controller
+    from pend_plant.limits import OperatingLimits
+    from pend_plant.model import load_model
+    from pend_plant.simulate import closed_loop
+    from pend_plant.units import cart_m_to_pct, cart_pct_to_m
+    model = load_model('utfpr2022')
+    steps = [20.0, 35.0, 20.0, 80.0]
+    hold = 25.0
+    sp = np.repeat([float(cart_pct_to_m(s)) for s in steps], int(hold / model.plant.sample_time))
+    ctrl = make_controller('cascade_pidf', model, preset='armax_rootlocus')
+    r = closed_loop(model, ctrl, len(sp) * model.plant.sample_time,
+                    [float(cart_pct_to_m(20.0)), 0, math.radians(2), 0], setpoint=sp,
+                    noise=(5e-5, 5e-4), seed=1)
+    limits = OperatingLimits.for_rail(model.plant.rail_length)
+    inside = all(limits.inside(x, th) for x, _, th, _ in r.states)
+    x_pct = cart_m_to_pct(r.states[:, 0])
+    ends = [x_pct[int((i + 1) * hold / model.plant.sample_time)] for i in range(len(steps))]
+    _say('control', f'ARMAX cascade on utfpr2022, set-points {steps} % of the rail: cart at '
+                    f'{", ".join(f"{e:.1f}" for e in ends)} % at the end of each step; '
+                    f'{"within" if inside else "OUTSIDE"} the operating limits; '
+                    f'peak |PWM| {np.max(np.abs(r.u)):.0f} %')
+    path = _plot(os.path.join(out, 'control_setpoints.png'), r.t,
+                 [('x [% rail]', [('set-point', cart_m_to_pct(sp)), ('cart', x_pct)]),
+                  ('theta [deg]', [('pole', np.degrees(r.states[:, 2]))]),
+                  ('u [% PWM]', [('command', r.u)])],
+                 'cascade PI-DF (armax_rootlocus preset) on the white-box model')
+    _say('control', f'plot: {path}')
+
+
+class _Graph:
+    """Executables started the way `ros2 run` starts them, on a DDS domain of their own."""
+
+    def __init__(self, out):
+        self.out = out
+        self.procs = []
+        os.environ.setdefault('ROS_DOMAIN_ID', str(100 + os.getpid() % 100))
+        os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+
+    def run(self, package, name, params, remap=()):
+        from ament_index_python.packages import get_package_prefix
+        exe = os.path.join(get_package_prefix(package), 'lib', package, name)
+        argv = [exe, '--ros-args']
+        for key, value in params.items():
+            if isinstance(value, bool):
+                value = str(value).lower()
+            elif isinstance(value, (list, tuple)):
+                value = '[' + ','.join(repr(v) if isinstance(v, str) else str(v) for v in value) + ']'
+            argv += ['-p', f'{key}:={value}']
+        for a, b in remap:
+            argv += ['-r', f'{a}:={b}']
+        log = open(os.path.join(self.out, f'{name}.log'), 'w')
+        self.procs.append((subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT), log))
+
+    def stop(self):
+        for proc, log in reversed(self.procs):
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+                try:
+                    proc.wait(15)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+            log.close()
+
+
+def _call(node, executor, srv_type, name, request, timeout):
+    client = node.create_client(srv_type, name)
+    if not client.wait_for_service(timeout_sec=30):
+        raise RuntimeError(f'service {name} not available')
+    future = client.call_async(request)
+    end = time.monotonic() + timeout
+    while not future.done() and time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.05)
+    if not future.done():
+        raise RuntimeError(f'service {name} did not answer in {timeout} s')
+    return future.result()
+
+
+HIDDEN = ['cart_coulomb:b_c=0.4', 'encoder_quantization']
+
+
+def live_section(out, quick):
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from sensor_msgs.msg import JointState
+    from std_srvs.srv import SetBool, Trigger
+    duration = 8.0 if quick else 15.0
+    graph = _Graph(out)
+    graph.run('pend_plant', 'plant_sim', {'initial_state': [0.433, 0.0, 0.02, 0.0],
+                                           'effects': HIDDEN, 'noise_std': [5e-5, 5e-4],
+                                           'watchdog_timeout': 0.5})
+    graph.run('pend_control', 'cascade_pidf', {'preset': 'armax_rootlocus'},
+              remap=[('pwm_cmd', 'pwm_ctrl')])
+    graph.run('pend_id', 'identifier', {'mode': 'on_controller', 'bag_folder': out,
+                                          'duration': duration, 'amplitude': 8.0, 'min_hold': 0.1,
+                                          'levels': 5, 'sensor_timeout': 1.0, 'command_timeout': 1.0})
+    _say('live', f'plant_sim (hidden effects: {", ".join(HIDDEN)}), cascade_pidf and identifier started; '
+                 f'logs in {out}')
+    rclpy.init()
+    node = rclpy.create_node('pend_demo')
+    executor = rclpy.executors.SingleThreadedExecutor()
+    executor.add_node(node)
+    states, status = [], {}
+    node.create_subscription(JointState, 'joint_states', states.append, 50)
+
+    def on_diag(msg):
+        for s in msg.status:
+            status[s.name] = s.message
+    node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, 50)
+    try:
+        end = time.monotonic() + 60
+        while len(states) < 10 and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.1)
+        end = time.monotonic() + 60
+        while True:  # the controller must hear the plant before it accepts to be enabled
+            _call(node, executor, Trigger, '/reset', Trigger.Request(), 30)
+            reply = _call(node, executor, SetBool, '/cascade_pidf/enable', SetBool.Request(data=True), 30)
+            if reply.success or time.monotonic() > end:
+                break
+            executor.spin_once(timeout_sec=0.5)
+        _say('live', f'cascade_pidf enable: {reply.message}')
+        t_start = time.monotonic()
+        while time.monotonic() - t_start < 2.0:
+            executor.spin_once(timeout_sec=0.05)
+        reply = _call(node, executor, Trigger, '/start', Trigger.Request(), 30)
+        _say('live', f'identifier start: {reply.message}')
+        if not reply.success:
+            raise RuntimeError(reply.message)
+        end = time.monotonic() + duration + 30
+        while 'ended' not in status.get('identifier: experiment', '') and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.1)
+        _say('live', status.get('identifier: experiment', 'no end of experiment seen'))
+        reply = _call(node, executor, Trigger, '/fit', Trigger.Request(), 120)
+        _say('live', f'fit: {reply.message}')
+        _say('live', 'diagnose (the ladder on the recording, against the nominal utfpr2022 model)...')
+        reply = _call(node, executor, Trigger, '/diagnose', Trigger.Request(), 900)
+        _say('live', f'diagnose: {reply.message}')
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+        graph.stop()
+
+
+def thesis_section(out, quick):
+    from .thesis import report, reproduce
+    results = reproduce(_real_data())
+    _say('thesis', 'the thesis protocol on its 28 real runs (SPEC section 3):')
+    for line in report(results).splitlines():
+        print('    ' + line)
+
+
+def _real_data():
+    from ament_index_python.packages import get_package_share_directory
+    return os.path.join(get_package_share_directory('pend_id'), 'data', 'tcc_identification')
+
+
+def real_section(out, quick):
+    from .data import load_runs, select
+    from .diagnosis import run_ladder
+    runs = select(load_runs(_real_data()))
+    _say('real', f'ladder from the white-box utfpr2022 model on {len(runs)} real runs ...')
+    res = run_ladder(runs, 'utfpr2022', os.path.join(out, 'real_plant'),
+                     max_steps=2 if quick else 4,
+                     progress=lambda msg: _say('real', f'  {msg}'))
+    _say('real', res['summary'])
+    _say('real', f'report: {res["report"]}')
+
+
+SECTIONS = {'plant': plant_section, 'control': control_section, 'live': live_section,
+            'thesis': thesis_section, 'real': real_section}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(prog='pend-demo', description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument('--out', default='demo_out', help='folder for plots, bags and reports')
+    ap.add_argument('--only', nargs='+', choices=list(SECTIONS), help='run only these sections')
+    ap.add_argument('--quick', action='store_true', help='shorter experiment and ladder')
+    args = ap.parse_args(argv)
+    out = os.path.abspath(args.out)
+    os.makedirs(out, exist_ok=True)
+    for name in args.only or SECTIONS:
+        t0 = time.perf_counter()
+        SECTIONS[name](out, args.quick)
+        _say(name, f'done in {time.perf_counter() - t0:.1f} s')
+    print(f'everything is in {out}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
