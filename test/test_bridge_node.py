@@ -69,8 +69,9 @@ def test_bridge_streams_si_states_obeys_commands_and_stops_safely(launch, probe,
 
     # not enabled yet: commands are not forwarded
     pub = probe.node.create_publisher(Float64, 'pwm_cmd', 10)
+    assert probe.spin_until(lambda: pub.get_subscription_count() > 0, 5)
     pub.publish(Float64(data=10.0))
-    probe.spin_for(0.1)
+    assert bridge.wait_for_output('pwm_cmd ignored: not enabled', 3)
     assert all(f.values[0] == 0.0 for _, f in emu.received if f.command == 'PWM')
 
     reply = probe.call(SetBool, 'enable', SetBool.Request(data=True))
@@ -170,6 +171,19 @@ def test_emulator_executable_and_a_bridge_started_without_port(launch, probe, tm
     assert probe.spin_until(lambda: 'CONNECTED' in bridge_status(diags)[2].get(
         'firmware_flags', ''), 5), bridge_status(diags)
     assert bridge_status(diags)[2]['protocol_firmware'] == '1'
+
+    # the firmware's own cascade PI-DF: set-point over ROS (m -> SPX %), switched on by service
+    assert probe.call(Trigger, 'reference', Trigger.Request()).success
+    sp = probe.node.create_publisher(Float64, 'setpoint', 10)
+    assert probe.spin_until(lambda: sp.get_subscription_count() > 0, 5)
+    sp.publish(Float64(data=0.52))
+    reply = probe.call(SetBool, 'onboard_control', SetBool.Request(data=True))
+    assert reply.success, reply.message
+    probe.spin_for(2.5)
+    assert states[-1].position[0] == pytest.approx(0.52, abs=0.02)
+    assert max(abs(s.position[1]) for s in states[-50:]) < 0.02
+    assert 'CONTROL_ON' in bridge_status(diags)[2]['firmware_flags']
+
     reply = probe.call(SetBool, 'enable', SetBool.Request(data=False))
     assert reply.success, reply.message
     assert emu.stop() == 0

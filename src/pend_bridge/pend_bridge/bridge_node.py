@@ -205,7 +205,8 @@ class SerialBridge(Node):
             return
         u_max = self.p['u_max']
         if abs(u) > u_max:
-            self.get_logger().warn(f'pwm_cmd {u} % clamped to +-{u_max} %', throttle_duration_sec=5.0)
+            self.get_logger().warn(f'pwm_cmd {u} % clamped to +-{u_max} %',
+                                   throttle_duration_sec=5.0)
             u = math.copysign(u_max, u)
         self.safety.on_command(self._now())
         self.link.send('PWM', u)

@@ -95,8 +95,8 @@ class FirmwareEmulator:
         self._lock = threading.Lock()
         self._thread = None
         self._running = False
-        self.received = deque(maxlen=20000)   # (firmware time s, Frame) of every command
-        self.history = deque(maxlen=20000)    # (seq, measurement (4,) SI, pwm applied %)
+        self._received = deque(maxlen=20000)  # (firmware time s, Frame) of every command
+        self._history = deque(maxlen=20000)   # (seq, reading (4,) SI, pwm applied %)
         self._boot = self.sim.last_measurement.copy()
         self.seq = 0
         self.connected = self.control_on = self.manual = False
@@ -136,6 +136,16 @@ class FirmwareEmulator:
         """Send nothing for ``seconds`` of firmware time; commands are still read and obeyed."""
         with self._lock:
             self._mute_until = self.sim.t + float(seconds)
+
+    @property
+    def received(self):
+        """(firmware time s, Frame) of every command received, oldest first (a copy)."""
+        return list(self._received)       # list(deque) runs in C: safe against the firmware thread
+
+    @property
+    def history(self):
+        """(seq, reading (x m, xdot, theta rad, thetadot) as reported, PWM %) per INFO (a copy)."""
+        return list(self._history)
 
     @property
     def muted(self):
@@ -179,7 +189,7 @@ class FirmwareEmulator:
                 break
             frames += self._parser.feed(chunk)
         for frame in frames:
-            self.received.append((self.sim.t, frame))
+            self._received.append((self.sim.t, frame))
             self._obey(frame)
 
     def _obey(self, frame):
@@ -269,7 +279,7 @@ class FirmwareEmulator:
         info = Info(self.seq, int(round(self.sim.t * 1000)) % SEQ_MODULUS,
                     float(units.cart_m_to_pct(y[0], self.rail_length)),
                     float(units.angle_rad_to_pct(y[2])), self.pwm, self.setpoint_pct, self.flags)
-        self.history.append((self.seq, y.copy(), self.pwm))
+        self._history.append((self.seq, y.copy(), self.pwm))
         self.seq = (self.seq + 1) % SEQ_MODULUS
         with self._lock:
             pending, self._pending = bytes(self._pending), bytearray()
@@ -364,11 +374,13 @@ def _floats(text, n, what):
 def main(argv=None):
     p = argparse.ArgumentParser(
         prog='firmware_emulator',
-        description='Emulate the plant\'s Arduino Due firmware (protocol v%d) on a pseudo-terminal; '
+        description='Emulate the plant\'s Arduino Due firmware (protocol v%d) on a '
+                    'pseudo-terminal; '
                     'run serial_bridge with port:=<the printed path>.' % PROTOCOL_VERSION)
     p.add_argument('--model', default='utfpr2022', help='plant model (shipped name or YAML path)')
     p.add_argument('--effect', action='append', default=[], metavar='ID[:NAME=VALUE,...]',
-                   help='add a physical effect to the model, e.g. cart_coulomb:b_c=0.3 (repeatable)')
+                   help='add a physical effect to the model, e.g. cart_coulomb:b_c=0.3 '
+                        '(repeatable)')
     p.add_argument('--initial-state', type=lambda s: _floats(s, 4, '--initial-state'),
                    help='x m, xdot m/s, theta rad, thetadot rad/s (default: mid-rail, upright)')
     p.add_argument('--noise', type=lambda s: _floats(s, 2, '--noise'), default=None,

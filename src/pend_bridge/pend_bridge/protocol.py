@@ -114,7 +114,8 @@ INFO_FIELDS = (
 GAIN_FIELDS = _gain_fields()
 
 COMMANDS = {c.name: c for c in (
-    Command('START', 'host', (), 'host connected: arm the plant (isConnected); answered by VER and GAIN'),
+    Command('START', 'host', (),
+            'host connected: arm the plant (isConnected); answered by VER and GAIN'),
     Command('STOP', 'host', (), 'host disconnected: motor off, on-board control off'),
     Command('VER', 'both', (Field('version', '', 'int', lo=0, hi=9999),),
             'host: query (no data); firmware: its PROTOCOL_VERSION'),

@@ -36,6 +36,7 @@ class BridgeSafety:
     def unwatch(self):
         """The link closed (its own error is reported elsewhere)."""
         self._watch_since = None
+        self._last_info = None
 
     def on_info(self, now):
         self._last_info = now

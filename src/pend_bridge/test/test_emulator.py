@@ -210,3 +210,16 @@ def test_safety_trips_on_sensor_loss_and_zeroes_stale_commands():
     assert s.check(0.65) == [COMMAND_STALE]
     s.on_info(0.7)
     assert s.check(0.7) == [] and s.armed                        # once per outage
+
+
+def test_random_fault_rates_garble_and_drop_but_never_corrupt_a_frame():
+    h = Host(FirmwareEmulator('utfpr2022', garbage_rate=1.0, drop_rate=0.3, seed=4))
+    try:
+        h.run(200)
+        seqs = [i.seq for i in h.infos()]
+        assert seqs == sorted(seqs) and len(set(seqs)) == len(seqs)
+        assert 100 < len(seqs) < 180                     # about 30 % dropped
+        assert h.parser.malformed + h.parser.skipped_bytes > 200
+        assert all(i.t_ms == 10 * i.seq for i in h.infos())
+    finally:
+        h.close()

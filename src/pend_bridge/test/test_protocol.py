@@ -78,7 +78,8 @@ def test_malformed_frames_are_counted_and_skipped_keeping_the_good_ones():
     # PWM#x, truncated INFO, BOGUS, over-long, PWM with two fields
     assert p.malformed == 5
     assert p.frames == 3
-    assert p.skipped_bytes == len(b'noise') + 10 + 1 + 2   # outside frames: the 10 extra A's, > and >>
+    # skipped outside frames: 'noise', the 10 extra A's, their '>' and '>>'
+    assert p.skipped_bytes == len(b'noise') + 10 + 1 + 2
     assert 'needs 1' in p.last_error
     assert p.errors['truncated frame b\'INFO#1,2\''] == 1
 

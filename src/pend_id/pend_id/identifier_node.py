@@ -447,9 +447,11 @@ class Identifier(Node):
                                    self.p('fit.angle_limit_pct'))
             path = write_model(result, bag)
             values = dict(summary(result), model=path)
-            text = (f'model written to {path}: theta/u fit {values["theta_u.fit_1step_pct"]} % (1-step), '
-                    f'{values["theta_u.fit_sim_pct"]} % (simulation); x/theta fit '
-                    f'{values["x_theta.fit_1step_pct"]} % (1-step), {values["x_theta.fit_sim_pct"]} % (simulation)')
+            def pct(key):
+                return values[key] + ('' if values[key].startswith('diverges') else ' %')
+            text = (f'model written to {path}: theta/u fit {pct("theta_u.fit_1step_pct")} (1-step), '
+                    f'{pct("theta_u.fit_sim_pct")} (simulation); x/theta fit '
+                    f'{pct("x_theta.fit_1step_pct")} (1-step), {pct("x_theta.fit_sim_pct")} (simulation)')
             self.get_logger().info(text + '; theta/u poles ' + values['theta_u.poles'])
             self._diag('model', 'ok', text, values)
             response.success, response.message = True, text

@@ -86,8 +86,10 @@ def test_diagnose_fit_ladder_from_the_command_line(data_dir, tmp_path, capsys):
     yaml_out = tmp_path / 'improved.yaml'
     js = tmp_path / 'f.json'
     assert main(['fit', str(data_dir), '--model', 'utfpr2022', '--angle-limit', '0', '--add', 'cart_viscous',
-                 '--out', str(yaml_out), '--json', str(js)]) == 0
+                 '--out', str(yaml_out), '--json', str(js), '--controller', 'lqr']) == 0
     f = json.loads(js.read_text())
+    cl = f['closed_loop']     # the recorded set-points replayed with a controller on both models
+    assert cl['after']['fit_pct']['x'] > cl['before']['fit_pct']['x']
     assert f['after']['fit_pct']['x'] > f['before']['fit_pct']['x']
     assert f['params']['cart_viscous.b_v'] == pytest.approx(3.0, rel=0.15)
     assert load_model(str(yaml_out)).get('cart_viscous.b_v') == pytest.approx(f['params']['cart_viscous.b_v'])

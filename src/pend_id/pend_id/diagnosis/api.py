@@ -76,6 +76,11 @@ def diagnose(runs, model, *, horizon_s=HORIZON_S, dt=2.5e-3, include=None, exclu
             '_ranked': ranked, '_session': s, '_base': base}
 
 
+def _continuous(eid):
+    """Names of the effect's parameters LM estimates (the input delay is resolved on a grid)."""
+    return [f'{eid}.{p.name}' for p in CATALOG[eid].params if f'{eid}.{p.name}' not in cand.DISCRETE]
+
+
 def _with_added(model, effect_specs):
     """``model`` plus effects given as ids or 'id:param=value,...' strings, their params free."""
     for spec in effect_specs:
@@ -86,8 +91,7 @@ def _with_added(model, effect_specs):
         for kv in filter(None, rest.split(',')):
             k, _, v = kv.partition('=')
             vals[k.strip()] = float(v)
-        model = model.with_effects(make_effect(eid, **vals)).with_free(
-            *[f'{eid}.{p.name}' for p in CATALOG[eid].params])
+        model = model.with_effects(make_effect(eid, **vals)).with_free(*_continuous(eid))
     return model
 
 
@@ -113,8 +117,8 @@ def fit(runs, model, add=(), *, horizon_s=HORIZON_S, dt=2.5e-3, progress=None, s
             current = s.fit(m, s0=current.s0)
         else:
             f = cand.fit_candidate(s, current, eid, scales)
-            m = f.model.with_free(*[f'{eid}.{p.name}' for p in CATALOG[eid].params])
-            current = s.fit(m, s0=f.s0)
+            m = f.model.with_free(*_continuous(eid))
+            current = s.fit(m, s0=f.s0, bounds=cand.bounds(eid, scales))
     after_val = s.prediction(current.model)
     res = {'command': 'fit', 'model': model.name, 'added': list(add), 'horizon_s': horizon_s,
            'before': _summary(s, before, before_val), 'after': _summary(s, current, after_val),
@@ -135,14 +139,24 @@ def _summary(s, f, val):
 
 
 def save_model(model, path, result):
-    """Write the fitted model as YAML with a ``fit`` section recording how it was obtained."""
+    """Write the fitted model as YAML: named after its origin and added effects, with a ``fit``
+    section recording how it was obtained (command, horizon, held-out fits, 1-sigma)."""
     from dataclasses import replace
     meta = dict(model.meta)
-    meta['fit'] = {'by': 'pend-id ' + result['command'], 'horizon_s': result['horizon_s'],
-                   'heldout_fit_pct_before': result['before']['fit_pct'] if 'before' in result else None,
-                   'heldout_fit_pct_after': result['after']['fit_pct'] if 'after' in result else None,
-                   'std': {k: float(v) for k, v in result.get('std', {}).items() if v is not None}}
-    replace(model, meta=meta).save(path)
+    added = result.get('added') or []
+    if result['command'] == 'ladder':
+        fits = {'heldout_fit_pct_before': result['steps'][0]['fit_pct'],
+                'heldout_fit_pct_after': result['steps'][-1]['fit_pct']}
+        std = result['steps'][-1].get('std') or {}
+    else:
+        fits = {'heldout_fit_pct_before': result['before']['fit_pct'],
+                'heldout_fit_pct_after': result['after']['fit_pct']}
+        std = result.get('std', {})
+    meta['fit'] = {'by': 'pend-id ' + result['command'], 'from_model': result['model'],
+                   'added': [str(a) for a in added], 'horizon_s': result['horizon_s'], **fits,
+                   'std': {k: float(v) for k, v in std.items() if v is not None}}
+    name = result['model'] + ''.join(f'+{str(a).partition(":")[0]}' for a in added)
+    replace(model, name=name, meta=meta).save(path)
     return path
 
 
@@ -171,8 +185,8 @@ def ladder(runs, model, *, horizon_s=HORIZON_S, dt=2.5e-3, max_steps=4, include=
             break
         best = ranked[0]
         eid = best['effect']
-        m = best['_fit'].model.with_free(*[f'{eid}.{p.name}' for p in CATALOG[eid].params])
-        new = s.fit(m, s0=best['_fit'].s0)
+        m = best['_fit'].model.with_free(*_continuous(eid))
+        new = s.fit(m, s0=best['_fit'].s0, bounds=cand.bounds(eid, scales))
         new_val = s.prediction(new.model)
         gain = 1.0 - new_val['sse'] / val['sse'] if val and val['sse'] > 0 else 0.0
         if gain <= min_gain:
@@ -266,7 +280,7 @@ def run_ladder(runs, model, out_dir, *, horizon_s=HORIZON_S, max_steps=4, progre
     html_path = report.html_report(os.path.join(out_dir, 'ladder_report.html'), ladder=lad, compare=cmp,
                                    runs=runs)
     report.write_pngs(out_dir, runs, compare=cmp, ladder=lad)
-    lad['_model'].save(os.path.join(out_dir, 'improved.yaml'))
+    save_model(lad['_model'], os.path.join(out_dir, 'improved.yaml'), lad)
     out = jsonable(lad)
     out['report'] = html_path
     first, last = lad['steps'][0]['fit_pct'], lad['steps'][-1]['fit_pct']

@@ -107,7 +107,7 @@ DISCRETE = {'input_delay.delay'}
 """Parameters with a piecewise-constant effect on the prediction (resolved on the grid only)."""
 
 
-def starts(effect_id, s, dt, free_values):
+def starts(effect_id, s, dt):
     """Grid points as (values of the effect's params) dicts."""
     g = grid(effect_id, s, dt)
     names = list(g)
@@ -178,7 +178,7 @@ def candidate_ids(model, include=None, exclude=()):
 def fit_candidate(session, base_fit, effect_id, scales, max_iter=20):
     """Add ``effect_id`` to the baseline fit's model and estimate it with the free parameters."""
     model = base_fit.model
-    pts = starts(effect_id, scales, session.dt, None)
+    pts = starts(effect_id, scales, session.dt)
     free = list(model.free)
     eff_names = [f'{effect_id}.{k}' for k in pts[0]]
     disc = [n for n in eff_names if n in DISCRETE]
@@ -247,7 +247,7 @@ def rank(session, base_fit, effect_ids, scales, base_val=None):
     """
     step = max(2, int(np.ceil(len(session.W) / SCREEN_WINDOWS)))
     screen = session.subset(step) if len(session.W) >= SCREEN_MIN_WINDOWS else session
-    base_s = screen.fit(base_fit.model) if screen is not session else base_fit
+    base_s = screen.fit(base_fit.model, s0=base_fit.s0) if screen is not session else base_fit
     screened = []
     for eid in effect_ids:
         session.progress(f'screening {eid}')
@@ -262,7 +262,7 @@ def rank(session, base_fit, effect_ids, scales, base_val=None):
         if screen is not session and eid in top:
             session.progress(f'refining {eid}')
             m = f.model
-            f = session.fit(m, names=f.names, bounds=bounds(eid, scales))
+            f = session.fit(m, names=f.names, bounds=bounds(eid, scales), s0=base_fit.s0)
             out.append(_evidence(session, base_fit, f, eid, base_val, True))
         else:
             c = _evidence(session, base_fit if screen is session else base_s, f, eid, base_val,

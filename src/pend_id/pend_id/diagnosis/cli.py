@@ -166,8 +166,27 @@ def _run_diagnose(args):
 
 
 # ---------------------------------------------------------------------------------------- fit
+def _add_controller(p):
+    p.add_argument('--controller', metavar='PRESET',
+                   help='closed-loop data: also compare the model before and after with this controller '
+                        'in the loop from the recorded set-points (the estimation itself always uses the '
+                        'recorded commands, so it works on closed-loop data as it is)')
+
+
+def _closed_loop(args, runs, res, before, after):
+    if not getattr(args, 'controller', None):
+        return
+    from . import api
+    b = api.compare_closed_loop(runs, before, args.controller)['fit_pct']
+    a = api.compare_closed_loop(runs, after, args.controller)['fit_pct']
+    res['closed_loop'] = {'controller': args.controller, 'before': {'fit_pct': b}, 'after': {'fit_pct': a}}
+    print(f'closed loop with {args.controller}: fit x {b["x"]:.2f} -> {a["x"]:.2f} %, '
+          f'theta {b["theta"]:.2f} -> {a["theta"]:.2f} %')
+
+
 def _add_fit(p):
     _common(p)
+    _add_controller(p)
     p.add_argument('--add', action='append', default=[], metavar='EFFECT',
                    help='effect to add (repeatable); EFFECT or EFFECT:param=value,... to start there')
     p.add_argument('--out', metavar='YAML', help='write the fitted model (plant_sim and tuning tools load it)')
@@ -185,6 +204,7 @@ def _run_fit(args):
         print(f'  {k} = {v:.5g} ± {(res["std"].get(k) or 0):.2g}')
     if not res['converged']:
         print(f'pend-id: warning: the estimator did not converge ({res["message"]})', file=sys.stderr)
+    _closed_loop(args, runs, res, args.model, res['_model'])
     if args.out:
         print(f'wrote {args.out}')
     _write_json(args, res)
@@ -194,6 +214,7 @@ def _run_fit(args):
 # ------------------------------------------------------------------------------------- ladder
 def _add_ladder(p):
     _common(p)
+    _add_controller(p)
     p.add_argument('--max-steps', type=int, default=4)
     p.add_argument('--report', metavar='HTML', help='write the self-contained HTML report')
     p.add_argument('--out', metavar='YAML', help='write the final model')
@@ -209,6 +230,7 @@ def _run_ladder(args):
     for s in res['steps']:
         print(f'{(s["effect"] and "+" + s["effect"]) or "start (" + res["model"] + ")":22s} '
               f'{s["fit_pct"]["x"]:8.2f} {s["fit_pct"]["theta"]:11.2f}   {s.get("explanation", "")}')
+    _closed_loop(args, runs, res, args.model, res['_model'])
     if args.report:
         cmp = api.compare(runs, args.model, horizon_s=res['horizon_s'], dt=args.dt)
         report.html_report(args.report, ladder=res, compare=cmp, runs=runs)
@@ -216,7 +238,7 @@ def _run_ladder(args):
     if args.plot:
         report.write_pngs(args.plot, runs, ladder=res)
     if args.out:
-        res['_model'].save(args.out)
+        api.save_model(res['_model'], args.out, res)
         print(f'wrote {args.out}')
     _write_json(args, res)
     return 0

@@ -108,13 +108,15 @@ class Session:
         self.n_sim = 0
         self._val_windows = {}
         self._s0_cache = None
+        self._idx = None
 
     def subset(self, step):
         """A view on every ``step``-th estimation window (same weights, held-out data, counters
         added back to this session by :meth:`merge_counts`)."""
         import copy
         sub = copy.copy(self)
-        sub.W = self.W.subset(np.arange(0, len(self.W), step))
+        sub._idx = np.arange(0, len(self.W), step)
+        sub.W = self.W.subset(sub._idx)
         sub.n_sim = 0
         sub._parent = self
         return sub
@@ -158,13 +160,19 @@ class Session:
                 hi[i] = min(hi[i], bounds[n][1])
         scale = np.array([param_scale(model, n) for n in names], float)
         prob = Problem(pred, self.W, self.weights, values, None, scale, lo, hi, nuisance=self.nuisance)
-        # Initial states always start from the data (by continuation on the horizon): states
-        # fitted for another model are poor starts once dry friction makes the cart stick.
+        # Initial states start from the data (by continuation on the horizon) - states fitted for
+        # another model are poor starts once dry friction makes the cart stick - and, given
+        # ``s0`` (the states of a related fit), each window keeps the better of the two.
         best_p, best_s, best_c = values, None, None
         for start in [values] + [np.asarray(v, float) for v in starts]:
             start = np.clip(start, lo, hi)
             if self.nuisance:
                 s, c = initial_states(prob, start, self.W.s0)
+                warm = self._warm(s0)
+                if warm is not None:   # per window, keep the better of fresh and warm states
+                    sw, cw = solve_states(prob, start, warm, max_iter=8)
+                    s = np.where((cw < c)[:, None], sw, s)
+                    c = np.minimum(c, cw)
             else:
                 s, c = solve_states(prob, start, _measured(self.W))
             p_s, c = start, float(np.sum(c))
@@ -185,6 +193,16 @@ class Session:
         self.n_sim += pred.n_sim
         fitted = model.with_params(params) if params else model
         return Fit(fitted, names, params, std, sse, n_res, conv, msg, it, s_fin)
+
+    def _warm(self, s0):
+        """Warm-start states for this session's windows (s0 of the parent session is sliced)."""
+        if s0 is None:
+            return None
+        if len(s0) == len(self.W):
+            return s0
+        if self._idx is not None and len(s0) > self._idx.max():
+            return s0[self._idx]
+        return None
 
     # ----------------------------------------------------------------------------- prediction
     def _windows(self, which, horizon_s):

@@ -75,6 +75,12 @@ def _c(v):
     return f'{re:.4f}' if abs(im) < 1e-12 else f'{re:.4f}{im:+.4f}j'
 
 
+def _fit_text(value):
+    # The free run of an open-loop unstable model (theta/u of the upright pendulum) drifts away on
+    # any record longer than a second or two; its NRMSE then means nothing and is said so.
+    return f'{value:.2f}' if value > -1000.0 else 'diverges (unstable model)'
+
+
 def summary(result):
     """Flat ``{key: text}`` of the fits, poles and zeros (for /diagnostics and the log)."""
     out = {'samples': str(result['selection']['n_samples'])}
@@ -82,8 +88,8 @@ def summary(result):
         fits = {c['horizon']: c['pooled_fit_pct'] for c in m['compare']}
         tf = m['model']['tf'][0]
         out[f'{key}.orders'] = ' '.join(str(v) for v in m['orders'])
-        out[f'{key}.fit_1step_pct'] = f'{fits[1]:.2f}'
-        out[f'{key}.fit_sim_pct'] = f'{fits[None]:.2f}'
+        out[f'{key}.fit_1step_pct'] = _fit_text(fits[1])
+        out[f'{key}.fit_sim_pct'] = _fit_text(fits[None])
         out[f'{key}.poles'] = ' '.join(_c(p) for p in tf['poles'])
         out[f'{key}.zeros'] = ' '.join(_c(z) for z in tf['zeros'])
         out[f'{key}.gain'] = f'{tf["gain"]:.6g}'
