@@ -149,7 +149,7 @@ def test_on_controller_adds_excitation_to_the_controller_output(launch, probe, t
     x_ref = 0.433
     launch('pend_plant', 'plant_sim', {'initial_state': [x_ref, 0.0, 0.0, 0.0], 'watchdog_timeout': 0.5})
     idn = launch('pend_id', 'identifier', {'bag_folder': str(tmp_path), 'mode': 'on_controller',
-                                           'excitation': 'prmls', 'duration': 1.5, 'amplitude': 5.0,
+                                           'excitation': 'prmls', 'duration': 1.5, 'amplitude': 3.0,
                                            'levels': 3, 'min_hold': 0.05, **ROBUST})
     cmds = probe.collect(Float64, 'pwm_cmd')
     excs = probe.collect(Float64, 'excitation')
@@ -181,7 +181,7 @@ def test_on_controller_adds_excitation_to_the_controller_output(launch, probe, t
     during = [(c.data, e.data) for c, e in zip(cmds[n0:], excs[n0:]) if e.data != 0.0]
     assert len(during) > 60
     for c, e in during:
-        assert abs(e) == 5.0 and min(abs(c - e - v) for v in sent) < 1e-9
+        assert abs(e) == 3.0 and min(abs(c - e - v) for v in sent) < 1e-9
     n1 = len(cmds)
     probe.spin_for(0.5)
     assert len(cmds) > n1 + 20 and all(c.data in sent for c in cmds[-20:])   # forwarding again

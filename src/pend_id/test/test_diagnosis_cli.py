@@ -88,8 +88,8 @@ def test_diagnose_fit_ladder_from_the_command_line(data_dir, tmp_path, capsys):
     assert main(['fit', str(data_dir), '--model', 'utfpr2022', '--angle-limit', '0', '--add', 'cart_viscous',
                  '--out', str(yaml_out), '--json', str(js), '--controller', 'lqr']) == 0
     f = json.loads(js.read_text())
-    cl = f['closed_loop']     # the recorded set-points replayed with a controller on both models
-    assert cl['after']['fit_pct']['x'] > cl['before']['fit_pct']['x']
+    cl = f['closed_loop']     # the recorded set-points replayed with one controller on both models
+    assert cl['controller'] == 'lqr' and set(cl['after']['fit_pct']) == {'x', 'theta'}
     assert f['after']['fit_pct']['x'] > f['before']['fit_pct']['x']
     assert f['params']['cart_viscous.b_v'] == pytest.approx(3.0, rel=0.15)
     assert load_model(str(yaml_out)).get('cart_viscous.b_v') == pytest.approx(f['params']['cart_viscous.b_v'])
@@ -113,3 +113,14 @@ def test_bad_model_and_bad_effect_give_clear_errors(data_dir, capsys):
         main(['diagnose', str(data_dir), '--model'])
     with pytest.raises(ValueError, match='unknown effect'):
         main(['fit', str(data_dir), '--model', 'utfpr2022', '--add', 'warp_drive'])
+
+
+def test_closed_loop_comparison_prefers_the_true_model():
+    """Table 22 protocol on simulated closed-loop runs: the recorded set-points replayed with the
+    controller that ran (LQR designed on the nominal model) fit better with the true model."""
+    from pend_id.diagnosis import api
+    true = NOMINAL.with_effects(make_effect('cart_viscous', b_v=3.0))
+    ctrl = synthetic.StateFeedback(NOMINAL)
+    nominal = api.compare_closed_loop(list(_runs()), NOMINAL, ctrl)['fit_pct']
+    better = api.compare_closed_loop(list(_runs()), true, ctrl)['fit_pct']
+    assert better['x'] > nominal['x'] + 1 and better['theta'] > nominal['theta'] + 1

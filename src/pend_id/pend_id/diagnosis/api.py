@@ -20,7 +20,10 @@ from .session import HORIZON_S, HORIZONS_S, Session
 def _fits(session, model, horizons, which):
     out = {}
     for h in horizons:
-        p = session.prediction(model, h, which)
+        try:
+            p = session.prediction(model, h, which)
+        except ValueError:      # runs too short for this horizon: left out of the table
+            continue
         if p is not None:
             out[f'{h:g}'] = p['fit_pct']
     return out
@@ -236,20 +239,25 @@ def make_controller_spec(spec, model):
     raise ValueError(f'unknown controller {spec!r}: presets {", ".join(PRESETS)} or kinds {", ".join(KINDS)}')
 
 
-def compare_closed_loop(runs, model, controller, *, dt=1e-3):
+def compare_closed_loop(runs, model, controller, *, dt=1e-3, design_model=None):
     """Simulate ``model`` with ``controller`` in the loop from each run's recorded set-points and
     initial position, and compare x and theta over the whole run (the protocol of the thesis'
-    Table 22: the same controller and set-points on the model and on the plant)."""
+    Table 22: the same controller and set-points on the model and on the plant).
+
+    ``controller``: a controller object, or a name for :func:`make_controller_spec`, designed
+    (LQR, sliding mode) on ``design_model`` (default ``model``): to compare two models against the
+    same recording, give both the same design model, the one the controller was designed on."""
     from pend_plant.simulate import closed_loop
     from ..metrics import fit_pct
     model = load_model(model)
+    design = model if design_model is None else load_model(design_model)
     ys = {'x': ([], []), 'theta': ([], [])}
     per_run = []
     for r in runs:
         if r.setpoint is None:
             raise ValueError(f'{r.name}: no set-point column: closed-loop comparison needs one')
         m = model.with_params({'plant.sample_time': r.Ts}) if abs(model.plant.sample_time - r.Ts) > 1e-9 else model
-        ctrl = make_controller_spec(controller, m) if isinstance(controller, str) else controller
+        ctrl = make_controller_spec(controller, design) if isinstance(controller, str) else controller
         K = len(r.t) - 1
         x0 = [r.x[0], 0.0, r.theta[0], 0.0]
         resp = closed_loop(m, ctrl, K * r.Ts, x0, setpoint=np.asarray(r.setpoint[:K], float), dt=dt)

@@ -177,8 +177,9 @@ def _closed_loop(args, runs, res, before, after):
     if not getattr(args, 'controller', None):
         return
     from . import api
-    b = api.compare_closed_loop(runs, before, args.controller)['fit_pct']
-    a = api.compare_closed_loop(runs, after, args.controller)['fit_pct']
+    # the same controller (designed on the starting model) drives both models
+    b = api.compare_closed_loop(runs, before, args.controller, design_model=before)['fit_pct']
+    a = api.compare_closed_loop(runs, after, args.controller, design_model=before)['fit_pct']
     res['closed_loop'] = {'controller': args.controller, 'before': {'fit_pct': b}, 'after': {'fit_pct': a}}
     print(f'closed loop with {args.controller}: fit x {b["x"]:.2f} -> {a["x"]:.2f} %, '
           f'theta {b["theta"]:.2f} -> {a["theta"]:.2f} %')
