@@ -17,16 +17,8 @@ from std_srvs.srv import SetBool, Trigger
 from pend_bridge.emulator import FirmwareEmulator
 from pend_plant.effect_spec import parse_effect
 from pend_plant.model import load_model
-from rosprobe import Probe
 
 pytestmark = pytest.mark.ros
-
-
-@pytest.fixture
-def probe(ros_domain):
-    p = Probe()
-    yield p
-    p.close()
 
 
 @pytest.fixture

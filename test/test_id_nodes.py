@@ -16,19 +16,11 @@ from std_srvs.srv import Trigger
 
 from pend_id.bagfile import bag_info, read_messages
 from pend_id.data import load_runs
-from rosprobe import Probe
 
 pytestmark = pytest.mark.ros
 
 ROBUST = {'sensor_timeout': 2.0, 'command_timeout': 2.0}
 """The test machine is shared: a node may stall for half a second; the safety stops get their own test."""
-
-
-@pytest.fixture
-def probe(ros_domain):
-    p = Probe()
-    yield p
-    p.close()
 
 
 def statuses(diags, name):

@@ -6,16 +6,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
-from rosprobe import Probe
 
 pytestmark = pytest.mark.ros
-
-
-@pytest.fixture
-def probe(ros_domain):
-    p = Probe()
-    yield p
-    p.close()
 
 
 def test_plant_sim_publishes_obeys_commands_and_watchdog(launch, probe):

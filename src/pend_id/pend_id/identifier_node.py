@@ -46,7 +46,7 @@ from pend_plant.limits import OperatingLimits
 from .bagfile import STORAGES, BagError, BagRecorder
 from .excitation import Experiment, prmls
 from .nodes.common import describe, number_in, one_of, set_result, status, validate
-from .nodes.recording_fit import fit_recording, summary, write_model
+from .nodes.recording_fit import fit_message, fit_recording, write_model
 from .recorder_node import new_bag_path
 
 FLOAT = 'std_msgs/msg/Float64'
@@ -435,58 +435,43 @@ class Identifier(Node):
             self._busy = what
             return None
 
-    def _on_fit(self, request, response):
-        reason = self._claim('fit')
+    def _job(self, what, status, response, work):
+        """Run ``work(bag) -> (text, values)`` on the last recording as service ``what``; errors
+        (bad or too short data, ...) are answered and reported, and the node stays up."""
+        reason = self._claim(what)
         if reason:
             response.success, response.message = False, reason
             return response
         bag = self.last_bag
         try:
+            text, values = work(bag)
+            self.get_logger().info(text)
+            self._diag(status, 'ok', text, values)
+            response.success, response.message = True, text
+        except Exception as err:
+            text = f'{what} failed on {bag}: ' + (str(err) if isinstance(err, ValueError)
+                                                  else f'{type(err).__name__}: {err}')
+            self.get_logger().error(text)
+            self._diag(status, 'error', text, {'bag': bag})
+            response.success, response.message = False, text
+        finally:
+            self._busy = None
+        return response
+
+    def _on_fit(self, request, response):
+        def work(bag):
             self.get_logger().info(f'fitting ARMAX models on {bag}')
             result = fit_recording(bag, self.p('fit.orders_theta_u'), self.p('fit.orders_x_theta'),
                                    self.p('fit.angle_limit_pct'))
-            path = write_model(result, bag)
-            values = dict(summary(result), model=path)
-            def pct(key):
-                return values[key] + ('' if values[key].startswith('diverges') else ' %')
-            text = (f'model written to {path}: theta/u fit {pct("theta_u.fit_1step_pct")} (1-step), '
-                    f'{pct("theta_u.fit_sim_pct")} (simulation); x/theta fit '
-                    f'{pct("x_theta.fit_1step_pct")} (1-step), {pct("x_theta.fit_sim_pct")} (simulation)')
-            self.get_logger().info(text + '; theta/u poles ' + values['theta_u.poles'])
-            self._diag('model', 'ok', text, values)
-            response.success, response.message = True, text
-        except Exception as err:        # DataError, IdentificationError (bad or too short data), ...
-            text = f'fit failed on {bag}: {err}' if isinstance(err, ValueError) else \
-                f'fit failed on {bag}: {type(err).__name__}: {err}'
-            self.get_logger().error(text)
-            self._diag('model', 'error', text, {'bag': bag})
-            response.success, response.message = False, text
-        finally:
-            self._busy = None
-        return response
+            return fit_message(result, write_model(result, bag))
+        return self._job('fit', 'model', response, work)
 
     def _on_diagnose(self, request, response):
-        reason = self._claim('diagnose')
-        if reason:
-            response.success, response.message = False, reason
-            return response
-        bag = self.last_bag
-        try:
+        def work(bag):
             from .nodes.recording_diagnosis import diagnose_recording
             self.get_logger().info(f'diagnosing {bag} against model {self.p("diagnose.model")}')
-            text, values = diagnose_recording(bag, self.p('diagnose.model'))
-            self.get_logger().info(text)
-            self._diag('diagnosis', 'ok', text, values)
-            response.success, response.message = True, text
-        except Exception as err:        # reported to the caller, whatever it is: the node stays up
-            text = f'diagnosis failed on {bag}: {type(err).__name__}: {err}'
-            self.get_logger().error(text)
-            self._diag('diagnosis', 'error', text, {'bag': bag})
-            response.success, response.message = False, text
-        finally:
-            self._busy = None
-        return response
-
+            return diagnose_recording(bag, self.p('diagnose.model'))
+        return self._job('diagnose', 'diagnosis', response, work)
 
 def main(args=None):
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)

@@ -237,13 +237,14 @@ def run(pl, codes, P, s0, fa0, u, k0, Ts, h, X, Fout):
 
 
 @njit(cache=True, parallel=True)
-def run_batch(pl, codes, P, s0, u, k0, Ts, h, X, Fout):
-    """Simulate N runs at once: plant rows pl[n], effect parameters P[n], states s0[n], commands u[n].
+def run_batch(pl, codes, P, s0, fa0, u, k0, Ts, h, X, Fout):
+    """Simulate N runs at once: plant rows pl[n], effect parameters P[n], states s0[n], initial
+    actuator-lag forces fa0[n], commands u[n].
 
     Every run starts at command index k0 (earlier commands feed an input delay only).
     """
     for n in prange(s0.shape[0]):
-        run(pl[n], codes, P[n], s0[n], 0.0, u[n], k0, Ts, h, X[n], Fout[n])
+        run(pl[n], codes, P[n], s0[n], fa0[n], u[n], k0, Ts, h, X[n], Fout[n])
 
 
 def empty_effects():

@@ -231,11 +231,12 @@ def pack(model, names=(), values=None):
     return plant, codes, P
 
 
-def simulate_batch(model, x0, u, *, names=(), values=None, dt=1e-3, k0=0):
+def simulate_batch(model, x0, u, *, names=(), values=None, dt=1e-3, k0=0, fa0=None):
     """Simulate N runs at once, on both cores: true states (N, K+1, 4) and forces (N, K).
 
     ``x0``: (N, 4) initial states; ``u``: (N, k0 + K) commands (% PWM per Ts, the first k0 only
-    feed an input delay); ``names``/``values``: per-run parameter overrides (see :func:`pack`).
+    feed an input delay); ``names``/``values``: per-run parameter overrides (see :func:`pack`);
+    ``fa0``: (N,) actuator-lag force at the start of each run, N (default 0).
     Output effects are not applied (see :func:`measure_batch`).
     """
     model = load_model(model)
@@ -253,7 +254,8 @@ def simulate_batch(model, x0, u, *, names=(), values=None, dt=1e-3, k0=0):
     K = u.shape[1] - k0
     X = np.empty((N, K + 1, 4))
     F = np.empty((N, K))
-    kernel.run_batch(plant, codes, P, np.ascontiguousarray(x0), u, k0, Ts, dt, X, F)
+    fa0 = np.zeros(N) if fa0 is None else np.ascontiguousarray(np.broadcast_to(fa0, (N,)), dtype=float)
+    kernel.run_batch(plant, codes, P, np.ascontiguousarray(x0), fa0, u, k0, Ts, dt, X, F)
     return X, F
 
 

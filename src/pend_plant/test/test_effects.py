@@ -7,7 +7,7 @@ import pytest
 from pend_plant.effects import CATALOG, EffectError, make_effect
 from pend_plant.effect_spec import format_effect, parse_effect
 from pend_plant.model import load_model
-from pend_plant.simulate import forced_response, upright
+from pend_plant.simulate import forced_response
 
 BASE = load_model('utfpr2022').with_params({'plant.rail_length': 0.0})
 GAIN = BASE.actuator.gain

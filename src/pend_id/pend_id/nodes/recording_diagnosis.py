@@ -8,32 +8,27 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..data import load_runs
+from ..data import load_runs, select
 
 
 def _fit(step):
-    v = step.get('fit_pct')
-    return 'n/a' if v is None else f'{v:.2f}'
+    v = step.get('fit_pct') or {}
+    return ', '.join(f'{k} {v[k]:.1f} %' for k in ('x', 'theta') if k in v) or 'n/a'
 
 
 def diagnose_recording(bag, model='utfpr2022', progress=None):
     """Run the ladder on ``bag`` from ``model``; returns ``(text, {key: str})``."""
     from ..diagnosis import run_ladder
 
-    runs = load_runs(bag)
+    runs = select(load_runs(bag))
     out_dir = Path(bag) / 'diagnosis'
     out_dir.mkdir(exist_ok=True)
     result = run_ladder(runs, model, out_dir, progress=progress)
-    steps = result.get('steps', [])
-    added = [s['effect'] for s in steps[1:]]
-    reports = sorted(out_dir.glob('*.html'))
-    report = str(result.get('report') or (reports[0] if reports else out_dir))
-    values = {'bag': str(bag), 'model': str(model), 'report': report,
-              'added_effects': ', '.join(added) or 'none',
-              'fit_start_pct': _fit(steps[0]) if steps else 'n/a',
-              'fit_final_pct': _fit(steps[-1]) if steps else 'n/a'}
+    steps = result['steps']
+    values = {'bag': str(bag), 'model': str(model), 'report': str(result['report']),
+              'added_effects': ', '.join(result.get('added', [])) or 'none',
+              'fit_start': _fit(steps[0]), 'fit_final': _fit(steps[-1])}
     for i, s in enumerate(steps[1:], 1):
-        values[f'step {i}'] = f'{s["effect"]}: held-out fit {_fit(s)} %'
-    text = (f'diagnosis of {bag} from {model}: added {values["added_effects"]}; held-out fit '
-            f'{values["fit_start_pct"]} % -> {values["fit_final_pct"]} %; report {report}')
+        values[f'step {i}'] = f'{s["effect"]}: held-out fit {_fit(s)}'
+    text = f'diagnosis of {bag} from {model}: {result["summary"]}; report {result["report"]}'
     return text, values

@@ -94,3 +94,16 @@ def summary(result):
         out[f'{key}.zeros'] = ' '.join(_c(z) for z in tf['zeros'])
         out[f'{key}.gain'] = f'{tf["gain"]:.6g}'
     return out
+
+
+def fit_message(result, path):
+    """``(text, values)`` for the log, the service reply and /diagnostics."""
+    values = dict(summary(result), model=str(path))
+
+    def pct(key):
+        return values[key] + ('' if values[key].startswith('diverges') else ' %')
+    text = (f'model written to {path}: theta/u fit {pct("theta_u.fit_1step_pct")} (1-step), '
+            f'{pct("theta_u.fit_sim_pct")} (simulation); x/theta fit '
+            f'{pct("x_theta.fit_1step_pct")} (1-step), {pct("x_theta.fit_sim_pct")} (simulation); '
+            f'theta/u poles {values["theta_u.poles"]}')
+    return text, values

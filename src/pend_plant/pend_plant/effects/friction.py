@@ -64,9 +64,10 @@ class CartCoulombFriction(Effect):
     code = 2
     story = 'the cart stays still until the drive exceeds a fixed force, then slides against it: dry friction on the rails'
     params = (Param('b_c', 'N', 0.3, 0.0, 100.0, 'Coulomb (sliding) friction force'),)
-    aliases = ('pwm_deadband',)
-    tell_apart = ('slow PWM ramps with the cart at rest and pushed by hand: a dead band hides small '
-                  'commands whatever pushes, friction also resists an external push')
+    aliases = ('pwm_deadband', 'cart_stribeck')
+    tell_apart = ('against a dead band: slow PWM ramps from rest, and a hand push with the motor off '
+                  '(a dead band hides small commands, friction also resists the push); against '
+                  'Stribeck: slow constant-speed sweeps (Coulomb friction is the same at every speed)')
 
 
 class CartStribeckFriction(Effect):
@@ -76,6 +77,9 @@ class CartStribeckFriction(Effect):
     story = 'breaking the cart loose takes more force than keeping it sliding: static friction falling off with speed (Stribeck)'
     params = (Param('b_s', 'N', 0.3, 0.0, 100.0, 'static excess over the Coulomb force'),
               Param('eta_s', 'm/s', 0.05, 1e-4, 10.0, 'Stribeck velocity'))
+    aliases = ('cart_coulomb',)
+    tell_apart = ('slow constant-speed sweeps: the Stribeck excess fades above eta_s, Coulomb '
+                  'friction stays the same at every speed')
 
 
 class PoleViscousFriction(_Viscous):
@@ -84,8 +88,10 @@ class PoleViscousFriction(_Viscous):
     code = 4
     story = 'the pivot bearing resists the pole in proportion to its angular speed'
     params = (Param('b_v', 'N*m*s/rad', 1e-3, 0.0, 10.0, 'viscous bearing friction coefficient'),)
-    aliases = ('pole_air_drag',)
-    tell_apart = 'free swings of different amplitudes: viscous decay is exponential, quadratic drag decays faster at large amplitude'
+    aliases = ('pole_air_drag', 'pole_coulomb')
+    tell_apart = ('free swings from several amplitudes: viscous friction takes a fixed fraction of '
+                  'each swing, quadratic drag a larger fraction of large swings, Coulomb friction '
+                  'the same angle from every swing')
 
 
 class PoleCoulombFriction(Effect):
@@ -94,6 +100,9 @@ class PoleCoulombFriction(Effect):
     code = 5
     story = 'the pivot bearing has dry friction: small swings stop dead instead of decaying forever'
     params = (Param('b_c', 'N*m', 1e-3, 0.0, 10.0, 'Coulomb bearing friction torque'),)
+    aliases = ('pole_viscous',)
+    tell_apart = ('free swings from several amplitudes: Coulomb friction takes the same angle off '
+                  'every swing and stops the pole dead, viscous friction takes a fixed fraction')
 
 
 class PoleStribeckFriction(Effect):
