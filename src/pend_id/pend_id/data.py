@@ -102,17 +102,17 @@ def load_runs(path, *, kind=None) -> list[Run]:
         if kind == 'csv' or (kind is None and path.suffix.lower() == '.csv'):
             return [_load_csv(path)]
         if kind == 'bag' or path.suffix.lower() in BAG_SUFFIXES:
-            return [_load_bag(path)]
+            return _load_bag(path)
         raise DataError(f'{path}: unknown file type (expected .csv, .mcap or .db3)')
     if (path / 'metadata.yaml').exists() and kind != 'csv':
-        return [_load_bag(path)]
+        return _load_bag(path)
     runs = []
     if kind in (None, 'csv'):
         runs += [_load_csv(p) for p in sorted(path.glob('*.csv'))]
     if kind in (None, 'bag') and not runs:
         bags = sorted(p for p in path.iterdir() if (p.is_dir() and (p / 'metadata.yaml').exists())
                       or (p.is_file() and p.suffix.lower() in BAG_SUFFIXES))
-        runs += [_load_bag(p) for p in bags]
+        runs += [run for p in bags for run in _load_bag(p)]
     if not runs:
         raise DataError(f'{path}: no CSV files or rosbag2 bags in this folder')
     return runs
@@ -241,13 +241,33 @@ def _load_bag(path):
         bad = np.flatnonzero(~np.isfinite(arr))
         if bad.size:
             raise DataError(f'{path}: NaN in joint_states {name} at sample {bad[0]}')
-    Ts = _check_uniform(path, t)
-    # interval ends: the receipt of the next state; the last state holds the last command
+    # States lost on a live system (a missed message, a stalled node) leave gaps of whole sample
+    # periods: the run is split there into segments, each with its own initial conditions, as a
+    # multi-experiment data set; jitter that is not such a gap is still an error.
+    dt = np.diff(t)
+    Ts0 = float(np.median(dt)) if len(dt) else 0.0
+    cuts = np.flatnonzero(dt > (1.0 + 10 * TIME_TOL) * Ts0) + 1 if Ts0 > 0 else np.array([], int)
+    # interval ends: the receipt of the next state (one period on, where it was lost); the last
+    # state holds the last command
     ends = np.append(recv_ns[1:], np.iinfo(np.int64).max)
+    ends[cuts - 1] = recv_ns[cuts - 1] + int(round(Ts0 * 1e9))
     u = _hold(path, 'pwm_cmd', pwm, ends)
     setpoint = _hold(path, 'setpoint', sp, ends) if sp else None
-    return Run(name=path.stem if path.is_file() else path.name, t=t, u=u, x=x, theta=theta,
-               setpoint=setpoint, Ts=Ts, source=str(path))
+    name = path.stem if path.is_file() else path.name
+    runs = []
+    for k, (a, b) in enumerate(zip(np.r_[0, cuts], np.r_[cuts, len(t)])):
+        if b - a < MIN_SAMPLES and len(cuts):
+            continue                     # a scrap between two gaps
+        seg = t[a:b] - t[a]
+        if b - a > 1:
+            _check_uniform(path, seg)
+        runs.append(Run(name=f'{name}#{k + 1}' if len(cuts) else name, t=seg, u=u[a:b], x=x[a:b],
+                        theta=theta[a:b], setpoint=None if setpoint is None else setpoint[a:b],
+                        Ts=Ts0, source=str(path)))
+    if not runs:
+        raise DataError(f'{path}: too few samples between the gaps of the recording '
+                        f'({len(cuts)} gaps, no stretch of {MIN_SAMPLES} uniform samples)')
+    return runs
 
 
 def _joint_sample(path, msg, recv_stamp):

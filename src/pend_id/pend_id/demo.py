@@ -3,7 +3,7 @@
 1. plant      the white-box model: linearisation, and seed 003's plant released near the upright;
 2. control    the thesis' ARMAX cascade following 20 -> 35 -> 20 -> 80 % of the rail (simulator core);
 3. live       real ROS 2 nodes on DDS: ``plant_sim`` with effects the nominal model lacks, the
-              ``cascade_pidf`` controller and the ``identifier`` exciting the closed loop; the recording
+              ``lqr`` controller (set-point steps) and the ``identifier`` exciting the closed loop; the recording
               (a rosbag2 bag) is fitted (ARMAX) and diagnosed against the nominal model;
 4. thesis     the thesis' identification protocol reproduced on its 28 real runs;
 5. real       the diagnosis ladder on the real runs: which effects the real plant needs.
@@ -143,25 +143,31 @@ def _call(node, executor, srv_type, name, request, timeout):
     return future.result()
 
 
-HIDDEN = ['cart_coulomb:b_c=0.4', 'encoder_quantization']
+HIDDEN = ['cart_coulomb:b_c=0.8', 'encoder_quantization']
 
 
 def live_section(out, quick):
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64
     from std_srvs.srv import SetBool, Trigger
-    duration = 8.0 if quick else 15.0
+    duration = 15.0 if quick else 25.0
+    setpoints, step_period = (0.33, 0.53), 5.0
     graph = _Graph(out)
-    graph.run('pend_plant', 'plant_sim', {'initial_state': [0.433, 0.0, 0.02, 0.0],
+    graph.run('pend_plant', 'plant_sim', {'initial_state': [setpoints[0], 0.0, 0.02, 0.0],
                                            'effects': HIDDEN, 'noise_std': [5e-5, 5e-4],
                                            'watchdog_timeout': 0.5})
-    graph.run('pend_control', 'cascade_pidf', {'preset': 'armax_rootlocus'},
+    # the experiment of pend_id.diagnosis.synthetic, on real nodes: LQR on the nominal model,
+    # PRMLS on top of it, the cart set-point stepping between two positions
+    graph.run('pend_control', 'lqr', {'q_x': 200.0, 'q_xdot': 1.0, 'q_theta': 100.0, 'q_thetadot': 1.0,
+                                      'r': 0.05 / 0.262 ** 2, 'discrete': 0.0, 'u_max': 70.0},
               remap=[('pwm_cmd', 'pwm_ctrl')])
-    graph.run('pend_id', 'identifier', {'mode': 'on_controller', 'bag_folder': out,
-                                          'duration': duration, 'amplitude': 8.0, 'min_hold': 0.1,
-                                          'levels': 5, 'sensor_timeout': 1.0, 'command_timeout': 1.0})
-    _say('live', f'plant_sim (hidden effects: {", ".join(HIDDEN)}), cascade_pidf and identifier started; '
+    graph.run('pend_id', 'identifier', {'mode': 'on_controller', 'excitation': 'prmls',
+                                          'bag_folder': out, 'duration': duration, 'amplitude': 12.0,
+                                          'min_hold': 0.08, 'levels': 7, 'sensor_timeout': 1.0,
+                                          'command_timeout': 1.0})
+    _say('live', f'plant_sim (hidden effects: {", ".join(HIDDEN)}), lqr and identifier started; '
                  f'logs in {out}')
     rclpy.init()
     node = rclpy.create_node('pend_demo')
@@ -174,22 +180,38 @@ def live_section(out, quick):
         for s in msg.status:
             status[s.name] = s.message
     node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, 50)
+    setpoint_pub = node.create_publisher(Float64, 'setpoint', 10)
+    t_exp = [None]
+
+    def publish_setpoint():
+        t = 0.0 if t_exp[0] is None else time.monotonic() - t_exp[0]
+        setpoint_pub.publish(Float64(data=setpoints[int(t // step_period) % len(setpoints)]))
+    node.create_timer(0.05, publish_setpoint)
     try:
-        end = time.monotonic() + 60
-        while len(states) < 10 and time.monotonic() < end:
+        ctrl_out = []
+        node.create_subscription(Float64, 'pwm_ctrl', ctrl_out.append, 50)
+        end = time.monotonic() + 60   # until the controller hears the plant (it answers each state)
+        while (len(states) < 10 or len(ctrl_out) < 20) and time.monotonic() < end:
             executor.spin_once(timeout_sec=0.1)
-        end = time.monotonic() + 60
-        while True:  # the controller must hear the plant before it accepts to be enabled
+        # Balance first: the controller must hear the plant (and the identifier forward its
+        # commands) before the pole is released; a pole that fell meanwhile is put back and the
+        # controller re-armed.
+        for attempt in range(10):
             _call(node, executor, Trigger, '/reset', Trigger.Request(), 30)
-            reply = _call(node, executor, SetBool, '/cascade_pidf/enable', SetBool.Request(data=True), 30)
-            if reply.success or time.monotonic() > end:
+            t_start = time.monotonic()
+            while time.monotonic() - t_start < 0.1:   # the upright state reaches the controller
+                executor.spin_once(timeout_sec=0.01)
+            _call(node, executor, Trigger, '/lqr/reset', Trigger.Request(), 30)
+            reply = _call(node, executor, SetBool, '/lqr/enable', SetBool.Request(data=True), 30)
+            t_start = time.monotonic()
+            while time.monotonic() - t_start < 2.0:
+                executor.spin_once(timeout_sec=0.05)
+            if reply.success and abs(states[-1].position[1]) < math.radians(5.0):
                 break
-            executor.spin_once(timeout_sec=0.5)
-        _say('live', f'cascade_pidf enable: {reply.message}')
-        t_start = time.monotonic()
-        while time.monotonic() - t_start < 2.0:
-            executor.spin_once(timeout_sec=0.05)
+        _say('live', f'lqr enable: {reply.message}; balancing '
+                     f'(pole at {math.degrees(states[-1].position[1]):.1f} deg)')
         reply = _call(node, executor, Trigger, '/start', Trigger.Request(), 30)
+        t_exp[0] = time.monotonic()
         _say('live', f'identifier start: {reply.message}')
         if not reply.success:
             raise RuntimeError(reply.message)

@@ -95,7 +95,8 @@ def test_select_cuts_at_first_excursion():
 TS = get_typestore(Stores.ROS2_JAZZY)
 
 
-def write_bag(path, storage, n=30, topics=('joint_states', '/pwm_cmd', 'setpoint'), with_messages=True):
+def write_bag(path, storage, n=30, topics=('joint_states', '/pwm_cmd', 'setpoint'), with_messages=True,
+              skip=(), jitter_at=None):
     JointState = TS.types['sensor_msgs/msg/JointState']
     Header = TS.types['std_msgs/msg/Header']
     Time = TS.types['builtin_interfaces/msg/Time']
@@ -109,8 +110,8 @@ def write_bag(path, storage, n=30, topics=('joint_states', '/pwm_cmd', 'setpoint
         if not with_messages:
             return
         for k in range(n):
-            stamp = t0 + k * 10_000_000
-            if 'joint_states' in conns:
+            stamp = t0 + k * 10_000_000 + (3_000_000 if k == jitter_at else 0)
+            if 'joint_states' in conns and k not in skip:
                 msg = JointState(Header(Time(stamp // 10**9, stamp % 10**9), 'base'), ['pole', 'cart'],
                                  np.array([0.01 * k, 0.3 + 0.001 * k]), np.array([1.0, 0.1]), np.array([]))
                 w.write(conns['joint_states'], stamp + 100_000, TS.serialize_cdr(msg, JointState.__msgtype__))
@@ -158,4 +159,22 @@ def test_bag_empty(tmp_path):
 def test_bag_too_few_samples(tmp_path):
     write_bag(tmp_path / 'bag', StoragePlugin.MCAP, n=4)
     with pytest.raises(DataError, match='too few samples: 4'):
+        load_runs(tmp_path / 'bag')
+
+
+def test_bag_with_lost_states_is_split_at_the_gaps(tmp_path):
+    """A live recording that lost states (a stalled node) becomes segments, each uniform."""
+    write_bag(tmp_path / 'bag', StoragePlugin.MCAP, n=40, skip=(12, 13, 14, 35))
+    runs = load_runs(tmp_path / 'bag')
+    assert [r.name for r in runs] == ['bag#1', 'bag#2']     # the 3-sample scrap after 35 is dropped
+    first, second = runs
+    assert len(first) == 12 and len(second) == 20 and second.t[0] == 0.0
+    assert second.x == pytest.approx(0.3 + 0.001 * np.arange(15, 35))
+    assert second.u == pytest.approx(np.arange(15.0, 35.0))   # commands stay with their states
+    assert first.Ts == second.Ts == pytest.approx(0.01)
+
+
+def test_bag_with_jitter_is_still_an_error(tmp_path):
+    write_bag(tmp_path / 'bag', StoragePlugin.MCAP, n=30, jitter_at=10)
+    with pytest.raises(DataError, match='non-uniform time'):
         load_runs(tmp_path / 'bag')
