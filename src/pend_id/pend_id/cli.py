@@ -324,4 +324,6 @@ def main(argv=None):
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    # `python -m pend_id.cli`: run the imported module, the one the plugins register into
+    from pend_id.cli import main as _main
+    sys.exit(_main())
