@@ -110,7 +110,7 @@ class SerialBridge(Node):
         self.firmware_gains = None
         self.info_count = 0
         self._last_diag_key = None
-        self._pub_js = self.create_publisher(JointState, 'joint_states', 10)
+        self._pub_js = self.create_publisher(JointState, 'joint_states', 100)  # slow readers catch up
         self._pub_pwm = self.create_publisher(Float64, 'pwm_applied', 10)
         self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_subscription(Float64, 'pwm_cmd', self._on_pwm, 10)

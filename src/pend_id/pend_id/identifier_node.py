@@ -13,8 +13,10 @@ The excitation is indexed by the joint_states header stamps (sample ``k = round(
 sign follows the measured angle when conditioned. The experiment stops when the duration is reached, the
 ``stop`` service is called, the state leaves the operating limits, joint_states stop for
 ``sensor_timeout`` s or (on_controller) pwm_ctrl stops for ``command_timeout`` s; the last three publish
-0 % PWM at once. Recording goes on for ``tail`` s after the stop, then the bag is closed and the outcome
-is published on /diagnostics and in the log.
+0 % PWM at once (a late check, the node itself stalled, waits one more tick: the states that arrived
+meanwhile are still queued, no sensor loss). Recording goes on for ``tail`` s after the stop, then the
+bag is closed in a thread of its own (pwm_ctrl is still forwarded meanwhile) and the outcome is published
+on /diagnostics and in the log.
 
 Recorded (raw CDR, receive time stamps, :class:`pend_id.bagfile.BagRecorder`): joint_states, pwm_cmd,
 setpoint, excitation, pwm_ctrl, in ``<bag_folder>/id_<UTC time>/``.
@@ -43,7 +45,7 @@ from std_srvs.srv import Trigger
 
 from pend_plant.limits import OperatingLimits
 
-from .bagfile import STORAGES, BagError, BagRecorder
+from .bagfile import STORAGES, BagError, BagRecorder, typestore
 from .excitation import Experiment, prmls
 from .nodes.common import describe, number_in, one_of, set_result, status, validate
 from .nodes.recording_fit import fit_message, fit_recording, write_model
@@ -54,6 +56,8 @@ JOINTS = 'sensor_msgs/msg/JointState'
 NAME = 'identifier'
 DEPTH = 100
 """Subscription queue depth: a stalled node catches up instead of losing samples of the recording."""
+WATCH = 0.05
+"""Period of the timeout watch, s."""
 
 
 def _orders(v):
@@ -124,7 +128,7 @@ class Identifier(Node):
         if reason:
             raise ValueError(reason)
         self._lock = threading.RLock()
-        self._state = 'idle'          # idle | running | tail
+        self._state = 'idle'          # idle | running | tail | closing (the bag closes in a thread)
         self._busy = None             # 'fit' | 'diagnose' while a service works on the last bag
         self._joint = None            # (receive ns, stamp ns, x m, theta rad)
         self._ctrl = None             # (receive ns, % PWM)
@@ -135,6 +139,9 @@ class Identifier(Node):
         self._stop_info = None
         self._tail_states = 0
         self._warned = set()
+        self._last_watch = None       # ns of the last timeout check
+        self._closer = None           # thread closing the last bag
+        typestore()                   # built once now, not in the first start (a stall of the loop)
         self._pub = self.create_publisher(Float64, 'pwm_cmd', 10)
         self._pub_exc = self.create_publisher(Float64, 'excitation', 10)
         self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
@@ -153,7 +160,7 @@ class Identifier(Node):
         self.create_service(Trigger, 'fit', self._on_fit, callback_group=slow)
         self.create_service(Trigger, 'diagnose', self._on_diagnose, callback_group=slow)
         self.add_on_set_parameters_callback(self._on_params)
-        self.create_timer(0.05, self._watch)
+        self.create_timer(WATCH, self._watch)
         self.create_timer(1.0, self._heartbeat)
         self.get_logger().info(f'identifier ready ({self.p("mode")}, {self.p("excitation")}); '
                                'call start to run an experiment')
@@ -279,6 +286,8 @@ class Identifier(Node):
     def _refusal(self):
         """Why an experiment cannot start now, or None."""
         now = self._now()
+        if self._state == 'closing':
+            return f'the last recording ({self.last_bag}) is still being closed: start after it ends'
         if self._state != 'idle':
             return f'an experiment is running (recording to {self._bag.path if self._bag else self.last_bag})'
         if self._busy:
@@ -366,29 +375,45 @@ class Identifier(Node):
         else:
             self.get_logger().info(text)
 
-    def _close_bag(self):
-        reason, level, _ = self._stop_info
+    def _close_bag(self, wait=False):
+        """Close the bag in a thread of its own (state ``closing`` until it is done): closing waits for
+        the writer to catch up, and in on_controller mode the controller's commands must keep being
+        forwarded meanwhile. ``wait``: close here and now (shutdown)."""
+        bag, self._bag, self._state = self._bag, None, 'closing'
+        args = (bag, *self._stop_info[:2])
+        if wait:
+            self._closed(*args)
+        else:
+            self._closer = threading.Thread(target=self._closed, args=args, name='close bag', daemon=True)
+            self._closer.start()
+
+    def _closed(self, bag, reason, level):
         try:
-            self._bag.close()
+            bag.close()
         except BagError as err:
             reason, level = f'{reason}; {err}', 'error'
             self.get_logger().error(str(err))
-        counts = self._bag.counts
-        self._bag, self._state = None, 'idle'
-        text = f'experiment ended: {reason}; bag {self.last_bag}'
+        counts = bag.counts
+        with self._lock:
+            self._state = 'idle'
+        text = f'experiment ended: {reason}; bag {bag.path}'
         self.get_logger().info(text + f' ({", ".join(f"{t}: {n}" for t, n in sorted(counts.items()))})')
-        self._diag('experiment', level, text, dict({'bag': self.last_bag, 'stop_reason': reason},
+        self._diag('experiment', level, text, dict({'bag': bag.path, 'stop_reason': reason},
                                                    **{f'messages {t}': n for t, n in counts.items()}))
 
     def _watch(self):
         now = self._now()
+        # This timer late by far means the node itself was stalled (a loaded machine): the states that
+        # arrived meanwhile wait in the queue behind this callback, so judge their age at the next tick.
+        stalled = self._last_watch is not None and (now - self._last_watch) * 1e-9 > 3 * WATCH
+        self._last_watch = now
         with self._lock:
             if self._bag is not None:
                 try:
                     self._bag.tick(now)
                 except BagError as err:
                     self._warn_once('bag', f'recording error: {err}')
-            if self._state == 'running':
+            if self._state == 'running' and not stalled:
                 age = (now - self._joint[0]) * 1e-9
                 if age > self.p('sensor_timeout'):
                     self._finish(f'no joint_states for {age:.2f} s', 'error', halt=True)
@@ -405,7 +430,9 @@ class Identifier(Node):
             elif self.p('mode') == 'on_controller':
                 self._publish(0.0, 0.0)          # the controller's output is no longer forwarded
             if self._bag is not None:
-                self._close_bag()
+                self._close_bag(wait=True)
+        if self._closer is not None:
+            self._closer.join()
 
     # ------------------------------------------------------------------ diagnostics
     def _diag(self, what, level, message, values=None):

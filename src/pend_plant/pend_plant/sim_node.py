@@ -50,7 +50,7 @@ class PlantSim(Node):
         self._cmd = 0.0
         self._last_cmd_time = None
         self._starved = False
-        self._pub = self.create_publisher(JointState, 'joint_states', 10)
+        self._pub = self.create_publisher(JointState, 'joint_states', 100)  # slow readers catch up
         self.create_subscription(Float64, 'pwm_cmd', self._on_cmd, 10)
         self.create_service(Trigger, 'reset', self._on_reset)
         self.add_on_set_parameters_callback(self._on_params)
