@@ -213,8 +213,9 @@ def _load_bag(path):
             if not _topic(conns, topic):
                 have = ', '.join(sorted({c.topic for c in conns}))
                 raise DataError(f'{path}: missing topic {topic} (bag has: {have})')
-        states, pwm, sp = [], [], []
-        wanted = _topic(conns, 'joint_states') + _topic(conns, 'pwm_cmd') + _topic(conns, 'setpoint')
+        states, pwm, sp, applied = [], [], [], []
+        wanted = (_topic(conns, 'joint_states') + _topic(conns, 'pwm_cmd') + _topic(conns, 'setpoint')
+                  + _topic(conns, 'pwm_applied'))
         for conn, stamp, raw in reader.messages(connections=wanted):
             msg = reader.deserialize(raw, conn.msgtype)
             topic = conn.topic.lstrip('/')
@@ -222,6 +223,8 @@ def _load_bag(path):
                 states.append(_joint_sample(path, msg, stamp))
             elif topic == 'pwm_cmd':
                 pwm.append((stamp, float(msg.data)))
+            elif topic == 'pwm_applied':
+                applied.append((stamp, float(msg.data)))
             else:
                 sp.append((stamp, float(msg.data)))
     finally:
@@ -252,6 +255,8 @@ def _load_bag(path):
     ends = np.append(recv_ns[1:], np.iinfo(np.int64).max)
     ends[cuts - 1] = recv_ns[cuts - 1] + int(round(Ts0 * 1e9))
     u = _hold(path, 'pwm_cmd', pwm, ends)
+    if applied:
+        u = _applied(u, recv_ns, applied)
     setpoint = _hold(path, 'setpoint', sp, ends) if sp else None
     name = path.stem if path.is_file() else path.name
     runs = []
@@ -280,6 +285,21 @@ def _joint_sample(path, msg, recv_stamp):
         stamp = recv_stamp
     return (stamp, float(msg.position[names.index('cart')]), float(msg.position[names.index('pole')]),
             recv_stamp)
+
+
+def _applied(u, recv_ns, applied):
+    """What the plant reports it applied (``pwm_applied``: the simulator before each step, the
+    firmware with each INFO frame) replaces the commands where it was received: the value received
+    after state k and before state k+1 is the command in force over [t_k, t_k+1). A command that
+    reached the plant late is then where it acted, not where the host sent it."""
+    applied.sort(key=lambda s: s[0])
+    st = np.array([s[0] for s in applied], dtype=np.int64)
+    val = np.array([s[1] for s in applied])
+    k = np.searchsorted(recv_ns, st, side='right') - 1
+    ok = (k >= 0) & np.isfinite(val)
+    out = u.copy()
+    out[k[ok]] = val[ok]
+    return out
 
 
 def _hold(path, topic, samples, ends_ns):

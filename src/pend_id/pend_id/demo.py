@@ -152,10 +152,10 @@ def live_section(out, quick):
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64
     from std_srvs.srv import SetBool, Trigger
-    duration = 15.0 if quick else 25.0
+    duration = 10.0 if quick else 15.0
     setpoints, step_period = (0.33, 0.53), 5.0
     graph = _Graph(out)
-    graph.run('pend_plant', 'plant_sim', {'initial_state': [setpoints[0], 0.0, 0.02, 0.0],
+    graph.run('pend_plant', 'plant_sim', {'initial_state': [setpoints[0], 0.0, 0.0, 0.0],
                                            'effects': HIDDEN, 'noise_std': [5e-5, 5e-4],
                                            'watchdog_timeout': 0.5})
     # the experiment of pend_id.diagnosis.synthetic, on real nodes: LQR on the nominal model,
@@ -194,7 +194,7 @@ def live_section(out, quick):
         while (len(states) < 10 or len(ctrl_out) < 20) and time.monotonic() < end:
             executor.spin_once(timeout_sec=0.1)
         # Balance first: the controller must hear the plant (and the identifier forward its
-        # commands) before the pole is released; a pole that fell meanwhile is put back and the
+        # commands) before the experiment starts; a pole that fell meanwhile is put back and the
         # controller re-armed.
         for attempt in range(10):
             _call(node, executor, Trigger, '/reset', Trigger.Request(), 30)
@@ -206,15 +206,17 @@ def live_section(out, quick):
             t_start = time.monotonic()
             while time.monotonic() - t_start < 2.0:
                 executor.spin_once(timeout_sec=0.05)
-            if reply.success and abs(states[-1].position[1]) < math.radians(5.0):
+            if not (reply.success and abs(states[-1].position[1]) < math.radians(5.0)):
+                continue
+            reply = _call(node, executor, Trigger, '/start', Trigger.Request(), 30)
+            if reply.success:
                 break
-        _say('live', f'lqr enable: {reply.message}; balancing '
-                     f'(pole at {math.degrees(states[-1].position[1]):.1f} deg)')
-        reply = _call(node, executor, Trigger, '/start', Trigger.Request(), 30)
-        t_exp[0] = time.monotonic()
-        _say('live', f'identifier start: {reply.message}')
+        _say('live', f'lqr: balancing (pole at {math.degrees(states[-1].position[1]):.1f} deg); '
+                     f'identifier start: {reply.message}')
         if not reply.success:
-            raise RuntimeError(reply.message)
+            _say('live', 'no experiment could be started: skipping the fit and the diagnosis')
+            return
+        t_exp[0] = time.monotonic()
         end = time.monotonic() + duration + 30
         while 'ended' not in status.get('identifier: experiment', '') and time.monotonic() < end:
             executor.spin_once(timeout_sec=0.1)

@@ -18,7 +18,7 @@ meanwhile are still queued, no sensor loss). Recording goes on for ``tail`` s af
 bag is closed in a thread of its own (pwm_ctrl is still forwarded meanwhile) and the outcome is published
 on /diagnostics and in the log.
 
-Recorded (raw CDR, receive time stamps, :class:`pend_id.bagfile.BagRecorder`): joint_states, pwm_cmd,
+Recorded (raw CDR, receive time stamps, :class:`pend_id.bagfile.BagRecorder`): joint_states, pwm_cmd, pwm_applied,
 setpoint, excitation, pwm_ctrl, in ``<bag_folder>/id_<UTC time>/``.
 
 Services (std_srvs/Trigger): ``start``, ``stop``, ``fit`` (ARMAX theta/u and x/theta on the last recording
@@ -150,7 +150,7 @@ class Identifier(Node):
         self._topic_cmd = self.resolve_topic_name('pwm_cmd')
         self._topic_joints = self.resolve_topic_name('joint_states')
         self._topic_ctrl = self.resolve_topic_name('pwm_ctrl')
-        for topic in ('pwm_cmd', 'setpoint', 'excitation'):
+        for topic in ('pwm_cmd', 'pwm_applied', 'setpoint', 'excitation'):
             name = self.resolve_topic_name(topic)
             self.create_subscription(Float64, topic, lambda d, n=name: self._record(n, FLOAT, d), DEPTH,
                                      raw=True)

@@ -38,7 +38,7 @@ def new_bag_path(folder, prefix):
 class Recorder(Node):
     def __init__(self):
         super().__init__('recorder')
-        self.declare_parameter('topics', ['joint_states', 'pwm_cmd', 'setpoint'], describe(
+        self.declare_parameter('topics', ['joint_states', 'pwm_cmd', 'pwm_applied', 'setpoint'], describe(
             'topics to record (relative names resolve in the node namespace)', read_only=True))
         self.declare_parameter('bag', '', describe(
             'bag folder to create; empty: rec_<UTC time> inside bag_folder', read_only=True))

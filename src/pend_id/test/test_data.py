@@ -178,3 +178,28 @@ def test_bag_with_jitter_is_still_an_error(tmp_path):
     write_bag(tmp_path / 'bag', StoragePlugin.MCAP, n=30, jitter_at=10)
     with pytest.raises(DataError, match='non-uniform time'):
         load_runs(tmp_path / 'bag')
+
+
+def test_pwm_applied_places_late_commands_where_they_acted(tmp_path):
+    """pwm_cmd k is sent in reply to state k, but command 7 reaches the plant a period late:
+    the plant's own report (pwm_applied, sent before each step) is what the run keeps."""
+    JointState = TS.types['sensor_msgs/msg/JointState']
+    Header = TS.types['std_msgs/msg/Header']
+    Time = TS.types['builtin_interfaces/msg/Time']
+    Float64 = TS.types['std_msgs/msg/Float64']
+    t0 = 1_700_000_000_000_000_000
+    applied = [float(k) for k in range(20)]
+    applied[8], applied[7] = 7.0, 6.0          # over [t7, t8) the plant still ran command 6
+    with Writer(tmp_path / 'bag', version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        cj = w.add_connection('/joint_states', JointState.__msgtype__, typestore=TS)
+        cc = w.add_connection('/pwm_cmd', Float64.__msgtype__, typestore=TS)
+        ca = w.add_connection('/pwm_applied', Float64.__msgtype__, typestore=TS)
+        for k in range(20):
+            stamp = t0 + k * 10_000_000
+            msg = JointState(Header(Time(stamp // 10**9, stamp % 10**9), ''), ['cart', 'pole'],
+                             np.array([0.3, 0.0]), np.zeros(2), np.zeros(2))
+            w.write(cj, stamp + 100_000, TS.serialize_cdr(msg, JointState.__msgtype__))
+            w.write(cc, stamp + 2_000_000, TS.serialize_cdr(Float64(float(k)), Float64.__msgtype__))
+            w.write(ca, stamp + 9_000_000, TS.serialize_cdr(Float64(applied[k]), Float64.__msgtype__))
+    (run,) = load_runs(tmp_path / 'bag')
+    assert run.u == pytest.approx(applied)

@@ -2,7 +2,8 @@
 
 Publishes ``joint_states`` (sensor_msgs/JointState: ``cart`` position m / velocity m/s / effort N,
 ``pole`` position rad / velocity rad/s) every ``1/rate_hz`` s of wall time, advancing the plant
-by the same simulated time; subscribes ``pwm_cmd`` (std_msgs/Float64, % PWM). If no command
+by the same simulated time, and before each step ``pwm_applied`` (std_msgs/Float64, %): the
+command in force over that step, as the real firmware reports it; subscribes ``pwm_cmd`` (std_msgs/Float64, % PWM). If no command
 arrives for ``watchdog_timeout`` s the command is zeroed and a warning logged once per outage.
 Service ``reset`` (std_srvs/Trigger) puts the plant back to ``initial_state``. Message stamps are
 the simulated sample times (start time + n * period), so recordings have uniform samples. Parameter changes
@@ -51,6 +52,7 @@ class PlantSim(Node):
         self._last_cmd_time = None
         self._starved = False
         self._pub = self.create_publisher(JointState, 'joint_states', 100)  # slow readers catch up
+        self._pub_applied = self.create_publisher(Float64, 'pwm_applied', 100)
         self.create_subscription(Float64, 'pwm_cmd', self._on_cmd, 10)
         self.create_service(Trigger, 'reset', self._on_reset)
         self.add_on_set_parameters_callback(self._on_params)
@@ -130,6 +132,9 @@ class PlantSim(Node):
                 self.get_logger().warn(f'no pwm_cmd for {timeout} s: command zeroed')
                 self._starved = True
             self._cmd = 0.0
+        # The command in force over the coming period, sent between the state before it and the
+        # state after it: what a recording pairs with each sample (commands may reach us late).
+        self._pub_applied.publish(Float64(data=float(self._cmd)))
         for _ in range(self._substeps):
             y = self._sim.step(self._cmd)
         self._ticks += 1
