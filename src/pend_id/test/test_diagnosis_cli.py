@@ -120,7 +120,7 @@ def test_closed_loop_comparison_prefers_the_true_model():
     controller that ran (LQR designed on the nominal model) fit better with the true model."""
     from pend_id.diagnosis import api
     true = NOMINAL.with_effects(make_effect('cart_viscous', b_v=3.0))
-    ctrl = synthetic.StateFeedback(NOMINAL)
+    ctrl = synthetic.state_feedback(NOMINAL)
     nominal = api.compare_closed_loop(list(_runs()), NOMINAL, ctrl)['fit_pct']
     better = api.compare_closed_loop(list(_runs()), true, ctrl)['fit_pct']
     assert better['x'] > nominal['x'] + 1 and better['theta'] > nominal['theta'] + 1

@@ -121,7 +121,7 @@ def fit(runs, model, add=(), *, horizon_s=HORIZON_S, dt=2.5e-3, progress=None, s
         else:
             f = cand.fit_candidate(s, current, eid, scales)
             m = f.model.with_free(*_continuous(eid))
-            current = s.fit(m, s0=f.s0, bounds=cand.bounds(eid, scales))
+            current = s.fit(m, s0=f.s0, bounds=cand.bounds(eid, scales), polish=cand.NONSMOOTH)
     after_val = s.prediction(current.model)
     res = {'command': 'fit', 'model': model.name, 'added': list(add), 'horizon_s': horizon_s,
            'before': _summary(s, before, before_val), 'after': _summary(s, current, after_val),

@@ -103,6 +103,11 @@ def bounds(effect_id, s):
     return {}
 
 
+NONSMOOTH = ('cart_coulomb.b_c', 'cart_stribeck.b_s', 'pole_coulomb.b_c', 'pole_stribeck.b_s',
+             'pwm_deadband.width')
+"""Levels of dry friction and dead band: the cost has stick-slip ridges along them, so a final fit
+refines them by a profile search (:meth:`.session.Session.fit`, ``polish``)."""
+
 DISCRETE = {'input_delay.delay'}
 """Parameters with a piecewise-constant effect on the prediction (resolved on the grid only)."""
 
@@ -203,7 +208,7 @@ def fit_candidate(session, base_fit, effect_id, scales, max_iter=20):
         fv = [model.get(n) for n in free]
         st = [np.array(fv + [p[k.split('.', 1)[1]] for k in cont]) for p in pts[1:]]
         best = session.fit(m, names=tuple(free + cont), starts=st, s0=base_fit.s0,
-                           bounds=bounds(effect_id, scales), max_iter=max_iter)
+                           bounds=bounds(effect_id, scales), max_iter=max_iter, profile=tuple(free))
     return best
 
 

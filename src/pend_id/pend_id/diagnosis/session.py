@@ -140,11 +140,19 @@ class Session:
         return self.weights
 
     # ------------------------------------------------------------------------------------ fit
-    def fit(self, model, names=None, *, starts=(), max_iter=20, s0=None, bounds=None):
+    def fit(self, model, names=None, *, starts=(), max_iter=20, s0=None, bounds=None, profile=None,
+            polish=()):
         """Estimate ``names`` (default: the model's free parameters) of ``model``.
 
         ``starts``: extra starting vectors (values of ``names``): each is scored by its projected
-        cost (initial states re-fitted) and LM starts from the best of them and the model's values.
+        cost (initial states re-fitted, then a short LM) and LM starts from the best of them and
+        the model's values. ``profile``: the names that short LM adjusts (default: all). Giving the
+        smooth ones (e.g. ``actuator.gain``) makes the starts a grid over the others with the
+        smooth parameters profiled out: a dry-friction level and the gain trade against each other
+        (friction eats drive), so a friction level scored at the gain of a model without friction
+        looks much worse than it is, and a short LM from there cannot walk out of the stick-slip
+        valley it starts in. ``polish``: non-smooth parameters (dry friction levels) refined after
+        LM by :func:`_polish` (LM stalls on their stick-slip ridge: see there).
         """
         model = load_model(model)
         names = tuple(model.free if names is None else names)
@@ -177,11 +185,17 @@ class Session:
                 s, c = solve_states(prob, start, _measured(self.W))
             p_s, c = start, float(np.sum(c))
             if starts and names:   # multi-start: a short LM from every start
-                r = solve(prob, start, s, max_iter=3, rounds=1)
-                p_s, s, c = r.p, r.s0, r.cost
+                if profile is None:
+                    r = solve(prob, start, s, max_iter=3, rounds=1)
+                    p_s, s, c = r.p, r.s0, r.cost
+                else:
+                    idx = [names.index(n) for n in profile]
+                    p_s, s, c = _profiled(prob, start, idx, s)
             if best_c is None or c < best_c:
                 best_p, best_s, best_c = p_s, s, c
         res = solve(prob, best_p, best_s, max_iter=max_iter, tol=1e-4) if names else None
+        if res is not None and polish:
+            res = _polish(prob, res, [names.index(n) for n in polish if n in names])
         if res is None:
             s, c = solve_states(prob, np.zeros(0), best_s, max_iter=15)
             params, std, sse, conv, msg, it, s_fin = {}, {}, 2 * float(np.sum(c)), True, 'no free parameters', 0, s
@@ -233,6 +247,83 @@ class Session:
         yhat, X = pred.predict(W, s0, np.zeros((1, 0)))
         self.n_sim += pred.n_sim
         return prediction_summary(W, yhat, X, self.weights, horizon_s)
+
+
+def _profiled(prob, p, idx, s0, max_iter=3):
+    """Short LM over the parameters ``idx`` only (the others held at ``p``), then every window's
+    state re-fitted from the data at the new values (they were fitted before the parameters moved,
+    often far), the better kept per window. Returns (p, s0, cost)."""
+    idx = np.asarray(idx, int)
+    sub = Problem(prob.pred, prob.W, prob.w, prob.full(p)[0], prob.free[idx], prob.scale[idx],
+                  prob.lower[idx], prob.upper[idx], nuisance=prob.nuisance)
+    r = solve(sub, p[idx], s0, max_iter=max_iter, rounds=1)
+    q = np.array(p, float)
+    q[idx] = r.p
+    if not prob.nuisance:
+        return q, r.s0, r.cost
+    fresh, cf = initial_states(prob, q, prob.W.s0)
+    _, cw = solve_states(prob, q, r.s0, max_iter=0)
+    return q, np.where((cf < cw)[:, None], fresh, r.s0), float(np.minimum(cf, cw).sum())
+
+
+POLISH_STEP = 0.08
+"""Relative step of the profile polish of a dry-friction level."""
+
+
+def _polish(prob, res, cols, rounds=2):
+    """Refine non-smooth parameters ``cols`` (indices into the free ones) of an LM result by a
+    profile search: each is stepped by +-POLISH_STEP (relative) with the other parameters
+    re-fitted (:func:`_profiled`), a parabola through the three profiled costs gives the next
+    point, and the best point seen is kept. LM alone stalls short of the minimum of a friction
+    level: its forward differences straddle stick-slip events and the window states, fitted at the
+    current value, hold the cost on a ridge where the level and the actuator gain trade against
+    each other. The states of every trial are re-fitted from the data, so the search sees the
+    cost the final model has, not the one of states tuned to another value."""
+    p, s, cost = res.p.copy(), res.s0, res.cost
+    others = [i for i in range(len(p)) if i not in cols]
+    moved = False
+    for j in cols:
+        for _ in range(rounds):
+            if p[j] <= 0:
+                break
+            pts = [(0.0, p, s, cost)]
+            for d in (POLISH_STEP, -POLISH_STEP):
+                q = p.copy()
+                q[j] = np.clip(p[j] * math.exp(d), prob.lower[j], prob.upper[j])
+                pts.append((math.log(q[j] / p[j]),) + _profiled(prob, q, others, s) if others else
+                           (math.log(q[j] / p[j]), q) + tuple(_states_cost(prob, q, s)))
+            x = np.array([t[0] for t in pts])
+            c = np.array([t[3] for t in pts])
+            A = np.vstack([x ** 2, x, np.ones(3)]).T
+            a, b, _ = np.linalg.lstsq(A, c, rcond=None)[0]
+            if a > 0:
+                v = float(np.clip(-b / (2 * a), -3 * POLISH_STEP, 3 * POLISH_STEP))
+                if min(abs(v - xi) for xi in x) > 0.2 * POLISH_STEP:
+                    q = p.copy()
+                    q[j] = np.clip(p[j] * math.exp(v), prob.lower[j], prob.upper[j])
+                    pts.append((v,) + _profiled(prob, q, others, s) if others else
+                               (v, q) + tuple(_states_cost(prob, q, s)))
+            k = int(np.argmin([t[3] for t in pts]))
+            if k == 0:
+                break
+            _, p, s, cost = pts[k]
+            moved = True
+    if not moved:
+        return res
+    # tidy up with a short LM on everything (and its covariance), kept if no worse
+    r = solve(prob, p, s, max_iter=3, rounds=1)
+    if r.cost > cost:
+        r.p, r.s0, r.cost = p, s, cost
+        r.params = {n: float(v) for n, v in zip(prob.free_names, p)}
+    r.iterations += res.iterations
+    r.message = f'{r.message}; dry-friction level refined by a profile search'
+    return r
+
+
+def _states_cost(prob, q, s0):
+    fresh, cf = initial_states(prob, q, prob.W.s0)
+    _, cw = solve_states(prob, q, s0, max_iter=0)
+    return np.where((cf < cw)[:, None], fresh, s0), float(np.minimum(cf, cw).sum())
 
 
 def _measured(W):

@@ -10,11 +10,7 @@ and restarts from estimated states every window), with Gaussian position noise a
 quantisation applied to the measurements, and velocities for the controller by backward
 differences of the quantised positions (the controller never sees the true state).
 """
-import numpy as np
-from scipy.linalg import solve_continuous_are
-
 from pend_plant.effects import make_effect
-from pend_plant.linearize import linearize
 from pend_plant.model import load_model
 from pend_plant.simulate import closed_loop, upright
 
@@ -27,22 +23,14 @@ NOISE = (2e-4, 1e-3)
 """Position noise before quantisation: cart m, pole rad."""
 
 
-class StateFeedback:
-    """u = -K (s - s_ref) in % PWM, K the LQR gain on the nominal model (pwm input), clamped."""
-
-    def __init__(self, model, q=(200.0, 1.0, 100.0, 1.0), r=0.05, limit=70.0):
-        A, B = linearize(load_model(model), input='pwm')
-        Q = np.diag(q)
-        P = solve_continuous_are(A, B, Q, np.array([[r]]))
-        self.K = (B.T @ P / r).ravel()
-        self.limit = limit
-
-    def reset(self):
-        pass
-
-    def step(self, y, setpoint):
-        e = np.asarray(y, float) - np.array([setpoint, 0.0, 0.0, 0.0])
-        return float(np.clip(-self.K @ e, -self.limit, self.limit))
+def state_feedback(model, q=(200.0, 1.0, 100.0, 1.0), r=0.05, limit=70.0):
+    """The LQR of :mod:`pend_control` (the one the ``lqr`` node runs), continuous design on
+    ``model``: weights ``q`` on (x, xdot, theta, thetadot), ``r`` on the command in % PWM, output
+    clamped at +-``limit`` %."""
+    from pend_control import make_controller
+    model = load_model(model)
+    return make_controller('lqr', model, Q=q, R=r / model.actuator.gain ** 2, discrete=False,
+                           u_max=limit)
 
 
 def experiment(true_model, duration=25.0, *, nominal=None, seed=0, excitation_pct=12.0,
@@ -63,7 +51,7 @@ def experiment(true_model, duration=25.0, *, nominal=None, seed=0, excitation_pc
     def setpoint(t):
         return setpoints[int(t // step_period) % len(setpoints)]
 
-    ctrl = StateFeedback(nominal)
+    ctrl = state_feedback(nominal)
     x0 = upright(true_model, setpoints[0])
     resp = closed_loop(true_model, ctrl, duration, x0, setpoint=setpoint, dt=dt, noise=noise,
                        seed=seed, excitation=lambda t: ex[min(int(round(t / Ts)), len(ex) - 1)])
