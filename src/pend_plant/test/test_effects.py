@@ -116,7 +116,8 @@ def test_pole_air_drag_damps_large_swings_relatively_more():
     drag = [make_effect('pole_air_drag', c_d=2e-4)]
     big = _peaks(run(drag, np.zeros(300), hanging(theta=math.pi - 1.0)).states[:, 2])
     small = _peaks(run(drag, np.zeros(300), hanging(theta=math.pi - 0.1)).states[:, 2])
-    assert 1 - big[1] / big[0] > 3 * (1 - small[1] / small[0])
+    big_decrement, small_decrement = 1 - big[1] / big[0], 1 - small[1] / small[0]
+    assert big_decrement > 3 * small_decrement
 
 
 def test_cart_bias_force_accelerates_the_free_cart():
