@@ -3,7 +3,8 @@
 The one-step prediction error of a candidate model is ``e = (A y - sum B_i u_i) / C``; its gradient
 is the regressor vector filtered by 1/C (Ljung, System Identification, 2nd ed., sec. 10.2):
 ``de/da_k = y(t-k)/C``, ``de/db_ik = -u_i(t-nk_i-k)/C``, ``de/dc_k = -e(t-k)/C``. The mean squared
-error is minimised by Levenberg-Marquardt (Marquardt scaling, Nielsen's damping update) from a
+error is minimised by Levenberg-Marquardt (:mod:`pend_id.lsq`, the project's one least-squares
+engine: Marquardt scaling, Nielsen's damping update) from a
 Hannan-Rissanen estimate (long ARX for the innovations, then least squares with them as regressors),
 until the expected relative improvement of a Gauss-Newton step is below ``tol`` (Matlab's stopping
 rule). C is kept minimum phase: a step that leaves the unit circle is refused. When the optimum wants
@@ -17,8 +18,8 @@ least squares for each candidate, Kaufman's projected Jacobian) - the criterion 
 fit with estimated initial conditions that ``compare`` reports and that Matlab's ``armax`` minimises.
 ``ic='zero'`` starts each error filter at rest.
 
-The error/Jacobian evaluations and the optimisation loop run in numba-compiled kernels
-(:mod:`pend_id._kernels`); ``USE_KERNELS = False`` selects the numpy reference implementation.
+The error/Jacobian evaluations run in numba-compiled kernels (:mod:`pend_id._kernels`);
+``USE_KERNELS = False`` selects the numpy reference implementation.
 """
 from __future__ import annotations
 
@@ -27,6 +28,7 @@ from scipy.signal import lfilter
 
 from . import _kernels
 from .arx import from_theta, solve_ls, stacked_regressors
+from .lsq import REASONS, levenberg_marquardt
 from .polynomial import (IdentificationError, check_data, experiments, first_sample, per_input,
                          regressors)
 
@@ -152,13 +154,13 @@ def _stable(c):
     return True
 
 
-def _reason(status, theta, p_ab, nc):
+def _reason(reason, theta, p_ab, nc):
     """Stop reason; a stop without decrease with C (nearly) on the unit circle says so."""
-    if status == 2 and nc:
+    if reason == REASONS[2] and nc:
         radius = np.max(np.abs(np.roots(np.concatenate([[1.0], theta[p_ab:p_ab + nc]]))))
         if radius > 0.999:
             return f'C on the stability boundary (root modulus {radius:.5f}): the noise model wants a unit root'
-    return _REASONS[status]
+    return reason
 
 
 def _reflect(c):
@@ -211,75 +213,29 @@ def _restore(stack, saved):
         stack.eps, stack.h, stack.G = saved
 
 
-_REASONS = ('max_iter', 'expected improvement below tol',
-            'no decrease along the damped Gauss-Newton direction')
-
-
-def _minimize(stack, theta, tol, max_iter, progress=None, it0=0):
-    """Levenberg-Marquardt on the mean squared prediction error; returns theta, cost, iterations, ...
-
-    Damping by Nielsen's gain-ratio rule, Marquardt's diagonal scaling; stops when the expected
-    relative improvement of the Gauss-Newton step is below ``tol`` or no damped step decreases the cost.
-    Without a progress callback the compiled copy of this loop (:func:`_kernels.minimize`) runs.
+def _minimize(stack, theta, tol, max_iter, progress=None):
+    """Levenberg-Marquardt (:func:`pend_id.lsq.levenberg_marquardt`, the project's one engine) on
+    the squared one-step prediction errors; returns theta, mean squared error, iterations,
+    converged, stop reason. C is kept minimum phase: a step that leaves the unit circle is refused.
     """
     p_ab, nc = stack.p_ab, stack.nc
-    if USE_KERNELS and progress is None:
-        theta, cost, it, status, evals = _kernels.minimize(
-            stack.y, stack.phi, stack.lengths, np.ascontiguousarray(theta, dtype=float), nc, stack.ic,
-            float(tol), int(max_iter))
-        stack.evaluations = int(evals)
-        return theta, float(cost), int(it), status != 0, _reason(status, theta, p_ab, nc)
-    e = _errors(stack, theta)
-    saved = _saved(stack)
-    cost = float(np.sum(e ** 2) / stack.n)
-    lam, nu, it, converged, reason = 1e-4, 2.0, it0, False, 'max_iter'
-    stack.evaluations = 1
-    while True:
-        J = _jacobian(stack, e, theta)
-        ev = e[stack.mask]
-        g = J.T @ ev
-        H = J.T @ J
-        diag = np.diag_indices_from(H)
-        d = np.maximum(H[diag], 1e-10 * max(np.max(H[diag]), 1e-300))  # Marquardt scaling, floored
-        # expected relative improvement of the undamped Gauss-Newton step (Matlab's criterion)
-        Hr = H.copy()
-        Hr[diag] += 1e-12 * d
-        expected = float(g @ np.linalg.solve(Hr, g)) / max(ev @ ev, 1e-300)
-        if expected < tol:
-            converged, reason = True, _REASONS[1]
-            break
-        if it - it0 >= max_iter:
-            break
-        it += 1
-        improved = False
-        while lam < 1e12:                    # damping update of Nielsen (1999), gain ratio rho
-            Hl = H.copy()
-            Hl[diag] += lam * d
-            step = np.linalg.solve(Hl, -g)
-            cand = theta + step
-            if _stable(cand[p_ab:p_ab + nc]):
-                e_c = _errors(stack, cand)
-                stack.evaluations += 1
-                cost_c = float(np.sum(e_c ** 2) / stack.n)
-                predicted = -(2 * g @ step + step @ H @ step)
-                rho = (cost - cost_c) * stack.n / predicted if predicted > 0 else -1.0
-                if cost_c <= cost and rho > 0:
-                    improved = True
-                    lam *= max(1 / 3, 1 - (2 * rho - 1) ** 3)
-                    nu = 2.0
-                    break
-                _restore(stack, saved)
-            lam *= nu
-            nu *= 2.0
-        if not improved:
-            converged, reason = True, _reason(2, theta, p_ab, nc)
-            break
-        theta, e, cost = cand, e_c, cost_c
-        saved = _saved(stack)
-        lam = max(lam, 1e-12)
-        if progress is not None:
-            progress(it, cost, expected, lam)
-    return theta, cost, it, converged, reason
+
+    def fun(th):
+        e = _errors(stack, th)
+        return e[stack.mask], (e, _saved(stack))
+
+    def jac(th, r, aux):
+        e, saved = aux
+        _restore(stack, saved)
+        return _jacobian(stack, e, th)
+
+    res = levenberg_marquardt(fun, jac, theta, tol=tol, max_iter=max_iter,
+                              feasible=lambda th: _stable(th[p_ab:p_ab + nc]),
+                              progress=None if progress is None else
+                              (lambda it, cost, expected, lam: progress(it, cost / stack.n, expected, lam)))
+    _restore(stack, res.aux[1])
+    stack.evaluations = res.evaluations
+    return res.x, res.cost / stack.n, res.iterations, res.converged, _reason(res.reason, res.x, p_ab, nc)
 
 
 def armax(data, na, nb, nc, nk, *, input='u', output='theta', ic='estimate', tol=1e-6, max_iter=100,

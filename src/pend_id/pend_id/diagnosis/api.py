@@ -55,7 +55,7 @@ def _base(session, model):
 
 
 def diagnose(runs, model, *, horizon_s=HORIZON_S, dt=2.5e-3, include=None, exclude=(), holdout=True,
-             nuisance=True, progress=None, session=None):
+             nuisance=None, progress=None, session=None):
     """Rank the catalog's effects missing from ``model`` by the evidence of the data (best first).
 
     ``needed`` is True when the best candidate is worth adding (see :mod:`.candidates`).

@@ -56,6 +56,8 @@ class Windows:
     Ts: float
     lookback: int = 0
     names: list = field(default_factory=list)
+    smoothed: bool = False
+    """True when ``s0`` are smoothed measured states (:mod:`.smoothing`), used as they are."""
 
     def __len__(self):
         return self.u.shape[0]
@@ -68,7 +70,7 @@ class Windows:
         idx = np.asarray(idx)
         return Windows(self.u[idx], self.y[idx], self.fit_mask[idx], self.eval_mask[idx],
                        self.s0[idx], self.run[idx], self.start[idx], self.Ts, self.lookback,
-                       self.names)
+                       self.names, self.smoothed)
 
 
 def _velocity_guess(pos, Ts):
@@ -81,12 +83,17 @@ def _velocity_guess(pos, Ts):
     return float(np.polyfit(t, pos[:k], min(2, k - 1))[-2])
 
 
-def make_windows(runs, horizon_s, *, lookback_s=0.0, stride_s=None, min_fraction=0.5):
+def make_windows(runs, horizon_s, *, lookback_s=0.0, stride_s=None, min_fraction=0.5, smoothed=False):
     """Cut ``runs`` into windows of ``horizon_s`` seconds (after ``lookback_s`` seconds of state fit).
 
     ``stride_s`` defaults to the window length (non-overlapping). Windows of a run shorter than a
-    full window are kept (masked) if they hold at least ``min_fraction`` of it.
+    full window are kept (masked) if they hold at least ``min_fraction`` of it. ``smoothed``: the
+    initial states are the smoothed measured states (:func:`.smoothing.smoothed_states`) and the
+    first sample (the origin itself) is not scored.
     """
+    if smoothed:
+        from .smoothing import smoothed_states
+        states = [smoothed_states(r) for r in runs]
     if not runs:
         raise ValueError('no runs to cut into windows')
     Ts = float(runs[0].Ts)
@@ -115,6 +122,8 @@ def make_windows(runs, horizon_s, *, lookback_s=0.0, stride_s=None, min_fraction
                 em[L + 1:avail + 1] = True
             else:
                 em[:avail + 1] = True
+            if smoothed:
+                fm[0] = em[0] = False
             uw = np.zeros(KPRE + n)
             seg = u[s:s + KPRE + avail]
             uw[:len(seg)] = seg
@@ -122,21 +131,27 @@ def make_windows(runs, horizon_s, *, lookback_s=0.0, stride_s=None, min_fraction
             Y.append(y)
             FM.append(fm)
             EM.append(em)
-            S0.append([y[0, 0], _velocity_guess(y[:avail + 1, 0], Ts), y[0, 1],
-                       _velocity_guess(y[:avail + 1, 1], Ts)])
+            if smoothed:
+                S0.append(states[ri][s])
+            else:
+                S0.append([y[0, 0], _velocity_guess(y[:avail + 1, 0], Ts), y[0, 1],
+                           _velocity_guess(y[:avail + 1, 1], Ts)])
             RI.append(ri)
             ST.append(s)
     if not U:
         raise ValueError(f'runs are too short for {horizon_s} s windows '
                          f'(longest: {max(len(r.t) for r in runs)} samples at Ts = {Ts} s)')
     return Windows(np.array(U), np.array(Y), np.array(FM), np.array(EM), np.array(S0, float),
-                   np.array(RI), np.array(ST), Ts, L, [r.name for r in runs])
+                   np.array(RI), np.array(ST), Ts, L, [r.name for r in runs], smoothed)
 
 
 def measured_initial_states(W):
     """Initial states as naive practice takes them: positions measured, velocities by backward
-    difference of the quantised positions (what the firmware logs). For the nuisance-free ablation."""
+    difference of the quantised positions (what the firmware logs). For the nuisance-free ablation.
+    Windows cut with smoothed states keep them."""
     s0 = W.s0.copy()
+    if W.smoothed:
+        return s0
     # backward difference needs the sample before the window; use the first forward difference
     s0[:, 1] = (W.y[:, 1, 0] - W.y[:, 0, 0]) / W.Ts
     s0[:, 3] = (W.y[:, 1, 1] - W.y[:, 0, 1]) / W.Ts

@@ -92,10 +92,14 @@ class Session:
     measured ones (ablation, not for use); ``progress``: callable(str) for long work.
     """
 
-    def __init__(self, runs, *, horizon_s=0.25, dt=2.5e-3, holdout=True, nuisance=True,
-                 lookback_s=LOOKBACK_S, progress=None):
+    def __init__(self, runs, *, horizon_s=0.25, dt=2.5e-3, holdout=True, nuisance=None,
+                 lookback_s=LOOKBACK_S, progress=None, states='smoothed'):
         if not runs:
             raise ValueError('no runs')
+        if states not in ('smoothed', 'estimated'):
+            raise ValueError(f"states must be 'smoothed' or 'estimated', not {states!r}")
+        self.smoothed = states == 'smoothed'
+        nuisance = (not self.smoothed) if nuisance is None else nuisance
         self.runs = list(runs)
         self.horizon_s = horizon_s
         self.dt = dt
@@ -103,7 +107,7 @@ class Session:
         self.lookback_s = lookback_s
         self.progress = progress or (lambda msg: None)
         self.est_runs, self.val_runs = split_runs(self.runs, holdout)
-        self.W = make_windows(self.est_runs, horizon_s)
+        self.W = make_windows(self.est_runs, horizon_s, smoothed=self.smoothed)
         self.weights = None
         self.n_sim = 0
         self._val_windows = {}
@@ -223,8 +227,9 @@ class Session:
         key = (which, horizon_s)
         if key not in self._val_windows:
             runs = {'val': self.val_runs, 'est': self.est_runs, 'all': self.runs}[which]
-            self._val_windows[key] = make_windows(runs, horizon_s, lookback_s=self.lookback_s,
-                                                  stride_s=horizon_s) if runs else None
+            lookback = 0.0 if self.smoothed else self.lookback_s
+            self._val_windows[key] = make_windows(runs, horizon_s, lookback_s=lookback, stride_s=horizon_s,
+                                                  smoothed=self.smoothed) if runs else None
         return self._val_windows[key]
 
     def prediction(self, model, horizon_s=None, which='val'):
