@@ -17,36 +17,61 @@ The span is short beside the pole's unstable time constant (about 0.2 s on the U
 beside one encoder count: with 0.15 deg counts and Ts = 10 ms the rate noise is about 0.01 rad/s.
 """
 import numpy as np
-from scipy.signal import savgol_filter
 
-SPAN_S = 0.11
+SPAN_S = 0.15
 """Length of the local polynomial fit, s."""
 ORDER = 2
-"""Degree of the local polynomial (2: unbiased for constant accelerations)."""
+"""Degree of the local polynomial."""
 
 
 def _window(n_samples, Ts, span_s):
-    w = max(ORDER + 2, int(round(span_s / Ts)) | 1)
+    w = max(ORDER + 2, int(round(span_s / Ts))) | 1
     if w > n_samples:
         w = n_samples if n_samples % 2 else n_samples - 1
     return w
 
 
-def smoothed_states(run, span_s=SPAN_S):
-    """(K, 4) smoothed (x m, xdot m/s, theta rad, thetadot rad/s) at every sample of ``run``."""
+def _drive_term(u, Ts):
+    """Double and single integrals of the held command at every sample (the shape of the motion the
+    command causes, up to a gain): a regressor that lets the local fit follow the kinks a
+    stepping command puts into the rates, which a plain polynomial smooths into a bias."""
+    u = np.asarray(u, float)
+    v = np.concatenate([[0.0], np.cumsum(u) * Ts])                 # integral at the samples
+    d = np.concatenate([[0.0], np.cumsum(v[:-1] * Ts + 0.5 * u * Ts * Ts)])
+    return d, v
+
+
+def smoothed_states(run, span_s=None):
+    """(K, 4) smoothed (x m, xdot m/s, theta rad, thetadot rad/s) at every sample of ``run``.
+
+    Local least squares over ``span_s`` centred on each sample with regressors 1, t, t^2 (``ORDER``)
+    and the double integral of the recorded command (:func:`_drive_term`)."""
     x = np.asarray(run.x, float)
     th = np.asarray(run.theta, float)
     Ts = float(run.Ts)
-    w = _window(len(x), Ts, span_s)
-    if w <= ORDER:
+    K = len(x)
+    w = _window(K, Ts, SPAN_S if span_s is None else span_s)
+    if w <= ORDER + 1:
         return np.column_stack([x, np.zeros_like(x), th, np.zeros_like(th)])
-    out = np.empty((len(x), 4))
+    h = w // 2
+    u = np.asarray(run.u, float)[:K - 1] if len(run.u) >= K - 1 else np.pad(run.u, (0, K - 1 - len(run.u)))
+    D, V = _drive_term(u, Ts)
+    D, V = D[:K], V[:K]
+    idx = np.clip(np.arange(K)[:, None] + np.arange(-h, h + 1)[None, :], 0, K - 1)    # (K, w)
+    tau = (idx - np.arange(K)[:, None]) * Ts
+    cols = [tau ** j for j in range(ORDER + 1)]
+    Dk = D[idx] - D[:, None]
+    # the drive's own linear part is already in the polynomial: keep only its curvature
+    cols.append(Dk - V[:, None] * tau)
+    A = np.stack(cols, axis=-1)                                     # (K, w, p)
+    AtA = np.einsum('kwi,kwj->kij', A, A) + 1e-18 * np.eye(A.shape[-1])
+    out = np.empty((K, 4))
     for c, sig in ((0, x), (2, th)):
-        out[:, c] = savgol_filter(sig, w, ORDER, mode='interp')
-        rate = savgol_filter(sig, w, ORDER, deriv=1, delta=Ts, mode='interp')
+        Y = sig[idx]
+        coef = np.linalg.solve(AtA, np.einsum('kwi,kw->ki', A, Y)[..., None])[..., 0]
+        out[:, c] = coef[:, 0]
+        rate = coef[:, 1].copy()
         # a body standing still over the whole span has exactly zero rate (no round-off creep)
-        pad = np.pad(sig, w // 2, mode='edge')
-        win = np.lib.stride_tricks.sliding_window_view(pad, w)
-        rate[np.ptp(win, axis=1) == 0.0] = 0.0
+        rate[np.ptp(Y, axis=1) == 0.0] = 0.0
         out[:, c + 1] = rate
     return out
