@@ -1,0 +1,53 @@
+"""Benchmark: the randomised diagnosis campaign on data from other engines (labsim).
+
+For every catalog effect and for "no effect", N realisations (3 closed-loop runs of 20 s each,
+hybrid solve_ivp or PyBullet, random size, gain, weights, excitation, noise) are diagnosed with
+``pend-id diagnose DATA --model utfpr2022`` (the API), and the named effect fitted. Prints per
+effect the top-1 rate, size and gain errors, the false-alarm rate on "none", the lab's re-draw rate,
+its own run time and the ratio of the time per realisation to a baseline measured in the same
+process (``compare`` of the nominal model on the first realisation). Goal (issue 8): top-1 >= 90 %
+for every effect, sizes within 25 % in >= 90 % of those, "none" not needed in >= 90 %.
+
+    python bench/diagnosis_campaign.py --n 10 --jobs 2 --out diagnosis_campaign.json
+    python bench/diagnosis_campaign.py --n 3 --effects none cart_coulomb pole_coulomb
+
+Generated data are cached in .labsim_cache/ (keyed by seed): re-runs only re-diagnose.
+"""
+import os
+import sys
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.join(HERE, '..'))
+for pkg in ('pend_plant', 'pend_id', 'pend_control'):
+    sys.path.insert(0, os.path.join(HERE, '..', 'src', pkg))
+
+from labsim import campaign, realise  # noqa: E402
+
+
+def baseline(cache, seed):
+    """Seconds of one ``compare`` of the nominal model on the first 'none' realisation."""
+    eff, rseed, gen = campaign.plan(['none'], 1, seed)[0]
+    folder = campaign.folder_of(cache, eff, rseed, gen)
+    realise.realise(eff, rseed, folder, gen)
+    from pend_id.data import load_runs, select
+    from pend_id.diagnosis import api
+    runs = select(load_runs(folder))
+    api.compare(runs, campaign.MODEL)       # warm-up (numba compilation)
+    t0 = time.perf_counter()
+    api.compare(runs, campaign.MODEL)
+    return time.perf_counter() - t0
+
+
+if __name__ == '__main__':
+    argv = sys.argv[1:]
+    t0 = time.perf_counter()
+    rc = campaign.main(argv)
+    wall = time.perf_counter() - t0
+    import json
+    res = json.load(open(campaign.parser().parse_args(argv).out))
+    base = baseline(res['config']['cache'], res['config']['seed'])
+    per = wall / max(res['done'], 1)
+    print(f'baseline (compare, nominal model, one realisation): {base:.2f} s; campaign {per:.1f} s per '
+          f'realisation = {per / base:.0f} x baseline (wall {wall:.0f} s, {res["config"]["jobs"]} jobs)')
+    sys.exit(rc)

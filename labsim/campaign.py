@@ -1,0 +1,263 @@
+"""The randomised diagnosis campaign: hidden effects from other engines, judged by the estimator.
+
+For every catalog effect and for "none", ``n`` realisations (:func:`labsim.realise.draw`: size,
+gain, controller weights, excitation amplitude, noise seed; the generator alternates between
+``hybrid`` and ``bullet``) are generated (cached by seed: re-runs only re-diagnose) and given to
+``pend_id.diagnosis.api.diagnose`` with the model ``utfpr2022`` exactly as a user would (the thesis
+CSV files loaded and cut by ``pend_id.data``); when the named effect is the hidden one (or its
+one-law twin) ``api.fit`` with it gives the sizes. Scored per realisation:
+
+* ``top1``: diagnose says an effect is needed and names the hidden one first, or its one-law twin
+  (only ``cart_viscous`` <-> ``motor_back_emf`` are one law to the data). For
+  ``encoder_quantization``, which is not a candidate (diagnose reads the resolution from the data),
+  a hit is "not needed" and both resolutions read within 25 % of the hidden ones;
+* ``size_err``: |estimate - truth| / |truth| of the effect's size parameter (the first of the
+  catalog's: b_v, b_c, b_s, c_d, f_b, k_e, width, tau, delay, gap, counts), from ``fit`` when named,
+  else from the hidden effect's candidate in ``diagnose``;
+* ``gain_err``: relative error of the fitted actuator gain;
+* ``heldout_gain``: fraction of the held-out prediction error (weighted SSE of the H-step
+  predictions on the runs diagnose holds out) the hidden effect's candidate removes;
+* on "none": a false alarm is diagnose saying ``needed``.
+"""
+import argparse
+import json
+import math
+import multiprocessing as mp
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from . import realise
+
+CASES = ('none',) + realise.EFFECTS
+TWINS = {'cart_viscous': ('motor_back_emf',), 'motor_back_emf': ('cart_viscous',)}
+MODEL = 'utfpr2022'
+CACHE_VERSION = 1
+"""Bumped whenever the generators change what they produce (invalidates cached data)."""
+DEFAULT_CACHE = Path(__file__).resolve().parent.parent / '.labsim_cache'
+
+
+def size_param(effect):
+    return f'{effect}.{next(iter(realise.RANGES[effect]))}'
+
+
+def plan(effects, n, seed):
+    """The realisations: [(effect, realisation seed, generator)], round-robin over the effects so
+    a partial campaign covers every effect; generators alternate (the first by the seed)."""
+    out = []
+    for i in range(n):
+        for j, eff in enumerate(effects):
+            gen = realise.GENERATORS[(seed + i + j) % len(realise.GENERATORS)]
+            out.append((eff, seed * 100003 + i, gen))
+    return out
+
+
+def folder_of(cache, effect, rseed, generator):
+    return Path(cache) / f'v{CACHE_VERSION}' / f'{effect}_{generator}_{rseed}'
+
+
+def _rel(est, true):
+    return abs(est - true) / abs(true) if true else float('nan')
+
+
+def evaluate(folder, truth, *, do_fit=True, progress=None):
+    """Diagnose the realisation in ``folder`` (and fit the named effect); the record of scores."""
+    from pend_id.data import THESIS_ANGLE_LIMIT_PCT, load_runs, select
+    from pend_id.diagnosis import api
+
+    runs = select(load_runs(folder), THESIS_ANGLE_LIMIT_PCT)
+    t0 = time.perf_counter()
+    res = api.diagnose(runs, MODEL, progress=progress)
+    hidden = truth['effect']
+    cands = res['candidates']
+    order = [c['effect'] for c in cands]
+    ok = {hidden, *TWINS.get(hidden, ())}
+    rec = {'effect': hidden, 'generator': truth['generator'], 'seed': truth['seed'], 'folder': str(folder),
+           'needed': res['needed'], 'best': res['best'], 'first': order[0] if order else None,
+           'ranking': order[:5], 'true_params': truth['params'], 'true_gain': truth['gain'],
+           'redraws': truth['redraws'], 'diagnose_s': res['elapsed_s']}
+    base_gain = res['baseline']['params'].get('actuator.gain')
+    if hidden == 'none':
+        rec['false_alarm'] = bool(res['needed'])
+        rec['top1'] = None
+        rec['gain_est'] = base_gain
+    elif hidden == 'encoder_quantization':
+        r = res['resolution']
+        tp = truth['params']
+        est = {'encoder_quantization.cart_counts_per_m': 1.0 / r['x'] if r['x'] else float('inf'),
+               'encoder_quantization.pole_counts_per_rev': 2 * math.pi / r['theta'] if r['theta'] else float('inf')}
+        errs = [_rel(est[k], tp[k]) for k in tp]
+        rec['est_params'] = est
+        rec['size_err'] = errs[0]
+        rec['top1'] = bool(not res['needed'] and max(errs) <= 0.25)
+        rec['gain_est'] = base_gain
+    else:
+        rec['top1'] = bool(res['needed'] and res['best'] in ok)
+        rec['ranked_first'] = bool(order and order[0] in ok)
+        rec['rank'] = next((i + 1 for i, e in enumerate(order) if e in ok), None)
+        mine = next((c for c in cands if c['effect'] == hidden), None)
+        rec['heldout_gain'] = None if mine is None else mine['heldout_gain']
+        est = dict(mine['params']) if mine else {}
+        gain = (mine or {}).get('free_params', {}).get('actuator.gain', base_gain)
+        rec['size_from'] = 'diagnose'
+        if do_fit and rec['top1']:
+            named = res['best']
+            f = api.fit(runs, MODEL, [named], progress=progress)
+            fe = {k: v for k, v in f['params'].items() if k.startswith(named + '.')}
+            if named != hidden:     # the one-law twin: its coefficient is the hidden one's
+                fe = {size_param(hidden): next(iter(fe.values()))}
+            est.update(fe)
+            gain = f['params'].get('actuator.gain', gain)
+            rec['size_from'] = 'fit'
+            rec['fit_heldout_fit_pct'] = {'before': f['before']['fit_pct'], 'after': f['after']['fit_pct']}
+        rec['est_params'] = est
+        sp = size_param(hidden)
+        rec['size_err'] = _rel(est[sp], truth['params'][sp]) if sp in est else None
+        rec['gain_est'] = gain
+    rec['gain_err'] = None if rec['gain_est'] is None else _rel(rec['gain_est'], truth['gain'])
+    rec['evaluate_s'] = time.perf_counter() - t0
+    return rec
+
+
+def _task(args):
+    effect, rseed, gen, cache, do_fit = args
+    t0 = time.perf_counter()
+    folder = folder_of(cache, effect, rseed, gen)
+    try:
+        truth = realise.realise(effect, rseed, folder, gen)
+        gen_s = time.perf_counter() - t0
+        rec = evaluate(folder, truth, do_fit=do_fit)
+        rec['generate_s'] = gen_s
+    except Exception as e:  # a failed case is a result, not a crash of the campaign
+        rec = {'effect': effect, 'generator': gen, 'seed': rseed, 'folder': str(folder),
+               'error': f'{type(e).__name__}: {e}'}
+    return rec
+
+
+def _q(a, p):
+    a = [x for x in a if x is not None and math.isfinite(x)]
+    return float(np.percentile(a, p)) if a else None
+
+
+def summarise(records):
+    """Per effect: n, top-1 rate, size error median/p90, gain error median/p90, held-out gain
+    median, share of sizes within 25 %, re-draws; on none: false-alarm rate."""
+    out = {}
+    for eff in CASES:
+        rs = [r for r in records if r['effect'] == eff and 'error' not in r]
+        errs = [r for r in records if r['effect'] == eff and 'error' in r]
+        if not rs and not errs:
+            continue
+        s = {'n': len(rs), 'errors': len(errs), 'redraws': sum(r['redraws'] for r in rs),
+             'gain_err_median': _q([r['gain_err'] for r in rs], 50),
+             'gain_err_p90': _q([r['gain_err'] for r in rs], 90)}
+        if eff == 'none':
+            s['false_alarm_rate'] = (sum(r['false_alarm'] for r in rs) / len(rs)) if rs else None
+            s['named'] = sorted({r['best'] for r in rs if r['needed']})
+        else:
+            hits = [r for r in rs if r['top1']]
+            s['top1_rate'] = len(hits) / len(rs) if rs else None
+            s['size_err_median'] = _q([r['size_err'] for r in rs], 50)
+            s['size_err_p90'] = _q([r['size_err'] for r in rs], 90)
+            s['size_within_25_of_hits'] = (sum(1 for r in hits if r['size_err'] is not None and r['size_err'] <= 0.25)
+                                           / len(hits)) if hits else None
+            s['heldout_gain_median'] = _q([r.get('heldout_gain') for r in rs], 50)
+            s['named_instead'] = sorted({str(r['best']) for r in rs if not r['top1']})
+        out[eff] = s
+    return out
+
+
+def table(summary):
+    """The summary as a Markdown table (what README / docs/diagnosis.md show)."""
+    def f(v, pct=True):
+        return '-' if v is None else (f'{100 * v:.0f} %' if pct else f'{v}')
+    lines = ['| hidden effect | n | top-1 | size err median / p90 | sizes within 25 % (of hits) | '
+             'gain err median | held-out gain median | named instead / false alarms |',
+             '|---|---|---|---|---|---|---|---|']
+    for eff, s in summary.items():
+        if eff == 'none':
+            lines.append(f'| none | {s["n"]} | - | - | - | {f(s["gain_err_median"])} | - | '
+                         f'false alarms {f(s["false_alarm_rate"])} {", ".join(s["named"])} |')
+        else:
+            lines.append(f'| {eff} | {s["n"]} | {f(s["top1_rate"])} | {f(s["size_err_median"])} / '
+                         f'{f(s["size_err_p90"])} | {f(s["size_within_25_of_hits"])} | '
+                         f'{f(s["gain_err_median"])} | {f(s["heldout_gain_median"])} | '
+                         f'{", ".join(s["named_instead"])} |')
+    return '\n'.join(lines)
+
+
+def parser():
+    p = argparse.ArgumentParser(description=__doc__.split('\n\n')[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument('--n', type=int, default=10, help='realisations per effect (default 10)')
+    p.add_argument('--effects', nargs='+', default=list(CASES), metavar='EFFECT',
+                   help='effects to hide, "none" for none (default: none and all 14)')
+    p.add_argument('--jobs', type=int, default=2, help='worker processes (default 2)')
+    p.add_argument('--seed', type=int, default=1, help='campaign seed (default 1)')
+    p.add_argument('--out', default='diagnosis_campaign.json', help='result JSON (written as it goes)')
+    p.add_argument('--cache', default=os.environ.get('LABSIM_CACHE', str(DEFAULT_CACHE)),
+                   help='generated data, one folder per realisation (default .labsim_cache)')
+    p.add_argument('--no-fit', action='store_true', help='sizes from diagnose only (faster)')
+    return p
+
+
+def main(argv=None):
+    p = parser()
+    a = p.parse_args(argv)
+    bad = [e for e in a.effects if e not in CASES]
+    if bad:
+        p.error(f'unknown effect(s) {bad}; known: {", ".join(CASES)}')
+    if a.jobs > 1:     # one core per worker: numba's own threads would only fight over the 2 cores
+        os.environ.setdefault('NUMBA_NUM_THREADS', '1')
+    tasks = [(e, s, g, a.cache, not a.no_fit) for e, s, g in plan(a.effects, a.n, a.seed)]
+    t0 = time.perf_counter()
+    records = []
+    config = {'n': a.n, 'effects': a.effects, 'seed': a.seed, 'jobs': a.jobs, 'model': MODEL,
+              'fit': not a.no_fit, 'cache': a.cache, 'cache_version': CACHE_VERSION}
+
+    def save():
+        res = {'config': config, 'elapsed_s': time.perf_counter() - t0, 'done': len(records),
+               'planned': len(tasks), 'summary': summarise(records), 'records': records}
+        tmp = Path(a.out + '.tmp')
+        tmp.write_text(json.dumps(res, indent=1, default=float))
+        os.replace(tmp, a.out)
+        return res
+
+    print(f'campaign: {len(tasks)} realisations ({a.n} x {len(a.effects)} cases), {a.jobs} jobs, '
+          f'cache {a.cache}', flush=True)
+    if a.jobs > 1:
+        pool = mp.get_context('fork').Pool(a.jobs, maxtasksperchild=4)
+        it = pool.imap_unordered(_task, tasks)
+    else:
+        pool, it = None, map(_task, tasks)
+    try:
+        for rec in it:
+            records.append(rec)
+            save()
+            if 'error' in rec:
+                what = 'ERROR ' + rec['error']
+            elif rec['effect'] == 'none':
+                what = f'needed={rec["needed"]} best={rec["best"]}'
+            else:
+                se = '-' if rec.get('size_err') is None else f'{100 * rec["size_err"]:.0f}%'
+                what = f'top1={rec["top1"]} best={rec["best"]} size err {se}'
+            print(f'[{len(records)}/{len(tasks)} {time.perf_counter() - t0:7.0f} s] {rec["effect"]:20s} '
+                  f'{rec["generator"]:6s} seed {rec["seed"]}: {what}', flush=True)
+    finally:
+        if pool is not None:
+            pool.terminate()
+    res = save()
+    print(table(res['summary']))
+    rd = sum(s['redraws'] for s in res['summary'].values())
+    nd = sum(s['n'] for s in res['summary'].values())
+    print(f'lab re-draws: {rd} over {nd} realisations ({100 * rd / max(rd + nd, 1):.1f} % of draws failed)')
+    print(f'campaign run time {res["elapsed_s"]:.0f} s ({res["elapsed_s"] / max(len(records), 1):.0f} s per '
+          f'realisation); results in {a.out}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,110 @@
+"""The independent generators' own physics (labsim): plain pytest, no ROS, a few seconds each."""
+import math
+
+import numpy as np
+import pytest
+
+from labsim import bullet, hybrid, lab, realise
+
+SWING = np.array([0.4, 0.0, 2.5, 0.0])      # released 37 deg from hanging, cart free
+
+
+def _run(engine, n, F=0.0):
+    out = []
+    for _ in range(n):
+        out.append(engine.advance([(lab.TS, F)]))
+    return np.array(out)
+
+
+@pytest.mark.parametrize('factory, rel', [(hybrid.factory, 1e-8), (bullet.factory, 1e-3)],
+                         ids=['hybrid', 'bullet'])
+def test_energy_is_conserved_without_friction(factory, rel):
+    e = factory(lab.Mechanics({}), SWING.copy(), 0.0)
+    E0 = e.energy()
+    traj = _run(e, 300)
+    assert np.ptp(traj[:, 2]) > 1.0             # it swings
+    swing = lab.m * lab.g * lab.l * (1 - math.cos(SWING[2]))
+    assert abs(e.energy() - E0) < rel * swing
+
+
+def test_hybrid_and_bullet_agree_on_a_frictionless_free_swing():
+    a = _run(hybrid.factory(lab.Mechanics({}), SWING.copy(), 0.0), 200)
+    b = _run(bullet.factory(lab.Mechanics({}), SWING.copy(), 0.0), 200)
+    assert np.max(np.abs(a[:, 2] - b[:, 2])) < 5e-3      # rad, over 2 s (two periods)
+    assert np.max(np.abs(a[:, 0] - b[:, 0])) < 1e-4      # m
+
+
+HANGING = np.array([0.4, 0.0, math.pi, 0.0])
+
+
+def test_cart_below_breakaway_stays_stuck_exactly_and_slides_above_it():
+    mech = lab.Mechanics({'cart_coulomb': {'b_c': 0.5}})
+    e = hybrid.factory(mech, HANGING.copy(), 0.0)
+    traj = _run(e, 100, F=0.49)
+    assert np.all(traj[:, 0] == HANGING[0]) and np.all(traj[:, 1] == 0.0)
+    # above breakaway it starts to slide at once
+    traj = _run(e, 10, F=0.8)
+    assert traj[-1, 1] > 0.0 and traj[-1, 0] > HANGING[0]
+    # bullet: its velocity motor holds the cart (to the solver's accuracy)
+    b = bullet.factory(mech, HANGING.copy(), 0.0)
+    traj = _run(b, 100, F=0.49)
+    assert np.max(np.abs(traj[:, 0] - HANGING[0])) < 1e-6
+    traj = _run(b, 10, F=0.8)
+    assert traj[-1, 0] - HANGING[0] > 1e-4
+
+
+def test_stuck_cart_slips_exactly_at_breakaway_with_stribeck():
+    """Breakaway of Coulomb + Stribeck excess is b_c + b_s; a force between b_c and b_c + b_s
+    cannot start the cart, one just above it does."""
+    mech = lab.Mechanics({'cart_coulomb': {'b_c': 0.2}, 'cart_stribeck': {'b_s': 0.3, 'eta_s': 0.02}})
+    e = hybrid.factory(mech, HANGING.copy(), 0.0)
+    traj = _run(e, 50, F=0.49)
+    assert np.all(traj[:, 1] == 0.0)
+    traj = _run(e, 20, F=0.51)
+    assert traj[-1, 1] > 0.0
+
+
+def test_pole_below_breakaway_stays_stuck_exactly():
+    th = 0.05       # gravity torque m g l sin(0.05) = 3.8 mN m < 5 mN m
+    e = hybrid.factory(lab.Mechanics({'pole_coulomb': {'b_c': 5e-3}}), np.array([0.4, 0.0, th, 0.0]), 0.0)
+    traj = _run(e, 100)
+    assert np.all(traj[:, 2] == th) and np.all(traj[:, 3] == 0.0)
+    e = hybrid.factory(lab.Mechanics({'pole_coulomb': {'b_c': 3e-3}}), np.array([0.4, 0.0, th, 0.0]), 0.0)
+    traj = _run(e, 30)
+    assert traj[-1, 2] > th + 1e-3       # above breakaway it falls
+
+
+def test_input_delay_any_value_splits_the_held_command():
+    u = [1.0, 2.0, 3.0, 4.0]
+    assert lab.delayed_pieces(u, 3, 0.0) == [(lab.TS, 4.0)]
+    assert lab.delayed_pieces(u, 3, 0.02) == [(lab.TS, 2.0)]
+    pieces = lab.delayed_pieces(u, 3, 0.013)
+    assert [p[1] for p in pieces] == [2.0, 3.0] and pieces[0][0] == pytest.approx(0.003)
+    assert sum(p[0] for p in pieces) == pytest.approx(lab.TS)
+    assert lab.delayed_pieces(u, 0, 0.013) == [(pytest.approx(0.003), 0.0), (pytest.approx(0.007), 0.0)]
+
+
+def test_nominal_lqr_is_stable_and_balances_the_plant():
+    K = lab.lqr_gain([200, 1, 100, 1], 0.05 * lab.MODEL_GAIN ** 2)
+    Ad, Bd = lab.zoh(*lab.linearisation())
+    assert np.max(np.abs(np.linalg.eigvals(Ad - Bd @ K))) < 1.0
+    n = 500
+    sp = np.r_[np.full(250, 0.35), np.full(250, 0.5)]
+    for fac in (hybrid.factory, bullet.factory):
+        res = lab.run_experiment(fac, {}, gain=lab.MODEL_GAIN, K=K, excitation=np.zeros(n), setpoints=sp,
+                                 x0=0.35, theta0=0.03, duration=n * lab.TS)
+        assert np.max(np.abs(res['true'][:, 2])) < 0.1
+        assert abs(res['true'][-1, 0] - 0.5) < 0.02         # reached the new set-point
+
+
+def test_draws_are_reproducible_and_within_their_ranges():
+    for eff in realise.EFFECTS:
+        d1, d2 = realise.draw(eff, 5), realise.draw(eff, 5)
+        assert d1 == d2
+        assert 0.08 <= d1['gain'] <= 0.3
+        for name, (law, lo, hi) in realise.RANGES[eff].items():
+            v = abs(d1['params'][name])
+            if law == 'Fdrive':
+                v /= d1['gain'] * d1['excitation_rms_pct']
+            assert lo <= v <= hi
+    assert realise.draw('none', 5)['params'] == {}
