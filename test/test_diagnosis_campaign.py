@@ -1,0 +1,60 @@
+"""A slice of the diagnosis campaign (issue 8) in the test suite: data from engines that share
+nothing with the estimator (labsim: hybrid solve_ivp with exact stick-slip, PyBullet), judged with
+criteria fixed before the first run (do not change them; a case that fails is listed as failing in
+docs/diagnosis.md, or the method is fixed):
+
+* the hidden effect is diagnosed as needed and named first, or its one-law twin
+  (cart_viscous <-> motor_back_emf); for encoder_quantization (not a candidate: diagnose reads the
+  resolution from the data) nothing is needed and both resolutions read within 25 %;
+* its size (``fit`` with the named effect) is within 25 % of the truth;
+* held-out error down >= 20 %: the held-out error of a fit is the mean over x and theta of
+  (100 - held-out fit %) of the 0.25 s prediction (``fit``'s before/after), and
+  after <= 0.8 * before;
+* "none" realisations: diagnose says no effect is needed.
+
+Two realisations per effect (and "none") from EACH generator, seeds fixed in advance (8000, 8001;
+random draws, not picked to pass). Generated data are cached (``LABSIM_CACHE``, default
+.labsim_cache/ in the repository root), so a re-run only re-diagnoses.
+"""
+import os
+
+import pytest
+
+from labsim import campaign, realise
+
+pytestmark = pytest.mark.campaign
+
+SIZE_TOL = 0.25
+HELDOUT_DROP = 0.20
+SEEDS = (8000, 8001)
+CASES = [(eff, gen, s) for eff in campaign.CASES for gen in realise.GENERATORS for s in SEEDS]
+
+
+def _heldout_error(fit_pct):
+    return 0.5 * ((100.0 - fit_pct['x']) + (100.0 - fit_pct['theta']))
+
+
+@pytest.fixture(scope='module')
+def cache():
+    return os.environ.get('LABSIM_CACHE', str(campaign.DEFAULT_CACHE))
+
+
+@pytest.mark.timeout(3600)      # one diagnose + fit of 60 s of data: minutes on a loaded 2-core machine
+@pytest.mark.parametrize('effect, generator, seed', CASES, ids=[f'{e}-{g}-{s}' for e, g, s in CASES])
+def test_campaign_slice(effect, generator, seed, cache):
+    folder = campaign.folder_of(cache, effect, seed, generator)
+    truth = realise.realise(effect, seed, folder, generator)
+    rec = campaign.evaluate(folder, truth, do_fit=True)
+    what = (f'hidden {effect} {truth["params"]} (gain {truth["gain"]:.3f} N/%): diagnose named '
+            f'{rec["best"] if rec["needed"] else "nothing"}, ranking {rec["ranking"]}')
+    if effect == 'none':
+        assert not rec['needed'], what
+        return
+    assert rec['top1'], what
+    if effect == 'encoder_quantization':
+        return
+    assert rec['size_err'] is not None and rec['size_err'] <= SIZE_TOL, \
+        f'{what}; size {rec["est_params"]} vs {truth["params"]}: error {rec["size_err"]:.2f}'
+    ho = rec['fit_heldout_fit_pct']
+    before, after = _heldout_error(ho['before']), _heldout_error(ho['after'])
+    assert after <= (1.0 - HELDOUT_DROP) * before, f'{what}; held-out error {before:.1f} -> {after:.1f}'
