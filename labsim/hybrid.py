@@ -60,7 +60,7 @@ class HybridEngine:
     # --- the law in each mode -----------------------------------------------------------------
     def _accel(self, y, F, cart, pole):
         """(xdd, thdd, D_cart, D_pole): accelerations and the drives on stuck bodies."""
-        x, v, th, om = y[0], y[1], y[2], y[3]
+        v, th, om = y[1], y[2], y[3]
         M, m, l, I, g, mech = self.M, self.m, self.l, self.I, self.g, self.mech
         qx = mech.cart_smooth(v)
         qt = mech.pole_smooth(om)
