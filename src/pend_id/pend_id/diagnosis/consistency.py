@@ -1,0 +1,293 @@
+"""Runs the command does not explain: the cart's acceleration against the recorded PWM, per run.
+
+Before any model is fitted, every run is asked one physical question: does the cart accelerate the
+way the recorded command pushes it? The actuator force is ``gain * u`` with ``gain >= 0``
+(:mod:`pend_plant.model`: a positive PWM pushes the cart toward +x), and about the upright the cart
+obeys (:func:`pend_plant.linearize.linearize`)
+
+    xddot = a u + b xdot + c theta + d thetadot (+ e, a constant force)
+
+so, per run, the acceleration is regressed on the command at lags ``L`` (``u[k - L]``, L > 0: the
+motion follows the command) together with the state terms. The state terms matter: the falling pole
+pushes the cart back, and in closed loop the command itself follows the state, so the plain
+correlation of acceleration and command mixes the drive with the pole's reaction. The *partial*
+correlation ``rho(L)`` (acceleration and command, both with their least-squares parts on
+``1, xdot, theta, thetadot`` removed) and the gain ``a(L)`` measure the drive alone.
+
+Signals: cart acceleration and both velocities by Savitzky-Golay derivatives (cubic, ``SMOOTH_S``
+window) of the measured positions; the command and the angle by the same smoother, so both sides of
+the regression see the same bandwidth. Significance of a correlation of two smooth series:
+Bartlett's formula, ``n_eff = n / (1 + 2 sum_k r_a(k) r_u(k))``, a correlation is significant when
+above ``Z / sqrt(n_eff)``.
+
+Verdicts (criteria fixed from the physics, not tuned on a list of runs):
+
+* the **consensus** lag and gain: medians over the runs whose best positive correlation is
+  significant, with the physical expectation (lag 0, or the model's input delay) as one more lag
+  vote, so that two runs are decided by physics rather than accusing each other;
+* ``consistent``: at the consensus lag the drive is significant, positive, with a gain within a
+  factor ``GAIN_FACTOR`` of the consensus, and no other lag or sign explains the acceleration
+  markedly better (the unexplained variance ``1 - rho^2`` smaller by ``BETTER_FACTOR``);
+* otherwise, by the run's best explanation ``max |rho(L)|``: ``not_driven`` when nothing is
+  significant at any lag or the gain is below 1/``GAIN_FACTOR`` of the consensus (motor
+  disconnected, another run's command); ``sign_flipped`` when the command is significantly
+  negative at the consensus lag or best explains the motion with the opposite sign within
+  ``LAG_TOL_S`` of it; ``shifted`` when the best explanation is positive at a lag more than
+  ``LAG_TOL_S`` from the consensus (command and motion recorded on different clocks);
+  ``gain_off`` when sign and timing agree but the gain is more than ``GAIN_FACTOR`` times the
+  consensus.
+
+Units: s, m, rad, % PWM; gains in m/s^2 per % PWM (and N per % with a model). Plain numpy/scipy, no
+ROS. ``python -m pend_id.diagnosis.consistency DATA`` prints the table (docs/diagnosis-consistency.md).
+"""
+from __future__ import annotations
+
+import argparse
+import math
+
+import numpy as np
+from scipy.signal import savgol_filter
+
+SMOOTH_S = 0.09
+"""Savitzky-Golay window, s (9 samples at 100 Hz): the PRMLS holds a level >= 0.08 s."""
+POLYORDER = 3
+"""Savitzky-Golay polynomial order."""
+MAX_LAG_S = 0.35
+"""Largest |lag| scanned, s (capped at a quarter of the run): a 0.3 s clock shift lands inside."""
+Z = 3.0
+"""Significance level of a correlation in Bartlett standard deviations (many lags are scanned)."""
+LAG_TOL_S = 0.05
+"""A best lag further than this from the consensus is a timing disagreement, s (5 samples at
+100 Hz; the drive itself responds within a sample, an actuator lag of ~20 ms shifts all runs alike)."""
+GAIN_FACTOR = 3.0
+"""Gains of one plant's runs agree within this factor (supply voltage, temperature: tens of %)."""
+BETTER_FACTOR = 2.0
+"""Another lag or sign "explains markedly better" when it leaves this many times less variance."""
+VERDICTS = ('consistent', 'sign_flipped', 'shifted', 'not_driven', 'gain_off')
+
+
+def _window(run, smooth_s):
+    """The Savitzky-Golay window in samples (odd, at most the run's length)."""
+    N = len(run.t)
+    w = max(POLYORDER + 2, int(round(smooth_s / run.Ts)) | 1)
+    w = min(w, N if N % 2 else N - 1)
+    if w <= POLYORDER:
+        raise ValueError(f'{run.name}: {N} samples are too few for a {smooth_s} s smoothing window')
+    return w
+
+
+def smoothed(run, smooth_s=SMOOTH_S):
+    """Savitzky-Golay estimates of one run: dict of arrays (N,) ``acc`` (m/s^2), ``xdot`` (m/s),
+    ``theta`` (rad), ``thetadot`` (rad/s), ``u`` (% PWM, smoothed alike)."""
+    w = _window(run, smooth_s)
+
+    def sg(y, d):
+        return savgol_filter(np.asarray(y, float), w, POLYORDER, deriv=d, delta=run.Ts, mode='interp')
+
+    return {'acc': sg(run.x, 2), 'xdot': sg(run.x, 1), 'theta': sg(run.theta, 0),
+            'thetadot': sg(run.theta, 1), 'u': sg(run.u, 0)}
+
+
+def _n_eff(a, b, support):
+    """Bartlett's effective number of samples for the correlation of two autocorrelated series,
+    the sum over lags truncated at ``support`` (the correlation support of the smoothed signals:
+    beyond it the sample autocorrelations are noise, and summing them only adds noise)."""
+    n = len(a)
+    M = int(max(1, min(support, n // 4)))
+    ra = np.correlate(a, a, 'full')[n - 1:n + M]
+    rb = np.correlate(b, b, 'full')[n - 1:n + M]
+    if ra[0] <= 0 or rb[0] <= 0:
+        return 1.0
+    s = 1.0 + 2.0 * float(np.sum((ra[1:] / ra[0]) * (rb[1:] / rb[0])))
+    return float(np.clip(n / max(s, 1.0), 1.0, n))
+
+
+def lag_scan(run, max_lag_s=MAX_LAG_S, smooth_s=SMOOTH_S):
+    """Regression of the cart acceleration on the command at each lag, given the state terms.
+
+    Returns a dict of arrays over lags: ``lags`` (samples; L > 0: the motion follows the command),
+    ``rho`` (partial correlation), ``gain`` (m/s^2 per % PWM), ``r`` (plain correlation of
+    acceleration and command), ``sd`` (Bartlett standard deviation of rho), ``coef`` (L, 5) the
+    regression ``[a, b (1/s), c (m/s^2/rad), d (m/s/rad), e (m/s^2)]``, ``n`` (samples of each
+    lag: all pairs ``(acc[k], u[k - L])`` inside the run). The lag range is capped at a quarter of
+    the run so that every lag uses at least three quarters of it.
+    """
+    s = smoothed(run, smooth_s)
+    N = len(run.t)
+    w = _window(run, smooth_s)
+    Lmax = int(min(round(max_lag_s / run.Ts), N // 4))
+    out = {key: [] for key in ('lags', 'rho', 'gain', 'r', 'sd', 'coef', 'n')}
+    for L in range(-Lmax, Lmax + 1):
+        k = np.arange(max(0, L), N + min(0, L))
+        S = np.column_stack([s['xdot'][k], s['theta'][k], s['thetadot'][k], np.ones(len(k))])
+        Q, _ = np.linalg.qr(S)
+        acc, uu = s['acc'][k], s['u'][k - L]
+        ra = acc - Q @ (Q.T @ acc)
+        ru = uu - Q @ (Q.T @ uu)
+        den = math.sqrt(float(ra @ ra) * float(ru @ ru))
+        coef, *_ = np.linalg.lstsq(np.column_stack([uu, S]), acc, rcond=None)
+        out['lags'].append(L)
+        out['rho'].append(float(ra @ ru) / den if den > 0 else 0.0)
+        out['gain'].append(float(coef[0]))
+        out['r'].append(float(np.corrcoef(acc, uu)[0, 1]) if np.std(uu) > 0 and np.std(acc) > 0 else 0.0)
+        out['sd'].append(1.0 / math.sqrt(_n_eff(ra, ru, 2 * w)))
+        out['coef'].append(coef)
+        out['n'].append(len(k))
+    return {key: np.array(v) for key, v in out.items()}
+
+
+def _median(values):
+    return float(np.median(values)) if len(values) else float('nan')
+
+
+def _mad(values):
+    return float(1.4826 * np.median(np.abs(np.asarray(values) - np.median(values)))) if len(values) else float('nan')
+
+
+def _model_terms(model):
+    """The model's linear acceleration terms and its input delay (s), or (None, 0)."""
+    if model is None:
+        return None, 0.0
+    from pend_plant.linearize import linearize
+    from pend_plant.model import load_model
+    model = load_model(model)
+    A, B = linearize(model, input='pwm')
+    delay = model.effect('input_delay')
+    terms = {'gain': float(B[1, 0]), 'xdot': float(A[1, 1]), 'theta': float(A[1, 2]),
+             'thetadot': float(A[1, 3]), 'newton_per_pct': float(model.actuator.gain),
+             'acc_per_newton': float(B[1, 0] / model.actuator.gain) if model.actuator.gain > 0 else None}
+    return terms, float(delay['delay']) if delay else 0.0
+
+
+def check_runs(runs, model=None, *, max_lag_s=MAX_LAG_S, smooth_s=SMOOTH_S):
+    """Which of ``runs`` (list of :class:`pend_id.data.Run`) the command does not explain.
+
+    ``model`` (optional, a Model or shipped name): its linearisation gives the expected
+    acceleration terms, its input delay the expected lag, and per run the actuator gain in N/%.
+    Returns a JSON-able dict: ``consensus`` {lag_s, gain, gain_mad, n_runs}, ``model`` (or None),
+    ``criteria`` (the constants), ``runs`` [{name, verdict, reasons, evidence}] in input order.
+    """
+    runs = list(runs)
+    if len(runs) < 2:
+        raise ValueError(f'need at least 2 runs to compare, got {len(runs)}')
+    terms, prior_lag_s = _model_terms(model)
+    scans = [lag_scan(r, max_lag_s, smooth_s) for r in runs]
+    Ts = float(runs[0].Ts)
+    # consensus of the runs whose best positive drive is significant
+    lags, gains = [], []
+    for sc in scans:
+        i = int(np.argmax(sc['rho']))
+        if sc['rho'][i] > Z * sc['sd'][i]:
+            lags.append(sc['lags'][i] * Ts)
+            gains.append(sc['gain'][i])
+    lag_c = _median(lags + [prior_lag_s])
+    gain_c = _median(gains)
+    out_runs = [_judge(r, sc, lag_c, gain_c, terms) for r, sc in zip(runs, scans)]
+    return {'consensus': {'lag_s': lag_c, 'gain': gain_c, 'gain_mad': _mad(gains), 'n_runs': len(gains),
+                          'lag_prior_s': prior_lag_s},
+            'model': terms,
+            'criteria': {'smooth_s': smooth_s, 'max_lag_s': max_lag_s, 'z': Z, 'lag_tol_s': LAG_TOL_S,
+                         'gain_factor': GAIN_FACTOR, 'better_factor': BETTER_FACTOR},
+            'runs': out_runs}
+
+
+def _judge(run, sc, lag_c, gain_c, terms):
+    Ts = float(run.Ts)
+    lags_s = sc['lags'] * Ts
+    rho, gain, sd = sc['rho'], sc['gain'], sc['sd']
+    sig = np.abs(rho) > Z * sd
+    ratio = gain / gain_c if gain_c and math.isfinite(gain_c) else np.full(len(gain), np.nan)
+    ic = int(np.argmin(np.abs(lags_s - lag_c)))           # the consensus lag on this run's grid
+    far = np.abs(lags_s - lag_c) > LAG_TOL_S + 1e-9
+    # the strongest significant explanation (either sign, any lag), and the strongest elsewhere:
+    # at a lag far from the consensus, or with the sign the physics forbids
+    ib = int(np.argmax(np.where(sig, np.abs(rho), -1.0))) if sig.any() else int(np.argmax(np.abs(rho)))
+    other = sig & (far | (rho < 0))
+    ia = int(np.argmax(np.where(other, np.abs(rho), -1.0))) if other.any() else None
+    alt_better = ia is not None and (1.0 - rho[ia] ** 2) * BETTER_FACTOR < (1.0 - max(rho[ic], 0.0) ** 2)
+    ir = int(np.argmax(np.abs(sc['r'])))
+    ev = {'n_samples': int(len(run.t)), 'n_used': int(sc['n'][ic]),
+          'r_lag0': float(sc['r'][sc['lags'] == 0][0]), 'r_peak': float(sc['r'][ir]),
+          'r_peak_lag_s': float(lags_s[ir]),
+          'rho_consensus_lag': float(rho[ic]), 'gain_consensus_lag': float(gain[ic]), 'sd': float(sd[ic]),
+          'gain_ratio': float(ratio[ic]),
+          'best_lag_s': float(lags_s[ib]), 'rho_best': float(rho[ib]), 'gain_best': float(gain[ib]),
+          'gain_ratio_best': float(ratio[ib]),
+          'coef_consensus_lag': {n: float(v) for n, v in zip(('gain', 'xdot', 'theta', 'thetadot', 'const'),
+                                                              sc['coef'][ic])}}
+    if terms and terms.get('acc_per_newton'):
+        ev['actuator_gain_N_per_pct'] = float(gain[ic] / terms['acc_per_newton'])
+    reasons = [f'at the consensus lag {lag_c * 1e3:+.0f} ms: partial correlation {rho[ic]:+.2f} '
+               f'(significance bound {Z * sd[ic]:.2f}), gain {gain[ic]:+.3g} m/s^2/% = '
+               f'{ratio[ic]:.2f} x consensus',
+               f'strongest: {rho[ib]:+.2f} at lag {lags_s[ib] * 1e3:+.0f} ms (gain {gain[ib]:+.3g} m/s^2/%)']
+    if sig[ic] and rho[ic] > 0 and 1 / GAIN_FACTOR <= ratio[ic] <= GAIN_FACTOR and not alt_better:
+        return {'name': run.name, 'verdict': 'consistent', 'reasons': reasons, 'evidence': ev}
+    j = ia if alt_better else ib
+    if not sig.any():
+        verdict, why = 'not_driven', 'the command explains no significant part of the cart acceleration at any lag'
+    elif abs(ratio[j]) < 1 / GAIN_FACTOR:
+        verdict, why = 'not_driven', (f'the cart follows the command only weakly: gain {ratio[j]:+.2f} x '
+                                      f'consensus at lag {lags_s[j] * 1e3:+.0f} ms')
+    elif rho[j] < 0:
+        verdict, why = 'sign_flipped', (f'the cart accelerates against the recorded command (partial '
+                                        f'correlation {rho[j]:+.2f} at lag {lags_s[j] * 1e3:+.0f} ms); '
+                                        f'a positive PWM pushes +x')
+    elif far[j]:
+        verdict, why = 'shifted', (f'the motion follows the command by {lags_s[j] * 1e3:+.0f} ms, the other '
+                                   f'runs by {lag_c * 1e3:+.0f} ms: command and motion disagree in time')
+    elif ratio[j] > GAIN_FACTOR:
+        verdict, why = 'gain_off', f'sign and timing agree but the gain is {ratio[j]:.1f} x the consensus'
+    else:
+        verdict, why = 'not_driven', (f'the drive at the consensus lag is not significant (partial '
+                                      f'correlation {rho[ic]:+.2f}, bound {Z * sd[ic]:.2f})')
+    return {'name': run.name, 'verdict': verdict, 'reasons': [why] + reasons, 'evidence': ev}
+
+
+def inconsistent(report):
+    """Names of the runs of a :func:`check_runs` report whose verdict is not ``consistent``."""
+    return [r['name'] for r in report['runs'] if r['verdict'] != 'consistent']
+
+
+def table(report):
+    """Plain-text table of a :func:`check_runs` report, one run per line."""
+    c = report['consensus']
+    lines = [f'consensus: lag {c["lag_s"] * 1e3:+.0f} ms, gain {c["gain"]:.3g} m/s^2 per % '
+             f'(MAD {c["gain_mad"]:.2g}, {c["n_runs"]} runs)',
+             f'{"run":18s} {"N":>4s} {"r(0)":>6s} {"rho_c":>6s} {"bound":>6s} {"gain/c":>7s} '
+             f'{"best":>6s} {"lag ms":>7s}  verdict']
+    for r in report['runs']:
+        e = r['evidence']
+        lines.append(f'{r["name"][:18]:18s} {e["n_samples"]:4d} {e["r_lag0"]:+6.2f} '
+                     f'{e["rho_consensus_lag"]:+6.2f} {3 * e["sd"]:6.2f} {e["gain_ratio"]:7.2f} '
+                     f'{e["rho_best"]:+6.2f} {e["best_lag_s"] * 1e3:+7.0f}  {r["verdict"]}')
+    bad = inconsistent(report)
+    lines.append(f'{len(report["runs"]) - len(bad)} consistent, {len(bad)} not: {", ".join(bad) or "-"}')
+    return '\n'.join(lines)
+
+
+def main(argv=None):
+    """``python -m pend_id.diagnosis.consistency DATA [--model M] [--angle-limit PCT]``."""
+    from ..data import THESIS_ANGLE_LIMIT_PCT, load_runs, select
+    p = argparse.ArgumentParser(prog='python -m pend_id.diagnosis.consistency',
+                                description='Runs whose cart motion the recorded command does not explain.')
+    p.add_argument('data', help='CSV file/folder or rosbag2 bag(s)')
+    p.add_argument('--model', default=None, help='physical model for the expected terms (e.g. utfpr2022)')
+    p.add_argument('--angle-limit', type=float, default=THESIS_ANGLE_LIMIT_PCT, metavar='PCT',
+                   help='cut runs before |theta| > PCT %% of 180 deg (default 18.64, 0 = no cut)')
+    p.add_argument('--json', metavar='FILE', help='write the report as JSON')
+    args = p.parse_args(argv)
+    runs = load_runs(args.data)
+    if args.angle_limit > 0:
+        runs = select(runs, args.angle_limit)
+    report = check_runs(runs, args.model)
+    print(table(report))
+    if args.json:
+        import json
+        with open(args.json, 'w') as f:
+            json.dump(report, f, indent=1)
+    return report
+
+
+if __name__ == '__main__':
+    main()
