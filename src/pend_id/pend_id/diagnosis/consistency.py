@@ -125,13 +125,16 @@ def lag_scan(run, max_lag_s=MAX_LAG_S, smooth_s=SMOOTH_S):
         ra = acc - Q @ (Q.T @ acc)
         ru = uu - Q @ (Q.T @ uu)
         den = math.sqrt(float(ra @ ra) * float(ru @ ru))
-        coef, *_ = np.linalg.lstsq(np.column_stack([uu, S]), acc, rcond=None)
+        uu2 = float(ru @ ru)
+        # Frisch-Waugh: the command's coefficient of the full regression, from the residuals
+        g = float(ra @ ru) / uu2 if uu2 > 0 else 0.0
+        coef, *_ = np.linalg.lstsq(S, acc - g * uu, rcond=None)
         out['lags'].append(L)
         out['rho'].append(float(ra @ ru) / den if den > 0 else 0.0)
-        out['gain'].append(float(coef[0]))
+        out['gain'].append(g)
         out['r'].append(float(np.corrcoef(acc, uu)[0, 1]) if np.std(uu) > 0 and np.std(acc) > 0 else 0.0)
         out['sd'].append(1.0 / math.sqrt(_n_eff(ra, ru, 2 * w)))
-        out['coef'].append(coef)
+        out['coef'].append(np.concatenate([[g], coef]))
         out['n'].append(len(k))
     return {key: np.array(v) for key, v in out.items()}
 

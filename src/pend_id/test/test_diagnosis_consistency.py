@@ -1,0 +1,174 @@
+"""Runs the command does not explain (pend_id.diagnosis.consistency), synthetic and real.
+
+Synthetic runs: pend_id.diagnosis.synthetic's closed-loop experiment (LQR on the nominal model,
+PRMLS excitation, noise, encoder quantisation), the plant's actuator gain 0.15 N/% (the nominal
+model says 0.262). Bad runs are made from the plant's physics, not from the checker's: the
+recorded command negated (wiring or sign convention), the recorded command moved in time against
+the positions (two clocks), the motor disconnected (the controller's command recorded, no force:
+the pole falls). Criteria fixed before the runs: every bad run flagged with its verdict, no good
+run flagged, the actuator gain of the good runs within 20 % of the true one.
+"""
+from dataclasses import replace
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pend_plant.model import load_model
+
+from pend_id.data import load_runs, select
+from pend_id.diagnosis import consistency, synthetic
+
+NOMINAL = load_model('utfpr2022')
+TRUE = NOMINAL.with_params({'actuator.gain': 0.15})
+DATA = Path(__file__).resolve().parents[3] / 'data' / 'tcc_identification'
+
+
+@lru_cache(maxsize=None)
+def good_runs():
+    return tuple(synthetic.experiment(TRUE, 8.0, nominal=NOMINAL, seed=70 + i, dt=1e-3, name=f'good{i}')
+                 for i in range(4))
+
+
+def flipped(run):
+    return replace(run, name=run.name + '_flipped', u=-run.u)
+
+
+def shifted(run, shift_s):
+    """The recorded command ``shift_s`` late (> 0) or early (< 0) against the recorded motion."""
+    s = int(round(abs(shift_s) / run.Ts))
+    n = len(run.t) - s
+    if shift_s > 0:      # u_rec[j] = u[j - s]: the command is written down s samples after it acted
+        u, x, th = run.u[:n], run.x[s:], run.theta[s:]
+    else:
+        u, x, th = run.u[s:], run.x[:n], run.theta[:n]
+    return replace(run, name=f'{run.name}_shift{shift_s:+.2f}', t=run.t[:n], u=u, x=x, theta=th,
+                   setpoint=None)
+
+
+@lru_cache(maxsize=None)
+def disconnected():
+    """The motor disconnected: the controller's commands recorded, no force on the cart."""
+    dead = TRUE.with_params({'actuator.gain': 0.0})
+    run = synthetic.experiment(dead, 3.0, nominal=NOMINAL, seed=90, dt=1e-3, name='disconnected')
+    return select([run])[0]
+
+
+def verdicts(report):
+    return {r['name']: r['verdict'] for r in report['runs']}
+
+
+def test_good_runs_are_consistent_and_give_the_actuator_gain():
+    rep = consistency.check_runs(good_runs(), NOMINAL)
+    assert consistency.inconsistent(rep) == []
+    for r in rep['runs']:
+        e = r['evidence']
+        assert abs(e['best_lag_s']) <= 0.02
+        assert e['rho_consensus_lag'] > 3 * e['sd']
+        assert e['actuator_gain_N_per_pct'] == pytest.approx(0.15, rel=0.2)
+    assert rep['consensus']['n_runs'] == 4
+
+
+def test_sign_flipped_runs_are_found():
+    g = good_runs()
+    rep = consistency.check_runs([g[0], flipped(g[1]), g[2], g[3]])
+    assert verdicts(rep) == {'good0': 'consistent', 'good1_flipped': 'sign_flipped', 'good2': 'consistent',
+                             'good3': 'consistent'}
+    bad = rep['runs'][1]
+    assert bad['evidence']['rho_consensus_lag'] < 0 and 'against the recorded command' in bad['reasons'][0]
+
+
+@pytest.mark.parametrize('shift_s', [0.1, -0.2, 0.3])
+def test_runs_shifted_in_time_are_found(shift_s):
+    g = good_runs()
+    rep = consistency.check_runs([g[0], g[1], shifted(g[2], shift_s), g[3]])
+    v = verdicts(rep)
+    bad = f'good2_shift{shift_s:+.2f}'
+    assert v.pop(bad) == 'shifted'
+    assert set(v.values()) == {'consistent'}
+    e = rep['runs'][2]['evidence']
+    # the motion leads a command written down late: the best lag is minus the shift
+    assert e['best_lag_s'] == pytest.approx(-shift_s, abs=0.02)
+
+
+def test_disconnected_motor_is_found():
+    g = good_runs()
+    rep = consistency.check_runs(list(g[:3]) + [disconnected()])
+    assert verdicts(rep) == {'good0': 'consistent', 'good1': 'consistent', 'good2': 'consistent',
+                             'disconnected': 'not_driven'}
+
+
+def test_two_runs_are_decided_by_physics_not_by_each_other():
+    g = good_runs()
+    for bad, verdict in ((flipped(g[1]), 'sign_flipped'), (shifted(g[1], 0.2), 'shifted')):
+        rep = consistency.check_runs([g[0], bad])
+        assert [r['verdict'] for r in rep['runs']] == ['consistent', verdict]
+        assert consistency.inconsistent(rep) == [bad.name]
+
+
+def test_all_bad_kinds_mixed_into_good_ones():
+    g = good_runs()
+    runs = [g[0], flipped(g[1]), g[2], shifted(g[3], -0.15), disconnected()] + [
+        replace(r, name=r.name + 'b') for r in g]
+    rep = consistency.check_runs(runs)
+    assert consistency.inconsistent(rep) == ['good1_flipped', 'good3_shift-0.15', 'disconnected']
+
+
+def test_too_few_runs_and_the_report_is_json():
+    import json
+    with pytest.raises(ValueError, match='at least 2 runs'):
+        consistency.check_runs(good_runs()[:1])
+    rep = consistency.check_runs(good_runs()[:2], 'utfpr2022')
+    json.dumps(rep)
+    assert rep['model']['gain'] > 0 and set(rep['criteria']) >= {'z', 'lag_tol_s', 'gain_factor'}
+
+
+# ------------------------------------------------------------------------------------ real runs
+
+REAL_VERDICTS = {
+    # what the method finds on the thesis' 28 runs (cut at 18.64 % of 180 deg), pinned
+    'exp02_Planilha2': 'not_driven', 'exp03_Planilha3': 'not_driven', 'exp04_Planilha4': 'not_driven',
+    'exp05_Planilha5': 'not_driven', 'exp06_Planilha6': 'not_driven', 'exp14_Planilha14': 'not_driven',
+    'exp16_Planilha16': 'gain_off', 'exp17_Planilha17': 'not_driven', 'exp18_Planilha18': 'sign_flipped',
+}
+
+
+@pytest.fixture(scope='module')
+def real_report():
+    return consistency.check_runs(select(load_runs(DATA)), 'utfpr2022')
+
+
+def test_real_runs_the_command_does_not_explain(real_report):
+    v = verdicts(real_report)
+    assert {k: x for k, x in v.items() if x != 'consistent'} == REAL_VERDICTS
+    c = real_report['consensus']
+    assert c['lag_s'] == 0.0 and c['gain'] == pytest.approx(0.169, rel=0.05)
+    good = [r['evidence'] for r in real_report['runs'] if r['verdict'] == 'consistent']
+    assert len(good) == 19
+    # the plain correlation at lag 0 the issue quotes (~+0.8) holds in every consistent run
+    assert min(e['r_lag0'] for e in good) > 0.75
+    gains = [e['actuator_gain_N_per_pct'] for e in good]
+    # with the nominal masses; the regression also fits viscous resistance (xdot term)
+    assert np.median(gains) == pytest.approx(0.113, abs=0.01)
+
+
+def test_real_runs_reasons_name_the_evidence(real_report):
+    by = {r['name']: r for r in real_report['runs']}
+    assert 'no significant part' in by['exp02_Planilha2']['reasons'][0]
+    assert 'against the recorded command' in by['exp18_Planilha18']['reasons'][0]
+    assert 'gain is' in by['exp16_Planilha16']['reasons'][0]
+    for r in real_report['runs']:
+        assert r['reasons'] and all(isinstance(t, str) for t in r['reasons'])
+
+
+def test_cli_prints_the_table_and_writes_json(tmp_path, capsys):
+    import json
+    import shutil
+    for name in ('exp07_Planilha7', 'exp13_Planilha13', 'exp18_Planilha18'):
+        shutil.copy(DATA / f'{name}.csv', tmp_path)
+    consistency.main([str(tmp_path), '--json', str(tmp_path / 'c.json')])
+    out = capsys.readouterr().out
+    assert 'consensus: lag' in out and '2 consistent, 1 not: exp18_Planilha18' in out
+    saved = json.loads((tmp_path / 'c.json').read_text())
+    assert consistency.inconsistent(saved) == ['exp18_Planilha18']
