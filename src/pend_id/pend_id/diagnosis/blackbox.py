@@ -1,0 +1,110 @@
+"""The black box beside the physical model: ARMAX prediction of held-out runs at the same horizon.
+
+``compare`` scores a physical model by its H-step prediction of held-out runs (windows of
+``horizon_s`` after ``lookback_s`` of state fit, :mod:`.prediction`). Whether the physics is any good
+is only clear next to a curve fit given the same data and the same task, so this module fits a
+black box on the same estimation runs and scores it on the same samples with the same fit %.
+
+Choice of black box (same inputs and outputs as the grey box: x and theta from the PWM u):
+
+* one ARMAX per output, input u only, ``A(q) y = B(q) u + C(q) e``
+  (:func:`pend_id.armax.armax`, prediction-error fit, initial conditions estimated per run):
+  theta/u with the thesis' ARMAX(3, 3, 2, 1) (SPEC section 3), x/u with ARMAX(4, 4, 2, 1), the
+  order of the white-box x/u transfer function (4 poles, SPEC section 1). The thesis' x model
+  takes theta as its input; here theta is an output to be predicted, so feeding the measured theta
+  would hand the black box information the physical model does not get.
+* the output's own past enters through the k-step predictor of :mod:`pend_id.predict`
+  (``y_hat(t | t - k)`` uses y up to ``t - k`` and u up to t, as the physical model's window uses
+  the recorded command over the horizon and measurements up to the origin).
+
+Scoring, the definition of the diagnosis (``session.prediction_summary``): the held-out runs are
+cut by :func:`.prediction.make_windows` (``lookback_s``, stride ``horizon_s``); a sample ``j``
+steps after a window's origin is predicted by the j-step predictor, so every window is predicted
+1..H steps ahead from what was measured up to its origin; fit % = (1 - NRMSE) * 100
+(:func:`pend_id.metrics.fit_pct`) pooled over the evaluated samples of all windows, per signal.
+The predictors' initial filter states are fitted by least squares over each held-out record
+(``ic='estimate'``, Matlab ``compare``): they only shape the first samples, before the first
+window's origin.
+
+Units: x m, theta rad, u % PWM, time s. Plain numpy, no ROS.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..armax import armax
+from ..metrics import fit_pct
+from ..predict import predict
+from .prediction import make_windows
+
+ORDERS = {'x': (4, 4, 2, 1), 'theta': (3, 3, 2, 1)}
+"""ARMAX orders (na, nb, nc, nk) per output, input u: theta the thesis', x the white-box order."""
+LOOKBACK_S = 0.2
+"""Span before each prediction origin, s: the physical model's state-fit span (session.LOOKBACK_S)."""
+
+
+def fit_blackbox(est_runs, orders=None):
+    """ARMAX models per output (dict 'x', 'theta' -> PolynomialModel) on the estimation runs."""
+    orders = dict(ORDERS, **(orders or {}))
+    out = {}
+    for sig in ('x', 'theta'):
+        na, nb, nc, nk = orders[sig]
+        out[sig] = armax(list(est_runs), na, nb, nc, nk, input='u', output=sig)
+    return out
+
+
+def window_predictions(models, runs, horizon_s, lookback_s=LOOKBACK_S):
+    """The windows of ``runs`` (:func:`.prediction.make_windows`) and the black box's predictions
+    on them: (W, yhat (N, n + 1, 2)), yhat NaN outside ``W.eval_mask``."""
+    W = make_windows(list(runs), horizon_s, lookback_s=lookback_s, stride_s=horizon_s)
+    L, H = W.lookback, W.n - W.lookback
+    yhat = np.full(W.y.shape, np.nan)
+    for ri, run in enumerate(runs):
+        idx = np.flatnonzero(W.run == ri)
+        if not idx.size:
+            continue
+        for c, sig in enumerate(('x', 'theta')):
+            y = run.signal(sig)
+            # the j-step predictor over the whole run, for every step count a window needs
+            pred = {j: predict(models[sig], y, run.u, j, 'estimate') for j in range(1, H + 1)}
+            for i in idx:
+                s = W.start[i]
+                for col in np.flatnonzero(W.eval_mask[i]):
+                    yhat[i, col, c] = pred[col - L][s + col]
+    return W, yhat
+
+
+def window_fit(W, yhat):
+    """Fit % per signal pooled over the evaluated samples of windows W (the diagnosis' definition)."""
+    m = W.eval_mask
+    return {sig: float(fit_pct(W.y[:, :, c][m], yhat[:, :, c][m])) for c, sig in enumerate(('x', 'theta'))}
+
+
+def blackbox_prediction(est_runs, val_runs, horizon_s, *, lookback_s=LOOKBACK_S, orders=None):
+    """ARMAX fitted on ``est_runs``, its ``horizon_s`` prediction of ``val_runs`` scored as the
+    physical model's is (module docstring). Returns a JSON-able dict: ``horizon_s``, ``fit_pct``
+    {x, theta} (%), ``fit_pct_by_run`` {name: {x, theta}}, ``n_samples`` (evaluated, per signal),
+    ``models`` {x, theta: {orders, input, A, B, C, converged, stop_reason}}, ``method`` (text);
+    for plots (dropped by ``api.jsonable``): ``_windows`` (the Windows) and ``_yhat`` (predictions).
+    """
+    est_runs, val_runs = list(est_runs), list(val_runs)
+    if not est_runs or not val_runs:
+        raise ValueError('the black box needs estimation runs and held-out runs')
+    models = fit_blackbox(est_runs, orders)
+    W, yhat = window_predictions(models, val_runs, horizon_s, lookback_s)
+    by_run = {}
+    for ri, run in enumerate(val_runs):
+        sel = np.flatnonzero(W.run == ri)
+        if sel.size:
+            by_run[run.name] = window_fit(W.subset(sel), yhat[sel])
+    mdl = {sig: {'orders': list(m.orders) if hasattr(m, 'orders') else None, 'input': 'u',
+                 'A': m.A.tolist(), 'B': [b.tolist() for b in m.B], 'C': m.C.tolist(),
+                 'converged': bool(m.info.get('converged')), 'stop_reason': m.info.get('stop_reason')}
+           for sig, m in models.items()}
+    return {'horizon_s': horizon_s, 'lookback_s': lookback_s, 'fit_pct': window_fit(W, yhat),
+            'fit_pct_by_run': by_run, 'n_samples': int(W.eval_mask.sum()), 'models': mdl,
+            '_windows': W, '_yhat': yhat,
+            'method': 'SISO ARMAX per output from u (x: ARMAX%s, theta: ARMAX%s), j-step predictors, '
+                      'windows and fit %% as the physical model' % (
+                          tuple(dict(ORDERS, **(orders or {}))['x']),
+                          tuple(dict(ORDERS, **(orders or {}))['theta']))}
