@@ -68,3 +68,16 @@ def test_report_is_json_without_the_arrays():
 def test_needs_both_sets_of_runs():
     with pytest.raises(ValueError, match='estimation runs and held-out runs'):
         blackbox.blackbox_prediction(list(runs()), [], 0.25)
+
+
+def test_cli_on_real_runs(tmp_path, capsys):
+    import shutil
+    from pathlib import Path
+    data = Path(__file__).resolve().parents[3] / 'data' / 'tcc_identification'
+    for name in ('exp07_Planilha7', 'exp08_Planilha8', 'exp13_Planilha13', 'exp18_Planilha18'):
+        shutil.copy(data / f'{name}.csv', tmp_path)
+    res = blackbox.main([str(tmp_path), '--exclude-inconsistent'])
+    out = capsys.readouterr().out
+    assert 'left out 1 inconsistent runs: exp18_Planilha18' in out
+    assert '2 estimation runs, 1 held out' in out and 'held-out 0.25 s fit' in out
+    assert set(res['fit_pct_by_run']) == {'exp13_Planilha13'}

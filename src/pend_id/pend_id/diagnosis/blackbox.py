@@ -108,3 +108,39 @@ def blackbox_prediction(est_runs, val_runs, horizon_s, *, lookback_s=LOOKBACK_S,
                       'windows and fit %% as the physical model' % (
                           tuple(dict(ORDERS, **(orders or {}))['x']),
                           tuple(dict(ORDERS, **(orders or {}))['theta']))}
+
+
+def main(argv=None):
+    """``python -m pend_id.diagnosis.blackbox DATA [--horizon-s S] [--exclude-inconsistent]``:
+    the black box's held-out fit with the diagnosis' split (every third run held out)."""
+    import argparse
+
+    from ..data import THESIS_ANGLE_LIMIT_PCT, load_runs, select
+    from .session import split_runs
+    p = argparse.ArgumentParser(prog='python -m pend_id.diagnosis.blackbox',
+                                description='ARMAX k-step prediction of held-out runs, scored as compare does.')
+    p.add_argument('data', help='CSV file/folder or rosbag2 bag(s)')
+    p.add_argument('--horizon-s', type=float, default=0.25, help='prediction horizon, s (default 0.25)')
+    p.add_argument('--angle-limit', type=float, default=THESIS_ANGLE_LIMIT_PCT, metavar='PCT',
+                   help='cut runs before |theta| > PCT %% of 180 deg (default 18.64, 0 = no cut)')
+    p.add_argument('--exclude-inconsistent', action='store_true',
+                   help='leave out the runs diagnosis.consistency flags')
+    args = p.parse_args(argv)
+    runs = load_runs(args.data)
+    if args.angle_limit > 0:
+        runs = select(runs, args.angle_limit)
+    if args.exclude_inconsistent:
+        from .consistency import check_runs, inconsistent
+        bad = set(inconsistent(check_runs(runs)))
+        runs = [r for r in runs if r.name not in bad]
+        print(f'left out {len(bad)} inconsistent runs: {", ".join(sorted(bad)) or "-"}')
+    est, val = split_runs(runs)
+    res = blackbox_prediction(est, val, args.horizon_s)
+    print(f'{res["method"]}')
+    print(f'{len(est)} estimation runs, {len(val)} held out, {res["n_samples"]} samples scored')
+    print(f'held-out {args.horizon_s:g} s fit: x {res["fit_pct"]["x"]:.1f} %, theta {res["fit_pct"]["theta"]:.1f} %')
+    return res
+
+
+if __name__ == '__main__':
+    main()
