@@ -4,7 +4,7 @@ Data: three closed-loop runs of the nominal plant (actuator gain 0.15 N/%) from
 pend_id.diagnosis.synthetic, small swings about the upright (linear-ish); the session holds out the
 third. Criteria fixed in advance: on such data the black box predicts the held-out run 0.25 s ahead
 within 5 points of the TRUE physical model, on exactly the samples the physical model is scored on,
-with the same fit % definition.
+with the same fit % definition (windows as the session cuts them).
 """
 from functools import lru_cache
 
@@ -33,11 +33,17 @@ def result_and_session():
 
 
 def test_black_box_predicts_linear_data_as_well_as_the_true_physics():
+    # the true physics at its best: window states estimated from the 0.2 s before each origin
+    # (Session(states='estimated')); the black box scored on exactly those windows
     res, s = result_and_session()
-    grey = s.prediction(TRUE, 0.25)
-    assert res['n_samples'] == grey['n_samples']           # the same held-out samples
+    s_est = Session(list(runs()), states='estimated')
+    grey = s_est.prediction(TRUE, 0.25)
+    bb = blackbox.blackbox_prediction(s.est_runs, s.val_runs, 0.25, windows=grey['windows'])
+    assert bb['n_samples'] == grey['n_samples'] and bb['lookback_s'] == pytest.approx(0.2)
     for sig in ('x', 'theta'):
-        assert res['fit_pct'][sig] == pytest.approx(grey['fit_pct'][sig], abs=5.0)
+        assert bb['fit_pct'][sig] == pytest.approx(grey['fit_pct'][sig], abs=5.0)
+    # default windows: the session's default ones, same samples
+    assert res['n_samples'] == s.prediction(TRUE, 0.25)['n_samples']
     assert set(res['fit_pct_by_run']) == {'r2'}
     assert res['models']['theta']['orders'][0] == 3 and res['models']['x']['orders'][0] == 4
 
@@ -45,12 +51,14 @@ def test_black_box_predicts_linear_data_as_well_as_the_true_physics():
 def test_fit_definition_is_the_diagnosis_one():
     res, s = result_and_session()
     W, yhat = res['_windows'], res['_yhat']
+    assert (W.eval_mask == s._windows('val', 0.25).eval_mask).all()    # the session's windows
     ours = blackbox.window_fit(W, yhat)
     theirs = prediction_summary(W, np.nan_to_num(yhat), None, np.ones(2), 0.25)['fit_pct']
     assert ours == pytest.approx(theirs, abs=1e-9)
     assert ours == pytest.approx(res['fit_pct'], abs=1e-9)
     # each window is predicted from its origin: the 1-step samples beat the H-step ones
     L = W.lookback
+    assert np.isnan(yhat[:, L, :]).all() and not np.isnan(yhat[:, L + 1, :]).any()
     e1 = np.abs(yhat[:, L + 1, 1] - W.y[:, L + 1, 1])
     eH = np.abs(yhat[:, -1, 1] - W.y[:, -1, 1])
     assert np.nanmean(e1) < np.nanmean(eH)

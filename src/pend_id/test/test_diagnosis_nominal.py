@@ -63,11 +63,13 @@ def test_rescaled_undoes_an_encoder_scale():
 
 def test_the_pole_inertia_candidate_recovers_a_wrong_nominal():
     """Data with I = 1.35e-3 (neither documented reading, no start there), fitted from the
-    nominal 1.80e-3 with the actuator gain: within 10 % (criterion fixed before the run)."""
+    nominal 1.80e-3 with the actuator gain: within 10 % (criterion fixed before the run).
+    Window states estimated with the parameters (Session(states='estimated')): with the smoothed
+    states of the estimator in progress on main the same fit returns 1.64e-3 (reported)."""
     true = NOMINAL.with_params({'actuator.gain': 0.15, 'plant.pole_inertia': 1.35e-3})
     runs = [synthetic.experiment(true, 6.0, nominal=NOMINAL, seed=80 + i, dt=1e-3) for i in range(2)]
     m = nominal.nominal_candidate(NOMINAL, 'pole_inertia')
-    fit = Session(runs, holdout=False).fit(m, bounds=m.meta['bounds'])
+    fit = Session(runs, holdout=False, states='estimated').fit(m, bounds=m.meta['bounds'])
     lo, hi = m.meta['bounds']['plant.pole_inertia']
     assert lo < fit.params['plant.pole_inertia'] < hi           # not stopped on a bound
     assert fit.params['plant.pole_inertia'] == pytest.approx(1.35e-3, rel=0.1)

@@ -1,7 +1,7 @@
 """The black box beside the physical model: ARMAX prediction of held-out runs at the same horizon.
 
 ``compare`` scores a physical model by its H-step prediction of held-out runs (windows of
-``horizon_s`` after ``lookback_s`` of state fit, :mod:`.prediction`). Whether the physics is any good
+``horizon_s`` from states read off the data, :mod:`.prediction`). Whether the physics is any good
 is only clear next to a curve fit given the same data and the same task, so this module fits a
 black box on the same estimation runs and scores it on the same samples with the same fit %.
 
@@ -17,14 +17,17 @@ Choice of black box (same inputs and outputs as the grey box: x and theta from t
   (``y_hat(t | t - k)`` uses y up to ``t - k`` and u up to t, as the physical model's window uses
   the recorded command over the horizon and measurements up to the origin).
 
-Scoring, the definition of the diagnosis (``session.prediction_summary``): the held-out runs are
-cut by :func:`.prediction.make_windows` (``lookback_s``, stride ``horizon_s``); a sample ``j``
-steps after a window's origin is predicted by the j-step predictor, so every window is predicted
-1..H steps ahead from what was measured up to its origin; fit % = (1 - NRMSE) * 100
-(:func:`pend_id.metrics.fit_pct`) pooled over the evaluated samples of all windows, per signal.
-The predictors' initial filter states are fitted by least squares over each held-out record
-(``ic='estimate'``, Matlab ``compare``): they only shape the first samples, before the first
-window's origin.
+Scoring, the definition of the diagnosis (``session.Session.prediction`` and
+``session.prediction_summary``): the held-out runs are cut into the physical model's prediction
+windows (:func:`.prediction.make_windows`, stride ``horizon_s``; by default as ``Session`` cuts them
+today: origins at smoothed measured states, no lookback, the origin itself not scored; or the
+``windows`` given). A sample ``j`` steps after a window's origin is predicted by the j-step
+predictor, so every window is predicted 1..H steps ahead from what was measured up to its origin;
+fit % = (1 - NRMSE) * 100 (:func:`pend_id.metrics.fit_pct`) pooled over the evaluated samples of
+all windows, per signal. The predictors' initial filter states are fitted by least squares over
+each held-out record (``ic='estimate'``, Matlab ``compare``): they only shape the first samples of
+a record. (The physical model's smoothed origin states use a centred 0.11 s span, i.e. the 5
+samples after the origin as well: a small advantage for the physical model, not for this one.)
 
 Units: x m, theta rad, u % PWM, time s. Plain numpy, no ROS.
 """
@@ -39,8 +42,8 @@ from .prediction import make_windows
 
 ORDERS = {'x': (4, 4, 2, 1), 'theta': (3, 3, 2, 1)}
 """ARMAX orders (na, nb, nc, nk) per output, input u: theta the thesis', x the white-box order."""
-LOOKBACK_S = 0.2
-"""Span before each prediction origin, s: the physical model's state-fit span (session.LOOKBACK_S)."""
+WINDOWS = {'lookback_s': 0.0, 'smoothed': True}
+"""How ``Session`` cuts its prediction windows by default (states='smoothed'): keep in step."""
 
 
 def fit_blackbox(est_runs, orders=None):
@@ -53,25 +56,30 @@ def fit_blackbox(est_runs, orders=None):
     return out
 
 
-def window_predictions(models, runs, horizon_s, lookback_s=LOOKBACK_S):
-    """The windows of ``runs`` (:func:`.prediction.make_windows`) and the black box's predictions
-    on them: (W, yhat (N, n + 1, 2)), yhat NaN outside ``W.eval_mask``."""
-    W = make_windows(list(runs), horizon_s, lookback_s=lookback_s, stride_s=horizon_s)
-    L, H = W.lookback, W.n - W.lookback
+def held_out_windows(runs, horizon_s):
+    """The prediction windows of ``runs`` cut as the physical model's (:data:`WINDOWS`)."""
+    return make_windows(list(runs), horizon_s, stride_s=horizon_s, **WINDOWS)
+
+
+def window_predictions(models, runs, W):
+    """The black box's predictions on windows ``W`` of ``runs``: yhat (N, n + 1, 2), NaN outside
+    ``W.eval_mask``; a sample j steps after its window's origin by the j-step predictor."""
+    L = W.lookback
     yhat = np.full(W.y.shape, np.nan)
     for ri, run in enumerate(runs):
         idx = np.flatnonzero(W.run == ri)
         if not idx.size:
             continue
+        steps = sorted({max(1, col - L) for i in idx for col in np.flatnonzero(W.eval_mask[i])})
         for c, sig in enumerate(('x', 'theta')):
             y = run.signal(sig)
             # the j-step predictor over the whole run, for every step count a window needs
-            pred = {j: predict(models[sig], y, run.u, j, 'estimate') for j in range(1, H + 1)}
+            pred = {j: predict(models[sig], y, run.u, j, 'estimate') for j in steps}
             for i in idx:
                 s = W.start[i]
                 for col in np.flatnonzero(W.eval_mask[i]):
-                    yhat[i, col, c] = pred[col - L][s + col]
-    return W, yhat
+                    yhat[i, col, c] = pred[max(1, col - L)][s + col]
+    return yhat
 
 
 def window_fit(W, yhat):
@@ -80,9 +88,10 @@ def window_fit(W, yhat):
     return {sig: float(fit_pct(W.y[:, :, c][m], yhat[:, :, c][m])) for c, sig in enumerate(('x', 'theta'))}
 
 
-def blackbox_prediction(est_runs, val_runs, horizon_s, *, lookback_s=LOOKBACK_S, orders=None):
+def blackbox_prediction(est_runs, val_runs, horizon_s, *, windows=None, orders=None):
     """ARMAX fitted on ``est_runs``, its ``horizon_s`` prediction of ``val_runs`` scored as the
-    physical model's is (module docstring). Returns a JSON-able dict: ``horizon_s``, ``fit_pct``
+    physical model's is (module docstring). ``windows``: the Windows of ``val_runs`` to score on
+    (default :func:`held_out_windows`), e.g. those of a session's prediction. Returns a JSON-able dict: ``horizon_s``, ``fit_pct``
     {x, theta} (%), ``fit_pct_by_run`` {name: {x, theta}}, ``n_samples`` (evaluated, per signal),
     ``models`` {x, theta: {orders, input, A, B, C, converged, stop_reason}}, ``method`` (text);
     for plots (dropped by ``api.jsonable``): ``_windows`` (the Windows) and ``_yhat`` (predictions).
@@ -91,7 +100,8 @@ def blackbox_prediction(est_runs, val_runs, horizon_s, *, lookback_s=LOOKBACK_S,
     if not est_runs or not val_runs:
         raise ValueError('the black box needs estimation runs and held-out runs')
     models = fit_blackbox(est_runs, orders)
-    W, yhat = window_predictions(models, val_runs, horizon_s, lookback_s)
+    W = held_out_windows(val_runs, horizon_s) if windows is None else windows
+    yhat = window_predictions(models, val_runs, W)
     by_run = {}
     for ri, run in enumerate(val_runs):
         sel = np.flatnonzero(W.run == ri)
@@ -101,7 +111,7 @@ def blackbox_prediction(est_runs, val_runs, horizon_s, *, lookback_s=LOOKBACK_S,
                  'A': m.A.tolist(), 'B': [b.tolist() for b in m.B], 'C': m.C.tolist(),
                  'converged': bool(m.info.get('converged')), 'stop_reason': m.info.get('stop_reason')}
            for sig, m in models.items()}
-    return {'horizon_s': horizon_s, 'lookback_s': lookback_s, 'fit_pct': window_fit(W, yhat),
+    return {'horizon_s': horizon_s, 'lookback_s': W.lookback * W.Ts, 'fit_pct': window_fit(W, yhat),
             'fit_pct_by_run': by_run, 'n_samples': int(W.eval_mask.sum()), 'models': mdl,
             '_windows': W, '_yhat': yhat,
             'method': 'SISO ARMAX per output from u (x: ARMAX%s, theta: ARMAX%s), j-step predictors, '
