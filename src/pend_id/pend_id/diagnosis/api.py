@@ -13,8 +13,49 @@ from pend_plant.effects import CATALOG, make_effect
 from pend_plant.model import load_model
 
 from . import candidates as cand
+from . import consistency, nominal
 from .regimes import regime_table, worst_windows
-from .session import HORIZON_S, HORIZONS_S, Session
+from .session import HORIZON_S, HORIZONS_S, Session, split_runs
+
+
+def screen_runs(runs, model, exclude_inconsistent=False):
+    """The consistency report of ``runs`` (:func:`.consistency.check_runs`: runs whose motion the
+    recorded command does not explain) and the runs kept: all of them, or with
+    ``exclude_inconsistent`` those judged consistent. With fewer than 2 runs there is nothing to
+    compare with: the report says so and every run is kept."""
+    runs = list(runs)
+    if len(runs) < 2:
+        return {'checked': False, 'reason': 'fewer than 2 runs: no consensus to compare with',
+                'inconsistent': [], 'excluded': []}, runs
+    try:
+        rep = consistency.check_runs(runs, model)
+    except ValueError as e:
+        return {'checked': False, 'reason': str(e), 'inconsistent': [], 'excluded': []}, runs
+    bad = consistency.inconsistent(rep)
+    rep = dict(rep, checked=True, inconsistent=bad, excluded=bad if exclude_inconsistent else [])
+    if exclude_inconsistent and bad:
+        kept = [r for r in runs if r.name not in bad]
+        if not kept:
+            raise ValueError('every run is inconsistent with the command: nothing left to estimate from')
+        return rep, kept
+    return rep, runs
+
+
+def blackbox_beside(session, model, horizon_s):
+    """The black box (ARMAX k-step predictors, :mod:`.blackbox`) fitted on the session's estimation
+    runs and scored on its held-out windows, beside the physical model's fit there."""
+    from . import blackbox
+    if not session.val_runs:
+        return None
+    W = session._windows('val', horizon_s)
+    try:
+        bb = blackbox.blackbox_prediction(session.est_runs, session.val_runs, horizon_s, windows=W)
+    except Exception as e:      # too short, not exciting enough: said, not fatal for the comparison
+        return {'error': str(e)}
+    phys = session.prediction(model, horizon_s, 'val')
+    return {'horizon_s': horizon_s, 'physical_fit_pct': phys['fit_pct'], 'blackbox_fit_pct': bb['fit_pct'],
+            'physics_wins': {k: bool(phys['fit_pct'][k] >= bb['fit_pct'][k]) for k in ('x', 'theta')},
+            'method': bb['method'], 'heldout': [r.name for r in session.val_runs]}
 
 
 def _fits(session, model, horizons, which):
@@ -29,11 +70,15 @@ def _fits(session, model, horizons, which):
     return out
 
 
-def compare(runs, model, *, horizon_s=HORIZON_S, horizons=HORIZONS_S, dt=2.5e-3, progress=None, session=None):
+def compare(runs, model, *, horizon_s=HORIZON_S, horizons=HORIZONS_S, dt=2.5e-3, progress=None, session=None,
+            exclude_inconsistent=False, blackbox=True):
     """How far ``model`` is from the measurements, and where: H-step prediction fits of x and
-    theta on all the data, for each horizon, the residual by regime, the worst windows."""
+    theta on all the data, for each horizon, the residual by regime, the worst windows; the runs
+    the command does not explain (``consistency``; left out with ``exclude_inconsistent``); and
+    the black box beside the physical model on held-out runs (``blackbox``)."""
     t0 = time.perf_counter()
     model = load_model(model)
+    check, runs = screen_runs(runs, model, exclude_inconsistent)
     s = session or Session(runs, horizon_s=horizon_s, dt=dt, holdout=False, progress=progress)
     if s.weights is None:
         s.set_weights_from(model)
@@ -43,8 +88,21 @@ def compare(runs, model, *, horizon_s=HORIZON_S, horizons=HORIZONS_S, dt=2.5e-3,
             'fit_pct': main['fit_pct'], 'fit_pct_by_horizon': by_h,
             'regimes': regime_table(s.runs, main),
             'worst_windows': worst_windows(s.runs, main),
+            'consistency': check,
+            'blackbox': _blackbox_for_compare(runs, model, horizon_s, dt, s.weights) if blackbox else None,
             'n_samples': main['n_samples'], 'n_simulations': s.n_sim,
             'elapsed_s': time.perf_counter() - t0, '_prediction': main}
+
+
+def _blackbox_for_compare(runs, model, horizon_s, dt, weights):
+    """compare scores on all runs; the black box needs held-out ones: the diagnosis' split, the
+    physical model with its free parameters refitted on the estimation runs like the ARMAX."""
+    if len(runs) < 2 and len(runs[0].t) < 200:
+        return None
+    s = Session(runs, horizon_s=horizon_s, dt=dt)
+    s.weights = weights
+    fitted = s.fit(model).model
+    return blackbox_beside(s, fitted, horizon_s)
 
 
 def _base(session, model):
@@ -55,22 +113,33 @@ def _base(session, model):
 
 
 def diagnose(runs, model, *, horizon_s=HORIZON_S, dt=2.5e-3, include=None, exclude=(), holdout=True,
-             nuisance=None, progress=None, session=None):
+             nuisance=None, progress=None, session=None, exclude_inconsistent=False, nominal_values=True):
     """Rank the catalog's effects missing from ``model`` by the evidence of the data (best first).
 
     ``needed`` is True when the best candidate is worth adding (see :mod:`.candidates`).
+    ``nominal_values``: also rank "this nominal value is wrong" candidates (:mod:`.nominal`).
+    ``exclude_inconsistent``: leave out the runs the command does not explain (``consistency``).
     """
     t0 = time.perf_counter()
     model = load_model(model)
+    check, runs = screen_runs(runs, model, exclude_inconsistent)
     s = session or Session(runs, horizon_s=horizon_s, dt=dt, holdout=holdout, nuisance=nuisance,
                            progress=progress)
     base, base_val = _base(s, model)
     scales = cand.data_scales(base.model, s.est_runs)
     ranked = cand.rank(s, base, cand.candidate_ids(model, include, exclude), scales, base_val)
     needed = bool(ranked) and ranked[0]['worth_adding']
+    nom = cand.rank_nominal(s, base, scales, base_val) if nominal_values else []
+    best_gain = (ranked[0]['cv_gain'] if ranked and ranked[0]['cv_gain'] is not None
+                 else (ranked[0]['heldout_gain'] if ranked else None))
+    for c in nom:
+        c['beats_best_effect'] = bool(best_gain is not None and c['heldout_gain'] is not None
+                                      and c['heldout_gain'] > best_gain + cand.CV_TIE)
     return {'command': 'diagnose', 'model': model.name, 'horizon_s': horizon_s, 'needed': needed,
             'best': ranked[0]['effect'] if needed else None,
             'candidates': [cand.public(c) for c in ranked],
+            'nominal_candidates': [cand.public(c) for c in nom],
+            'consistency': check,
             'baseline': {'params': base.params, 'std': base.std, 'converged': base.converged,
                          'heldout_fit_pct': None if base_val is None else base_val['fit_pct']},
             'resolution': cand.resolution(s.runs),
@@ -98,15 +167,18 @@ def _with_added(model, effect_specs):
     return model
 
 
-def fit(runs, model, add=(), *, horizon_s=HORIZON_S, dt=2.5e-3, progress=None, session=None, out=None):
+def fit(runs, model, add=(), *, horizon_s=HORIZON_S, dt=2.5e-3, progress=None, session=None, out=None,
+        exclude_inconsistent=False):
     """Re-estimate the free parameters of ``model`` plus the effects ``add`` (ids); report the
     held-out H-step fit before (model as given, its free parameters refitted) and after.
 
     Each added effect starts from the best point of its grid (found on the estimation data).
     ``out``: path of a model YAML to write (loadable by plant_sim and the tuning tools).
+    ``exclude_inconsistent``: leave out the runs the command does not explain.
     """
     t0 = time.perf_counter()
     model = load_model(model)
+    check, runs = screen_runs(runs, model, exclude_inconsistent) if session is None else ({'checked': False}, runs)
     s = session or Session(runs, horizon_s=horizon_s, dt=dt, progress=progress)
     before, before_val = _base(s, model)
     current = before
@@ -126,7 +198,7 @@ def fit(runs, model, add=(), *, horizon_s=HORIZON_S, dt=2.5e-3, progress=None, s
     res = {'command': 'fit', 'model': model.name, 'added': list(add), 'horizon_s': horizon_s,
            'before': _summary(s, before, before_val), 'after': _summary(s, current, after_val),
            'params': current.params, 'std': current.std, 'converged': current.converged,
-           'message': current.message,
+           'message': current.message, 'consistency': check,
            'split': {'estimation': [r.name for r in s.est_runs], 'heldout': [r.name for r in s.val_runs]},
            'n_simulations': s.n_sim, 'elapsed_s': time.perf_counter() - t0, '_model': current.model}
     if out:
@@ -164,7 +236,7 @@ def save_model(model, path, result):
 
 
 def ladder(runs, model, *, horizon_s=HORIZON_S, dt=2.5e-3, max_steps=4, include=None, progress=None,
-           min_gain=cand.HELDOUT_MARGIN):
+           min_gain=cand.HELDOUT_MARGIN, exclude_inconsistent=False):
     """Add the best effect, refit everything free, repeat while the held-out error falls.
 
     Returns steps [{effect (None for the start), fit_pct (held-out, H-step), params, ...}], the
@@ -172,6 +244,7 @@ def ladder(runs, model, *, horizon_s=HORIZON_S, dt=2.5e-3, max_steps=4, include=
     """
     t0 = time.perf_counter()
     model = load_model(model)
+    check, runs = screen_runs(runs, model, exclude_inconsistent)
     s = Session(runs, horizon_s=horizon_s, dt=dt, progress=progress)
     current, val = _base(s, model)
     steps = [{'effect': None, 'fit_pct': val['fit_pct'] if val else None,
@@ -203,7 +276,8 @@ def ladder(runs, model, *, horizon_s=HORIZON_S, dt=2.5e-3, max_steps=4, include=
                       'alike': best['alike']})
     return {'command': 'ladder', 'model': model.name, 'horizon_s': horizon_s, 'steps': steps,
             'added': [st['effect'] for st in steps[1:]], 'final_params': current.params,
-            'diagnoses': diagnoses,
+            'final_std': current.std, 'diagnoses': diagnoses, 'consistency': check,
+            'blackbox': blackbox_beside(s, current.model, horizon_s),
             'split': {'estimation': [r.name for r in s.est_runs], 'heldout': [r.name for r in s.val_runs]},
             'n_simulations': s.n_sim, 'elapsed_s': time.perf_counter() - t0, '_model': current.model,
             '_session': s}

@@ -235,6 +235,7 @@ def _evidence(session, base_fit, f, eid, base_val, refined):
                    'effect\'s minimum (non-smooth cost); ' + message)
     return {'effect': eid, 'score': float(score), 'delta_bic': float(f.bic() - base_fit.bic()),
             'heldout_gain': gain, 'heldout_fit_pct': None if val is None else val['fit_pct'],
+            'cv_gain': None, 'cv_fold_gains': [], '_val_sse': None if val is None else val['sse'],
             'params': eff_params, 'std': std,
             'free_params': {k: v for k, v in f.params.items() if k not in eff_params},
             'converged': converged, 'message': message, 'iterations': f.iterations,
@@ -280,19 +281,126 @@ def rank(session, base_fit, effect_ids, scales, base_val=None):
     r_base = {id(session): _residual_vector(session, base_fit), id(screen): _residual_vector(screen, base_s)}
     for c in out:
         c['_dr'] = r_base[id(session if c['refined'] else screen)] - c['_dr']
-    out.sort(key=lambda c: (not c['refined'], c['delta_bic']))
+    folds = session.folds() if base_val is not None else []
+    if folds:
+        _cross_validate(session, base_fit, [c for c in out if c['refined']], base_val, folds, scales)
+    out = _order(out)
     _flag_alike(out)
     for c in out:
         c['worth_adding'] = worth(c)
+        c['estimate_notes'] = estimate_notes(c['effect'], c['params'], c['_fit'].model, scales, session.dt)
     return out
+
+
+CV_TIE = 0.02
+"""Candidates whose cross-validated held-out gains differ by less than this are ordered by BIC."""
+CV_ITER = 8
+
+
+def _cross_validate(session, base_fit, cands, base_val, folds, scales):
+    """Held-out error across folds: the baseline and every candidate refitted on each fold's
+    estimation runs (from the estimates of the main split) and scored on its held-out runs.
+    ``cv_gain`` = 1 - (sum of the candidate's held-out SSEs) / (the baseline's); the main split
+    counts as the first fold. The weights are the main session's, so the SSEs add up."""
+    base_sse = [base_val['sse']]
+    for f in folds:
+        b = f.fit(base_fit.model, max_iter=CV_ITER)
+        v = f.prediction(b.model)
+        base_sse.append(v['sse'] if v is not None else 0.0)
+    for c in cands:
+        fit = c['_fit']
+        sse = [c['_val_sse'] if c['_val_sse'] is not None else base_sse[0]]
+        for f in folds:
+            session.progress(f'cross-validating {c["effect"]}')
+            cf = f.fit(fit.model, names=fit.names, bounds=bounds(c['effect'], scales), max_iter=CV_ITER)
+            v = f.prediction(cf.model)
+            sse.append(v['sse'] if v is not None else 0.0)
+        total = sum(base_sse)
+        c['cv_gain'] = float(1.0 - sum(sse) / total) if total > 0 else 0.0
+        c['cv_fold_gains'] = [float(1.0 - a / b) if b > 0 else 0.0 for a, b in zip(sse, base_sse)]
+    session.absorb(folds)
+
+
+def _order(cands):
+    """Refined candidates first, by cross-validated held-out gain (else the main split's held-out
+    gain, else BIC); neighbours within CV_TIE of each other are ordered by BIC."""
+    def gain(c):
+        g = c['cv_gain'] if c['cv_gain'] is not None else c['heldout_gain']
+        return -c['delta_bic'] * 1e-9 if g is None else g
+    refined = sorted([c for c in cands if c['refined']], key=lambda c: -gain(c))
+    for _ in range(len(refined)):
+        swapped = False
+        for i in range(len(refined) - 1):
+            a, b = refined[i], refined[i + 1]
+            if gain(a) - gain(b) < CV_TIE and b['delta_bic'] < a['delta_bic']:
+                refined[i], refined[i + 1] = b, a
+                swapped = True
+        if not swapped:
+            break
+    rest = sorted([c for c in cands if not c['refined']], key=lambda c: c['delta_bic'])
+    return refined + rest
+
+
+def rank_nominal(session, base_fit, scales, base_val=None):
+    """The "this nominal value is wrong" candidates (:mod:`.nominal`) beside the effects: each
+    frees one documented parameter (with the model's free ones), starts from the documents'
+    alternatives, is fitted on the estimation windows and scored on the held-out ones like an
+    effect. Returns their evidence dicts, best held-out gain first."""
+    from . import nominal
+    out = []
+    free = list(base_fit.model.free)
+    for name in nominal.fittable():
+        c = nominal.BY_NAME[name]
+        if c.param in free:
+            continue
+        session.progress(f'nominal value: {name}')
+        m = nominal.nominal_candidate(base_fit.model, name)
+        names = tuple(free + [c.param])
+        fv = [base_fit.model.get(n) for n in free]
+        st = [np.array(fv + [v]) for v in m.meta['starts'].get(c.param, [])]
+        f = session.fit(m, names=names, starts=st, s0=base_fit.s0, bounds=m.meta['bounds'], max_iter=SCREEN_ITER,
+                        profile=tuple(free) if st else None)
+        val = session.prediction(f.model)
+        gain = (1.0 - val['sse'] / base_val['sse']) if val is not None and base_val and base_val['sse'] > 0 else None
+        value = float(f.model.get(c.param))
+        lo, hi = m.meta['bounds'][c.param]
+        out.append({'candidate': name, 'param': c.param, 'unit': c.unit, 'value': value,
+                    'std': f.std.get(c.param), 'nominal': float(base_fit.model.get(c.param)),
+                    'document_value': c.document_value, 'document_sigma': c.document_sigma,
+                    'source': c.source, 'delta_bic': float(f.bic() - base_fit.bic()), 'heldout_gain': gain,
+                    'free_params': {k: v for k, v in f.params.items() if k != c.param},
+                    'at_bound': bool(np.isclose(value, lo, rtol=1e-3) or np.isclose(value, hi, rtol=1e-3)),
+                    'story': c.story, 'alike': list(c.look_alikes), 'tell_apart': c.tell_apart,
+                    'converged': bool(f.converged)})
+    out.sort(key=lambda c: -(c['heldout_gain'] if c['heldout_gain'] is not None else -c['delta_bic'] * 1e-9))
+    return out
+
+
+def estimate_notes(eid, params, model, scales, dt):
+    """Where each estimate of effect ``eid`` sits: on a bound of the search, or still on a point of
+    its starting grid (the optimiser did not move it): {param: note}."""
+    notes = {}
+    g = grid(eid, scales, dt)
+    b = bounds(eid, scales)
+    for k, v in params.items():
+        name = k.split('.', 1)[1]
+        lo, hi, _ = model.bounds(k) if k in model.param_names() else (-np.inf, np.inf, None)
+        if k in b:
+            lo, hi = max(lo, b[k][0]), min(hi, b[k][1])
+        if np.isclose(v, lo, rtol=1e-3, atol=0) or np.isclose(v, hi, rtol=1e-3, atol=0):
+            notes[k] = f'at the bound of its search ({lo:.3g}..{hi:.3g}): the data push it there'
+        elif k not in DISCRETE and any(np.isclose(v, gv, rtol=1e-6, atol=0) for gv in g.get(name, ())):
+            notes[k] = 'on a point of its starting grid: the optimiser did not move it'
+    return notes
 
 
 def worth(c):
     if c['delta_bic'] > -BIC_MARGIN:
         return False
-    if c['heldout_gain'] is None:
+    g = c['cv_gain'] if c['cv_gain'] is not None else c['heldout_gain']
+    if g is None:
         return c['score'] > SCORE_MARGIN
-    return c['heldout_gain'] > HELDOUT_MARGIN
+    return g > HELDOUT_MARGIN
 
 
 def _residual_vector(session, fit):

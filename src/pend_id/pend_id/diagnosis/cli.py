@@ -9,6 +9,7 @@ physical one when ``--model`` names a physical model (a shipped name or a YAML f
     pend-id diagnose DATA --model utfpr2022 [--include cart_coulomb ...] --json diag.json
     pend-id fit      DATA --model utfpr2022 --add cart_coulomb [--add ...] --out improved.yaml
     pend-id ladder   DATA --model utfpr2022 --report report.html [--max-steps 4]
+    pend-id ladder   DATA --model utfpr2022 --exclude-inconsistent   # leave out runs the command does not explain
 
 DATA is a thesis CSV file or folder or a rosbag2 bag; runs are cut before |theta| exceeds
 ``--angle-limit`` (% of 180 deg, default the thesis' 18.64 %, 0 = no cut). JSON schemas:
@@ -42,6 +43,38 @@ def _options(p, horizon=True):
         p.add_argument('--horizon-s', type=float, default=None, metavar='S',
                        help='estimation window and main prediction horizon, s (default 0.25)')
     p.add_argument('--dt', type=float, default=2.5e-3, help="estimator's RK4 step, s (divides Ts)")
+    _exclude_option(p)
+
+
+def _exclude_option(p):
+    p.add_argument('--exclude-inconsistent', action='store_true',
+                   help='leave out the runs whose motion the recorded command does not explain '
+                        '(listed under "consistency" in the JSON)')
+
+
+def _print_consistency(res):
+    c = res.get('consistency') or {}
+    if not c.get('checked'):
+        return
+    bad = c.get('inconsistent') or []
+    if not bad:
+        print('consistency: the command explains the motion in every run')
+        return
+    left = ' (left out)' if c.get('excluded') else ' (kept: --exclude-inconsistent leaves them out)'
+    print(f'consistency: {len(bad)} of {len(c["runs"])} runs the command does not explain{left}:')
+    for r in c['runs']:
+        if r['name'] in bad:
+            print(f'  {r["name"]}: {r["verdict"]} - {"; ".join(r["reasons"])}')
+
+
+def _print_blackbox(bb):
+    if not bb or 'error' in bb:
+        if bb:
+            print(f'black box: not fitted ({bb["error"]})')
+        return
+    p, b = bb['physical_fit_pct'], bb['blackbox_fit_pct']
+    print(f'held-out {bb["horizon_s"]:g} s prediction, physical model vs black box (ARMAX): '
+          f'x {p["x"]:.1f} vs {b["x"]:.1f} %, theta {p["theta"]:.1f} vs {b["theta"]:.1f} %')
 
 
 def _runs(args):
@@ -85,6 +118,7 @@ def _add_compare(p):
         p.add_argument('--horizon-s', type=float, default=None, metavar='S',
                        help='physical model: main prediction horizon, s (default 0.25)')
         p.add_argument('--dt', type=float, default=2.5e-3, help="estimator's RK4 step, s")
+        _exclude_option(p)
     else:
         _common(p, model_required=False)
     p.add_argument('--controller', metavar='PRESET',
@@ -99,7 +133,7 @@ def _print_compare(res):
         for r in res['runs']:
             print(f'  {r["run"]}: x {r["fit_x_pct"]:.2f} %  theta {r["fit_theta_pct"]:.2f} %')
         return
-    print(f'{res["model"]}: k-step prediction fit (states estimated from the {0.2:g} s before each origin)')
+    print(f'{res["model"]}: k-step prediction fit (from the smoothed measured state at each origin)')
     for h, v in res['fit_pct_by_horizon'].items():
         print(f'  {h:>5s} s ahead: x {v["x"]:7.2f} %   theta {v["theta"]:7.2f} %')
     print('residual by regime (ratio > 1: the model does worse there):')
@@ -124,10 +158,12 @@ def _run_compare(args):
         res = api.compare_closed_loop(runs, args.model, args.controller)
     else:
         res = api.compare(runs, args.model, horizon_s=args.horizon_s or api.HORIZON_S, dt=args.dt,
-                          progress=_progress)
+                          progress=_progress, exclude_inconsistent=args.exclude_inconsistent)
         if args.plot:
             report.write_pngs(args.plot, runs, compare=res)
     _print_compare(res)
+    _print_consistency(res)
+    _print_blackbox(res.get('blackbox'))
     _write_json(args, res)
     return 0
 
@@ -145,20 +181,37 @@ def _print_candidates(cands, n=8):
         ho = '' if c['heldout_gain'] is None else f'{100 * c["heldout_gain"]:7.1f}%'
         est = ', '.join(f'{k.split(".", 1)[1]} = {v:.3g} ± {(c["std"].get(k) or 0):.2g}' for k, v in c['params'].items())
         flag = '' if c['converged'] else '  (NOT converged: ' + c['message'] + ')'
-        print(f'  {c["effect"]:16s} {100 * c["score"]:8.1f}% {c["delta_bic"]:9.0f} {ho:>8s}  {est}{flag}')
+        cv = '' if c.get('cv_gain') is None else f' cv {100 * c["cv_gain"]:5.1f}%'
+        print(f'  {c["effect"]:16s} {100 * c["score"]:8.1f}% {c["delta_bic"]:9.0f} {ho:>8s}{cv}  {est}{flag}')
+        for k, note in (c.get('estimate_notes') or {}).items():
+            print(f'      {k}: {note}')
         print(f'      {c["explanation"]}')
         for a in c['alike']:
             print(f'      looks alike to the data: {a["effect"]} - tell apart by: {a["tell_apart"]}')
+
+
+def _print_nominal(noms, n=4):
+    if not noms:
+        return
+    print('nominal values that may be wrong (each freed alone, held-out gain):')
+    for c in noms[:n]:
+        ho = '' if c['heldout_gain'] is None else f'{100 * c["heldout_gain"]:6.1f}%'
+        flag = '  <- explains more than the best effect' if c.get('beats_best_effect') else ''
+        bound = ' (at the bound of its prior range)' if c['at_bound'] else ''
+        print(f'  {c["candidate"]:18s} {ho:>7s}  {c["param"]} = {c["value"]:.4g} {c["unit"]} '
+              f'(nominal {c["nominal"]:.4g}){bound}{flag}')
 
 
 def _run_diagnose(args):
     from . import api, report
     runs = _runs(args)
     res = api.diagnose(runs, args.model, include=args.include, exclude=args.exclude, progress=_progress,
-                       **_kw(args))
+                       exclude_inconsistent=args.exclude_inconsistent, **_kw(args))
+    _print_consistency(res)
     print(f'{res["model"]}: ' + (f'missing effect found: {res["best"]}' if res['needed']
                                  else 'no candidate effect is worth adding'))
     _print_candidates(res['candidates'])
+    _print_nominal(res.get('nominal_candidates') or [])
     if args.plot:
         report.write_pngs(args.plot, runs, diagnose=res)
     _write_json(args, res)
@@ -196,7 +249,9 @@ def _add_fit(p):
 def _run_fit(args):
     from . import api
     runs = _runs(args)
-    res = api.fit(runs, args.model, args.add, out=args.out, progress=_progress, **_kw(args))
+    res = api.fit(runs, args.model, args.add, out=args.out, progress=_progress,
+                  exclude_inconsistent=args.exclude_inconsistent, **_kw(args))
+    _print_consistency(res)
     b, a = res['before']['fit_pct'], res['after']['fit_pct']
     where = 'held-out' if res['after']['heldout'] else 'estimation'
     print(f'{where} {res["horizon_s"]:g} s prediction fit: x {b["x"]:.2f} -> {a["x"]:.2f} %, '
@@ -226,11 +281,13 @@ def _run_ladder(args):
     from . import api, report
     runs = _runs(args)
     res = api.ladder(runs, args.model, max_steps=args.max_steps, include=args.include,
-                     progress=_progress, **_kw(args))
+                     progress=_progress, exclude_inconsistent=args.exclude_inconsistent, **_kw(args))
+    _print_consistency(res)
     print(f'{"step":22s} {"fit x %":>8s} {"fit theta %":>11s}   (held-out, {res["horizon_s"]:g} s ahead)')
     for s in res['steps']:
         print(f'{(s["effect"] and "+" + s["effect"]) or "start (" + res["model"] + ")":22s} '
               f'{s["fit_pct"]["x"]:8.2f} {s["fit_pct"]["theta"]:11.2f}   {s.get("explanation", "")}')
+    _print_blackbox(res.get('blackbox'))
     _closed_loop(args, runs, res, args.model, res['_model'])
     if args.report:
         cmp = api.compare(runs, args.model, horizon_s=res['horizon_s'], dt=args.dt)

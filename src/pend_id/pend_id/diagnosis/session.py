@@ -47,6 +47,20 @@ def split_runs(runs, holdout=True):
     return est, val
 
 
+def fold_splits(runs):
+    """The other hold-out groups besides :func:`split_runs`'s, for cross-validation: with three
+    runs or more the runs are in three groups by position (i mod 3) and each group is held out in
+    turn (split_runs holds out group 2); with two, each run is held out in turn; with one, none.
+    Returns [(estimation runs, held-out runs)] for the folds other than split_runs'."""
+    runs = list(runs)
+    if len(runs) >= 3:
+        return [([r for i, r in enumerate(runs) if i % 3 != g], [r for i, r in enumerate(runs) if i % 3 == g])
+                for g in (0, 1)]
+    if len(runs) == 2:
+        return [([runs[1]], [runs[0]]), ([runs[0]], [runs[1]])]
+    return []
+
+
 def _segment(run, a, b):
     sp = None if run.setpoint is None else run.setpoint[a:b]
     return replace(run, name=f'{run.name}[{a}:{b}]', t=run.t[a:b] - run.t[a], u=run.u[a:b],
@@ -113,6 +127,26 @@ class Session:
         self._val_windows = {}
         self._s0_cache = None
         self._idx = None
+
+    def folds(self):
+        """Sessions on the other cross-validation splits (:func:`fold_splits`), with this session's
+        weights and settings; their simulation counts are added back by :meth:`absorb`."""
+        import copy
+        out = []
+        for est, val in fold_splits(self.runs):
+            f = copy.copy(self)
+            f.est_runs, f.val_runs = est, val
+            f.W = make_windows(est, self.horizon_s, smoothed=self.smoothed)
+            f._val_windows = {}
+            f._idx = None
+            f.n_sim = 0
+            out.append(f)
+        return out
+
+    def absorb(self, others):
+        self.n_sim += sum(o.n_sim for o in others)
+        for o in others:
+            o.n_sim = 0
 
     def subset(self, step):
         """A view on every ``step``-th estimation window (same weights, held-out data, counters
