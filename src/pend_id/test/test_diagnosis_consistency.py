@@ -113,6 +113,8 @@ def test_all_bad_kinds_mixed_into_good_ones():
         replace(r, name=r.name + 'b') for r in g]
     rep = consistency.check_runs(runs)
     assert consistency.inconsistent(rep) == ['good1_flipped', 'good3_shift-0.15', 'disconnected']
+    kept = consistency.consistent_runs(runs, rep)
+    assert [r.name for r in kept] == ['good0', 'good2', 'good0b', 'good1b', 'good2b', 'good3b']
 
 
 def test_too_few_runs_and_the_report_is_json():

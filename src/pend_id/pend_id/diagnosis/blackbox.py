@@ -140,10 +140,10 @@ def main(argv=None):
     if args.angle_limit > 0:
         runs = select(runs, args.angle_limit)
     if args.exclude_inconsistent:
-        from .consistency import check_runs, inconsistent
-        bad = set(inconsistent(check_runs(runs)))
-        runs = [r for r in runs if r.name not in bad]
-        print(f'left out {len(bad)} inconsistent runs: {", ".join(sorted(bad)) or "-"}')
+        from .consistency import check_runs, consistent_runs, inconsistent
+        report = check_runs(runs)
+        runs, bad = consistent_runs(runs, report), inconsistent(report)
+        print(f'left out {len(bad)} inconsistent runs: {", ".join(bad) or "-"}')
     est, val = split_runs(runs)
     res = blackbox_prediction(est, val, args.horizon_s)
     print(f'{res["method"]}')

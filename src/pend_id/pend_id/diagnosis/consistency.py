@@ -252,6 +252,13 @@ def inconsistent(report):
     return [r['name'] for r in report['runs'] if r['verdict'] != 'consistent']
 
 
+def consistent_runs(runs, report):
+    """The runs of ``runs`` a :func:`check_runs` report calls consistent (for
+    ``--exclude-inconsistent``; the names left out are :func:`inconsistent`'s)."""
+    bad = set(inconsistent(report))
+    return [r for r in runs if r.name not in bad]
+
+
 def table(report):
     """Plain-text table of a :func:`check_runs` report, one run per line."""
     c = report['consensus']

@@ -98,7 +98,7 @@ NOMINAL_CANDIDATES = (
         'seed 000 Table 3: "I 1,80e-3 +- 1,00e-4 kgm^2, Momento de inercia do conjunto rotativo", '
         'from eq. 63 I = m g l (T/2 pi)^2 with T = 0.96 +- 0.03 s. The model file (utfpr2022.yaml) '
         'notes: that formula gives the inertia about the PIVOT, but the equations use I about the '
-        f'centre of mass (they add m l^2); the physical value would be I - m l^2 = 1.225e-3',
+        'centre of mass (they add m l^2); the physical value would be I - m l^2 = 1.225e-3',
         (0.5, 1.3),
         'the documented I is the pivot inertia of the small-swing formula, used where the '
         'equations add m l^2 again: the pole is modelled m l^2 = 5.75e-4 kg m^2 (32 %) too heavy '
