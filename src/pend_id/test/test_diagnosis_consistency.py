@@ -117,6 +117,30 @@ def test_all_bad_kinds_mixed_into_good_ones():
     assert [r.name for r in kept] == ['good0', 'good2', 'good0b', 'good1b', 'good2b', 'good3b']
 
 
+def test_runs_too_short_to_check_are_undetermined():
+    """Open-loop falls as the thesis' runs 1-6 (PRMLS from near upright, cut at 33.6 deg:
+    0.2-0.5 s): too few command switches for any correlation to be significant. They must not be
+    called consistent, nor accused of a fault: undetermined, the flipped one included."""
+    from pend_plant.effects import make_effect
+    from pend_plant.simulate import forced_response
+    from pend_id.data import Run
+    from pend_id.excitation import prmls
+    plant = TRUE.with_effects(make_effect('encoder_quantization'))
+    runs = []
+    for seed in range(4):
+        rng = np.random.default_rng(seed)
+        u = prmls(1.5, 0.01, 8, 0.11, 45.0, seed=seed)
+        r = forced_response(plant, u, [0.43, 0.0, rng.normal(0, 0.02), 0.0], dt=1e-3,
+                            noise=synthetic.NOISE, rng=rng)
+        runs += select([Run(f'fall{seed}', r.t[:-1], u, r.x[:-1], r.theta[:-1], None, 0.01, 'sim')])
+    runs[2] = flipped(runs[2])
+    rep = consistency.check_runs(runs, NOMINAL)
+    assert max(len(r.t) for r in runs) < 60
+    assert set(verdicts(rep).values()) == {'undetermined'}
+    assert consistency.inconsistent(rep, undetermined=False) == []
+    assert len(consistency.consistent_runs(runs, rep, undetermined=True)) == 4
+
+
 def test_too_few_runs_and_the_report_is_json():
     import json
     with pytest.raises(ValueError, match='at least 2 runs'):
@@ -130,8 +154,8 @@ def test_too_few_runs_and_the_report_is_json():
 
 REAL_VERDICTS = {
     # what the method finds on the thesis' 28 runs (cut at 18.64 % of 180 deg), pinned
-    'exp02_Planilha2': 'not_driven', 'exp03_Planilha3': 'not_driven', 'exp04_Planilha4': 'not_driven',
-    'exp05_Planilha5': 'not_driven', 'exp06_Planilha6': 'not_driven', 'exp14_Planilha14': 'not_driven',
+    'exp02_Planilha2': 'undetermined', 'exp03_Planilha3': 'undetermined', 'exp04_Planilha4': 'not_driven',
+    'exp05_Planilha5': 'not_driven', 'exp06_Planilha6': 'undetermined', 'exp14_Planilha14': 'not_driven',
     'exp16_Planilha16': 'gain_off', 'exp17_Planilha17': 'not_driven', 'exp18_Planilha18': 'sign_flipped',
 }
 
@@ -144,6 +168,7 @@ def real_report():
 def test_real_runs_the_command_does_not_explain(real_report):
     v = verdicts(real_report)
     assert {k: x for k, x in v.items() if x != 'consistent'} == REAL_VERDICTS
+    assert len(consistency.inconsistent(real_report, undetermined=False)) == 6
     c = real_report['consensus']
     assert c['lag_s'] == 0.0 and c['gain'] == pytest.approx(0.169, rel=0.05)
     good = [r['evidence'] for r in real_report['runs'] if r['verdict'] == 'consistent']
@@ -157,7 +182,8 @@ def test_real_runs_the_command_does_not_explain(real_report):
 
 def test_real_runs_reasons_name_the_evidence(real_report):
     by = {r['name']: r for r in real_report['runs']}
-    assert 'no significant part' in by['exp02_Planilha2']['reasons'][0]
+    assert 'too little data' in by['exp02_Planilha2']['reasons'][0]
+    assert 'no significant part' in by['exp14_Planilha14']['reasons'][0]
     assert 'against the recorded command' in by['exp18_Planilha18']['reasons'][0]
     assert 'gain is' in by['exp16_Planilha16']['reasons'][0]
     for r in real_report['runs']:

@@ -35,7 +35,9 @@ Verdicts (criteria fixed from the physics, not tuned on a list of runs):
   ``LAG_TOL_S`` of it; ``shifted`` when the best explanation is positive at a lag more than
   ``LAG_TOL_S`` from the consensus (command and motion recorded on different clocks);
   ``gain_off`` when sign and timing agree but the gain is more than ``GAIN_FACTOR`` times the
-  consensus.
+  consensus; ``undetermined`` when nothing is significant and the run could not have shown even
+  a drive as clear as the consensus runs' (its bound is above their median correlation): too short
+  to check. :func:`inconsistent` lists it by default (it was not shown to be driven).
 
 Units: s, m, rad, % PWM; gains in m/s^2 per % PWM (and N per % with a model). Plain numpy/scipy, no
 ROS. ``python -m pend_id.diagnosis.consistency DATA`` prints the table (docs/diagnosis-consistency.md).
@@ -63,7 +65,10 @@ GAIN_FACTOR = 3.0
 """Gains of one plant's runs agree within this factor (supply voltage, temperature: tens of %)."""
 BETTER_FACTOR = 2.0
 """Another lag or sign "explains markedly better" when it leaves this many times less variance."""
-VERDICTS = ('consistent', 'sign_flipped', 'shifted', 'not_driven', 'gain_off')
+RHO_TYPICAL = 0.8
+"""Partial correlation of a clearly driven run, used for the power check when no run of the set
+shows a significant drive (19 consistent real runs: median 0.88; synthetic closed loop ~0.9)."""
+VERDICTS = ('consistent', 'sign_flipped', 'shifted', 'not_driven', 'gain_off', 'undetermined')
 
 
 def _window(run, smooth_s):
@@ -167,7 +172,8 @@ def check_runs(runs, model=None, *, max_lag_s=MAX_LAG_S, smooth_s=SMOOTH_S):
 
     ``model`` (optional, a Model or shipped name): its linearisation gives the expected
     acceleration terms, its input delay the expected lag, and per run the actuator gain in N/%.
-    Returns a JSON-able dict: ``consensus`` {lag_s, gain, gain_mad, n_runs}, ``model`` (or None),
+    Returns a JSON-able dict: ``consensus`` {lag_s, gain, gain_mad, n_runs, rho (their median
+    partial correlation), lag_prior_s}, ``model`` (or None),
     ``criteria`` (the constants), ``runs`` [{name, verdict, reasons, evidence}] in input order.
     """
     runs = list(runs)
@@ -177,24 +183,28 @@ def check_runs(runs, model=None, *, max_lag_s=MAX_LAG_S, smooth_s=SMOOTH_S):
     scans = [lag_scan(r, max_lag_s, smooth_s) for r in runs]
     Ts = float(runs[0].Ts)
     # consensus of the runs whose best positive drive is significant
-    lags, gains = [], []
+    lags, gains, rhos = [], [], []
     for sc in scans:
         i = int(np.argmax(sc['rho']))
         if sc['rho'][i] > Z * sc['sd'][i]:
             lags.append(sc['lags'][i] * Ts)
             gains.append(sc['gain'][i])
+            rhos.append(sc['rho'][i])
     lag_c = _median(lags + [prior_lag_s])
     gain_c = _median(gains)
-    out_runs = [_judge(r, sc, lag_c, gain_c, terms) for r, sc in zip(runs, scans)]
+    rho_c = _median(rhos) if rhos else RHO_TYPICAL
+    out_runs = [_judge(r, sc, lag_c, gain_c, rho_c, terms) for r, sc in zip(runs, scans)]
     return {'consensus': {'lag_s': lag_c, 'gain': gain_c, 'gain_mad': _mad(gains), 'n_runs': len(gains),
+                          'rho': rho_c,
                           'lag_prior_s': prior_lag_s},
             'model': terms,
             'criteria': {'smooth_s': smooth_s, 'max_lag_s': max_lag_s, 'z': Z, 'lag_tol_s': LAG_TOL_S,
-                         'gain_factor': GAIN_FACTOR, 'better_factor': BETTER_FACTOR},
+                         'gain_factor': GAIN_FACTOR, 'better_factor': BETTER_FACTOR,
+                         'rho_typical': RHO_TYPICAL},
             'runs': out_runs}
 
 
-def _judge(run, sc, lag_c, gain_c, terms):
+def _judge(run, sc, lag_c, gain_c, rho_typ, terms):
     Ts = float(run.Ts)
     lags_s = sc['lags'] * Ts
     rho, gain, sd = sc['rho'], sc['gain'], sc['sd']
@@ -227,7 +237,12 @@ def _judge(run, sc, lag_c, gain_c, terms):
     if sig[ic] and rho[ic] > 0 and 1 / GAIN_FACTOR <= ratio[ic] <= GAIN_FACTOR and not alt_better:
         return {'name': run.name, 'verdict': 'consistent', 'reasons': reasons, 'evidence': ev}
     j = ia if alt_better else ib
-    if not sig.any():
+    if not sig.any() and Z * sd[ic] >= rho_typ:
+        # no power: even a drive as clear as the consensus runs' would not be significant here
+        verdict, why = 'undetermined', (f'too little data to tell: the significance bound {Z * sd[ic]:.2f} '
+                                        f'exceeds the consensus runs\' correlation {rho_typ:.2f} '
+                                        f'(n_eff {1 / sd[ic] ** 2:.1f} of {len(run.t)} samples)')
+    elif not sig.any():
         verdict, why = 'not_driven', 'the command explains no significant part of the cart acceleration at any lag'
     elif abs(ratio[j]) < 1 / GAIN_FACTOR:
         verdict, why = 'not_driven', (f'the cart follows the command only weakly: gain {ratio[j]:+.2f} x '
@@ -247,15 +262,18 @@ def _judge(run, sc, lag_c, gain_c, terms):
     return {'name': run.name, 'verdict': verdict, 'reasons': [why] + reasons, 'evidence': ev}
 
 
-def inconsistent(report):
-    """Names of the runs of a :func:`check_runs` report whose verdict is not ``consistent``."""
-    return [r['name'] for r in report['runs'] if r['verdict'] != 'consistent']
+def inconsistent(report, undetermined=True):
+    """Names of the runs of a :func:`check_runs` report whose verdict is not ``consistent``;
+    ``undetermined=False`` keeps the runs too short to be checked out of the list."""
+    skip = {'consistent'} if undetermined else {'consistent', 'undetermined'}
+    return [r['name'] for r in report['runs'] if r['verdict'] not in skip]
 
 
-def consistent_runs(runs, report):
+def consistent_runs(runs, report, undetermined=False):
     """The runs of ``runs`` a :func:`check_runs` report calls consistent (for
-    ``--exclude-inconsistent``; the names left out are :func:`inconsistent`'s)."""
-    bad = set(inconsistent(report))
+    ``--exclude-inconsistent``; the names left out are :func:`inconsistent`'s);
+    ``undetermined=True`` keeps the runs too short to be checked as well."""
+    bad = set(inconsistent(report, undetermined=not undetermined))
     return [r for r in runs if r.name not in bad]
 
 
