@@ -28,12 +28,12 @@ Verdicts (criteria fixed from the physics, not tuned on a list of runs):
 * ``consistent``: at the consensus lag the drive is significant, positive, with a gain within a
   factor ``GAIN_FACTOR`` of the consensus, and no other lag or sign explains the acceleration
   markedly better (the unexplained variance ``1 - rho^2`` smaller by ``BETTER_FACTOR``);
-* otherwise, by the run's best explanation ``max |rho(L)|``: ``not_driven`` when nothing is
-  significant at any lag or the gain is below 1/``GAIN_FACTOR`` of the consensus (motor
-  disconnected, another run's command); ``sign_flipped`` when the command is significantly
-  negative at the consensus lag or best explains the motion with the opposite sign within
-  ``LAG_TOL_S`` of it; ``shifted`` when the best explanation is positive at a lag more than
-  ``LAG_TOL_S`` from the consensus (command and motion recorded on different clocks);
+* otherwise, by the run's strongest significant explanation (or the markedly better one found
+  elsewhere): ``not_driven`` when nothing is significant at any lag or the gain there is below
+  1/``GAIN_FACTOR`` of the consensus (motor disconnected, another run's command);
+  ``sign_flipped`` when it has the negative sign (the cart accelerates against the command), at
+  whatever lag; ``shifted`` when it is positive at a lag more than ``LAG_TOL_S`` from the
+  consensus (command and motion recorded on different clocks);
   ``gain_off`` when sign and timing agree but the gain is more than ``GAIN_FACTOR`` times the
   consensus; ``undetermined`` when nothing is significant and the run could not have shown even
   a drive as clear as the consensus runs' (its bound is above their median correlation): too short
