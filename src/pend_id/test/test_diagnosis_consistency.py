@@ -145,8 +145,12 @@ def test_too_few_runs_and_the_report_is_json():
     import json
     with pytest.raises(ValueError, match='at least 2 runs'):
         consistency.check_runs(good_runs()[:1])
-    rep = consistency.check_runs(good_runs()[:2], 'utfpr2022')
+    g = good_runs()
+    still = replace(g[1], name='still', u=np.zeros_like(g[1].u))
+    rep = consistency.check_runs([g[0], still], 'utfpr2022')
     json.dumps(rep)
+    assert verdicts(rep) == {'good0': 'consistent', 'still': 'undetermined'}
+    assert 'constant' in rep['runs'][1]['reasons'][0]
     assert rep['model']['gain'] > 0 and set(rep['criteria']) >= {'z', 'lag_tol_s', 'gain_factor'}
 
 

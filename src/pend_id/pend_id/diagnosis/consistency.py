@@ -237,7 +237,9 @@ def _judge(run, sc, lag_c, gain_c, rho_typ, terms):
     if sig[ic] and rho[ic] > 0 and 1 / GAIN_FACTOR <= ratio[ic] <= GAIN_FACTOR and not alt_better:
         return {'name': run.name, 'verdict': 'consistent', 'reasons': reasons, 'evidence': ev}
     j = ia if alt_better else ib
-    if not sig.any() and Z * sd[ic] >= rho_typ:
+    if np.ptp(run.u) == 0:
+        verdict, why = 'undetermined', f'the command is constant ({run.u[0]:g} %): nothing to check it by'
+    elif not sig.any() and Z * sd[ic] >= rho_typ:
         # no power: even a drive as clear as the consensus runs' would not be significant here
         verdict, why = 'undetermined', (f'too little data to tell: the significance bound {Z * sd[ic]:.2f} '
                                         f'exceeds the consensus runs\' correlation {rho_typ:.2f} '
