@@ -91,15 +91,17 @@ def window_fit(W, yhat):
 def blackbox_prediction(est_runs, val_runs, horizon_s, *, windows=None, orders=None):
     """ARMAX fitted on ``est_runs``, its ``horizon_s`` prediction of ``val_runs`` scored as the
     physical model's is (module docstring). ``windows``: the Windows of ``val_runs`` to score on
-    (default :func:`held_out_windows`), e.g. those of a session's prediction. Returns a JSON-able dict: ``horizon_s``, ``fit_pct``
-    {x, theta} (%), ``fit_pct_by_run`` {name: {x, theta}}, ``n_samples`` (evaluated, per signal),
+    (default :func:`held_out_windows`), e.g. those of a session's prediction; ``orders``: ARMAX
+    orders per output overriding :data:`ORDERS`. Returns a JSON-able dict: ``horizon_s``,
+    ``lookback_s``, ``fit_pct`` {x, theta} (%), ``fit_pct_by_run`` {name: {x, theta}}, ``n_samples`` (evaluated, per signal),
     ``models`` {x, theta: {orders, input, A, B, C, converged, stop_reason}}, ``method`` (text);
     for plots (dropped by ``api.jsonable``): ``_windows`` (the Windows) and ``_yhat`` (predictions).
     """
     est_runs, val_runs = list(est_runs), list(val_runs)
     if not est_runs or not val_runs:
         raise ValueError('the black box needs estimation runs and held-out runs')
-    models = fit_blackbox(est_runs, orders)
+    used = dict(ORDERS, **(orders or {}))
+    models = fit_blackbox(est_runs, used)
     W = held_out_windows(val_runs, horizon_s) if windows is None else windows
     yhat = window_predictions(models, val_runs, W)
     by_run = {}
@@ -107,17 +109,16 @@ def blackbox_prediction(est_runs, val_runs, horizon_s, *, windows=None, orders=N
         sel = np.flatnonzero(W.run == ri)
         if sel.size:
             by_run[run.name] = window_fit(W.subset(sel), yhat[sel])
-    mdl = {sig: {'orders': list(m.orders) if hasattr(m, 'orders') else None, 'input': 'u',
+    mdl = {sig: {'orders': list(m.orders), 'input': 'u',
                  'A': m.A.tolist(), 'B': [b.tolist() for b in m.B], 'C': m.C.tolist(),
                  'converged': bool(m.info.get('converged')), 'stop_reason': m.info.get('stop_reason')}
            for sig, m in models.items()}
     return {'horizon_s': horizon_s, 'lookback_s': W.lookback * W.Ts, 'fit_pct': window_fit(W, yhat),
             'fit_pct_by_run': by_run, 'n_samples': int(W.eval_mask.sum()), 'models': mdl,
             '_windows': W, '_yhat': yhat,
-            'method': 'SISO ARMAX per output from u (x: ARMAX%s, theta: ARMAX%s), j-step predictors, '
-                      'windows and fit %% as the physical model' % (
-                          tuple(dict(ORDERS, **(orders or {}))['x']),
-                          tuple(dict(ORDERS, **(orders or {}))['theta']))}
+            'method': f'SISO ARMAX per output from u (x: ARMAX{tuple(used["x"])}, theta: '
+                      f'ARMAX{tuple(used["theta"])}), j-step predictors, windows and fit % as the '
+                      f'physical model'}
 
 
 def main(argv=None):
