@@ -20,7 +20,8 @@ Encoder scales are not model parameters: see :data:`NOMINAL_CANDIDATES` ``cart_e
 a given scale on the data.
 
 Plain Python, no ROS. :func:`nominal_candidate` returns the model with the parameter free, the
-bounds and starting values in ``model.meta`` for the estimator (``Session.fit(bounds=..., starts=...)``).
+bounds and starting values in ``model.meta`` for the estimator (``Session.fit(bounds=...)``; the
+starting values go into ``starts`` vectors with the other free parameters at their values).
 """
 from __future__ import annotations
 
@@ -163,8 +164,9 @@ def nominal_candidate(model, name):
     The search range is the candidate's ``bounds_rel`` times the model's current value, clipped
     to the parameter's own bounds. Returned in ``model.meta``: ``bounds`` {param: (lo, hi)} and
     ``starts`` {param: [values]} (the documents' alternative values, e.g. the centre-of-mass
-    inertia), ready for ``Session.fit(bounds=..., starts=...)``, and ``nominal_candidate`` (the
-    candidate's dict). Raises ValueError for an unknown name or a candidate that is not a model
+    inertia: put into ``Session.fit``'s ``starts`` vectors with the other free parameters at their
+    values), and ``nominal_candidate`` (the candidate's dict); ``bounds`` goes to ``Session.fit``
+    as it is. Raises ValueError for an unknown name or a candidate that is not a model
     parameter (the message says how it could be one).
     """
     cand = BY_NAME.get(name)
