@@ -28,30 +28,25 @@ def runs():
 
 @lru_cache(maxsize=None)
 def result_and_session():
-    s = Session(list(runs()))
-    return blackbox.blackbox_prediction(s.est_runs, s.val_runs, 0.25), s
+    """The black box scored on the windows of the true physics at its best: window states
+    estimated from the 0.2 s before each origin (Session(states='estimated'))."""
+    s = Session(list(runs()), states='estimated')
+    grey = s.prediction(TRUE, 0.25)
+    return blackbox.blackbox_prediction(s.est_runs, s.val_runs, 0.25, windows=grey['windows']), s, grey
 
 
 def test_black_box_predicts_linear_data_as_well_as_the_true_physics():
-    # the true physics at its best: window states estimated from the 0.2 s before each origin
-    # (Session(states='estimated')); the black box scored on exactly those windows
-    res, s = result_and_session()
-    s_est = Session(list(runs()), states='estimated')
-    grey = s_est.prediction(TRUE, 0.25)
-    bb = blackbox.blackbox_prediction(s.est_runs, s.val_runs, 0.25, windows=grey['windows'])
-    assert bb['n_samples'] == grey['n_samples'] and bb['lookback_s'] == pytest.approx(0.2)
+    res, s, grey = result_and_session()
+    assert res['n_samples'] == grey['n_samples'] and res['lookback_s'] == pytest.approx(0.2)
     for sig in ('x', 'theta'):
-        assert bb['fit_pct'][sig] == pytest.approx(grey['fit_pct'][sig], abs=5.0)
-    # default windows: the session's default ones, same samples
-    assert res['n_samples'] == s.prediction(TRUE, 0.25)['n_samples']
+        assert res['fit_pct'][sig] == pytest.approx(grey['fit_pct'][sig], abs=5.0)
     assert set(res['fit_pct_by_run']) == {'r2'}
     assert res['models']['theta']['orders'][0] == 3 and res['models']['x']['orders'][0] == 4
 
 
 def test_fit_definition_is_the_diagnosis_one():
-    res, s = result_and_session()
+    res, s, _ = result_and_session()
     W, yhat = res['_windows'], res['_yhat']
-    assert (W.eval_mask == s._windows('val', 0.25).eval_mask).all()    # the session's windows
     ours = blackbox.window_fit(W, yhat)
     theirs = prediction_summary(W, np.nan_to_num(yhat), None, np.ones(2), 0.25)['fit_pct']
     assert ours == pytest.approx(theirs, abs=1e-9)
@@ -62,12 +57,16 @@ def test_fit_definition_is_the_diagnosis_one():
     e1 = np.abs(yhat[:, L + 1, 1] - W.y[:, L + 1, 1])
     eH = np.abs(yhat[:, -1, 1] - W.y[:, -1, 1])
     assert np.nanmean(e1) < np.nanmean(eH)
+    # the default windows are the ones a default session scores its predictions on
+    default = Session(list(runs()))
+    assert (blackbox.held_out_windows(default.val_runs, 0.25).eval_mask
+            == default._windows('val', 0.25).eval_mask).all()
 
 
 def test_report_is_json_without_the_arrays():
     import json
     from pend_id.diagnosis.api import jsonable
-    res, _ = result_and_session()
+    res = result_and_session()[0]
     d = json.loads(json.dumps(jsonable(res)))
     assert '_yhat' not in d and d['fit_pct'] == pytest.approx(res['fit_pct'])
     assert 'ARMAX(3, 3, 2, 1)' in d['method']
