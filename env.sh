@@ -9,5 +9,7 @@ for _pkg in "$_pend_root"/install/*/lib/*/; do
 done
 export PATH
 # Keep this project's DDS traffic on this machine.
+# Small least-squares problems: one BLAS thread each (two threads on two busy cores are ~40x slower).
+export OPENBLAS_NUM_THREADS="${OPENBLAS_NUM_THREADS:-1}"
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
 unset _pkg _pend_root

@@ -78,6 +78,11 @@ class Problem:
         self.nuisance = nuisance
         self.mask = (W.fit_mask if mask == 'fit' else W.eval_mask)
         self.y = np.nan_to_num(W.y)
+        # smoothed origins are corrected within their uncertainty (see _project)
+        self.project = (not nuisance) and W.smoothed and W.s0_std is not None
+        self.project_samples = W.lookback if W.lookback > 0 else None
+        """Samples the origin correction is fitted on: the lookback of prediction windows (the
+        samples scored come after it), else the whole window (estimation)."""
 
     @property
     def free_names(self):
@@ -98,8 +103,47 @@ class Problem:
         return np.nan_to_num(r, nan=0.0, posinf=1e6, neginf=-1e6).reshape(len(idx), -1)
 
     def evaluate(self, s0, p, idx=None):
+        if self.project:
+            return _jacobians(self, p, s0, with_params=False, sub=idx)[0]
         yhat, _ = self.pred.predict(self.W, s0, self.full(p[None, :]), idx=idx)
         return self.residual(yhat, idx)
+
+
+PRIOR_INFLATION = 10.0
+"""Factor on the smoother's standard deviations in the prior of the origin correction: the local
+fits' residuals understate the error of a rate read off quantised, correlated samples, and a
+prior that is too tight leaves the errors-in-variables bias (damping looks needed)."""
+
+
+def _fit_samples(prob, n1):
+    k = prob.project_samples
+    return (np.arange(n1) <= (n1 if k is None else k)).repeat(2)
+
+
+def _project(prob, r0, S, idx, others=()):
+    """Correct each window's smoothed initial state within its uncertainty: the state step d that
+    minimises |r_fit + S_fit d|^2 + |d / std|^2 on the window's fitted samples (all of an
+    estimation window, the lookback of a prediction window) (a
+    Gauss-Newton step of a MAP estimate with the smoother's Gaussian prior), applied to the whole
+    window. Returns the corrected residuals with the prior's terms appended, for r0 and for each
+    residual block in ``others`` (parameter perturbations: the same correction operator, the
+    variable-projection Jacobian).
+
+    Why: the smoothed rates carry noise (encoder counts, sensor noise); a prediction started from
+    them grows that error, and a model with extra damping grows it less: without the correction
+    damping looks needed where there is none (errors in variables)."""
+    M, m = r0.shape
+    fit = _fit_samples(prob, m // 2)
+    std = np.maximum(PRIOR_INFLATION * prob.W.s0_std[idx], 1e-12)
+    P = 1.0 / std ** 2
+    Sf = S[:, fit, :]
+    A = np.einsum('nmi,nmj->nij', Sf, Sf) + P[:, :, None] * np.eye(4)
+    Ainv = np.linalg.inv(A)
+
+    def apply(r):
+        d = -np.einsum('nij,nj->ni', Ainv, np.einsum('nmi,nm->ni', Sf, r[:, fit]))
+        return np.concatenate([r + np.einsum('nmi,ni->nm', S, d), d * np.sqrt(P)], axis=1)
+    return apply(r0), [apply(r) for r in others]
 
 
 def _initial_s0(W, nuisance):
@@ -110,11 +154,11 @@ def _jacobians(prob, p, s0, with_params=True, sub=None):
     """One batched simulation: residuals r0 (N, m), state Jacobian A (N, m, 4) in STATE_SCALE
     units, parameter Jacobian B (N, m, n_free) in scale units (None without parameters)."""
     W = prob.W
-    sub = np.arange(len(W)) if sub is None else sub
+    sub = np.arange(len(W)) if sub is None else np.asarray(sub)
     N = len(sub)
     npar = len(p) if with_params else 0
     hs = STATE_STEP * STATE_SCALE
-    nst = 4 if prob.nuisance else 0
+    nst = 4 if (prob.nuisance or prob.project) else 0
     hp = PARAM_STEP * prob.scale
     hp = np.where(p + hp > prob.upper, -hp, hp)
     blocks_s = [s0]
@@ -135,9 +179,36 @@ def _jacobians(prob, p, s0, with_params=True, sub=None):
     R = prob.residual(yhat, idx).reshape(len(blocks_s), N, -1)
     r0 = R[0]
     A = np.stack([(R[1 + i] - r0) / STATE_STEP for i in range(nst)], axis=-1) if nst else None
+    if prob.project:
+        S = A / STATE_SCALE            # per physical unit of state
+        r0, Rp = _project(prob, r0, S, sub, [R[1 + nst + j] for j in range(npar)])
+        B = (np.stack([(Rp[j] - r0) / (hp[j] / prob.scale[j]) for j in range(npar)], axis=-1)
+             if npar else None)
+        return r0, None, B
     B = (np.stack([(R[1 + nst + j] - r0) / (hp[j] / prob.scale[j]) for j in range(npar)], axis=-1)
          if npar else None)
     return r0, A, B
+
+
+def corrected_states(prob, p, s0):
+    """The window origins ``s0`` with the correction of :func:`_project` applied (for predictions
+    scored sample by sample, e.g. held-out fits)."""
+    if not prob.project:
+        return s0
+    W = prob.W
+    N = len(W)
+    hs = STATE_STEP * STATE_SCALE
+    blocks = [s0] + [s0 + hs[i] * np.eye(4)[i] for i in range(4)]
+    idx = np.tile(np.arange(N), 5)
+    yhat, _ = prob.pred.predict(W, np.concatenate(blocks), prob.full(np.repeat(p[None, :], 5 * N, 0)), idx=idx)
+    R = prob.residual(yhat, idx).reshape(5, N, -1)
+    S = np.stack([(R[1 + i] - R[0]) / hs[i] for i in range(4)], axis=-1)
+    fit = _fit_samples(prob, R.shape[2] // 2)
+    P = 1.0 / np.maximum(PRIOR_INFLATION * W.s0_std, 1e-12) ** 2
+    Sf = S[:, fit, :]
+    A = np.einsum('nmi,nmj->nij', Sf, Sf) + P[:, :, None] * np.eye(4)
+    d = -np.linalg.solve(A, np.einsum('nmi,nm->ni', Sf, R[0][:, fit])[..., None])[..., 0]
+    return s0 + d
 
 
 def _window_costs(r):

@@ -57,7 +57,9 @@ class Windows:
     lookback: int = 0
     names: list = field(default_factory=list)
     smoothed: bool = False
-    """True when ``s0`` are smoothed measured states (:mod:`.smoothing`), used as they are."""
+    """True when ``s0`` are smoothed measured states (:mod:`.smoothing`)."""
+    s0_std: np.ndarray = None
+    """(N, 4) standard deviations of smoothed ``s0`` (the prior of the state correction)."""
 
     def __len__(self):
         return self.u.shape[0]
@@ -70,7 +72,7 @@ class Windows:
         idx = np.asarray(idx)
         return Windows(self.u[idx], self.y[idx], self.fit_mask[idx], self.eval_mask[idx],
                        self.s0[idx], self.run[idx], self.start[idx], self.Ts, self.lookback,
-                       self.names, self.smoothed)
+                       self.names, self.smoothed, None if self.s0_std is None else self.s0_std[idx])
 
 
 def _velocity_guess(pos, Ts):
@@ -93,7 +95,8 @@ def make_windows(runs, horizon_s, *, lookback_s=0.0, stride_s=None, min_fraction
     """
     if smoothed:
         from .smoothing import smoothed_states
-        states = [smoothed_states(r) for r in runs]
+        states, stds = zip(*[smoothed_states(r, with_std=True) for r in runs])
+    SD = []
     if not runs:
         raise ValueError('no runs to cut into windows')
     Ts = float(runs[0].Ts)
@@ -133,6 +136,7 @@ def make_windows(runs, horizon_s, *, lookback_s=0.0, stride_s=None, min_fraction
             EM.append(em)
             if smoothed:
                 S0.append(states[ri][s])
+                SD.append(stds[ri][s])
             else:
                 S0.append([y[0, 0], _velocity_guess(y[:avail + 1, 0], Ts), y[0, 1],
                            _velocity_guess(y[:avail + 1, 1], Ts)])
@@ -142,7 +146,8 @@ def make_windows(runs, horizon_s, *, lookback_s=0.0, stride_s=None, min_fraction
         raise ValueError(f'runs are too short for {horizon_s} s windows '
                          f'(longest: {max(len(r.t) for r in runs)} samples at Ts = {Ts} s)')
     return Windows(np.array(U), np.array(Y), np.array(FM), np.array(EM), np.array(S0, float),
-                   np.array(RI), np.array(ST), Ts, L, [r.name for r in runs], smoothed)
+                   np.array(RI), np.array(ST), Ts, L, [r.name for r in runs], smoothed,
+                   np.array(SD, float) if smoothed else None)
 
 
 def measured_initial_states(W):

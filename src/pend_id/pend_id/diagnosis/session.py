@@ -20,7 +20,7 @@ import numpy as np
 from pend_plant.model import load_model
 
 from ..metrics import fit_pct
-from .estimate import Problem, initial_states, solve, solve_states
+from .estimate import Problem, corrected_states, initial_states, solve, solve_states
 from .prediction import Predictor, make_windows
 
 HORIZONS_S = (0.05, 0.2, 0.5)
@@ -261,7 +261,7 @@ class Session:
         key = (which, horizon_s)
         if key not in self._val_windows:
             runs = {'val': self.val_runs, 'est': self.est_runs, 'all': self.runs}[which]
-            lookback = 0.0 if self.smoothed else self.lookback_s
+            lookback = self.lookback_s
             self._val_windows[key] = make_windows(runs, horizon_s, lookback_s=lookback, stride_s=horizon_s,
                                                   smoothed=self.smoothed) if runs else None
         return self._val_windows[key]
@@ -282,7 +282,7 @@ class Session:
         if self.nuisance:
             s0, _ = initial_states(prob, np.zeros(0), W.s0)
         else:
-            s0 = _measured(W)
+            s0 = corrected_states(prob, np.zeros(0), _measured(W))
         yhat, X = pred.predict(W, s0, np.zeros((1, 0)))
         self.n_sim += pred.n_sim
         return prediction_summary(W, yhat, X, self.weights, horizon_s)

@@ -41,18 +41,21 @@ def _drive_term(u, Ts):
     return d, v
 
 
-def smoothed_states(run, span_s=None):
+def smoothed_states(run, span_s=None, with_std=False):
     """(K, 4) smoothed (x m, xdot m/s, theta rad, thetadot rad/s) at every sample of ``run``.
 
     Local least squares over ``span_s`` centred on each sample with regressors 1, t, t^2 (``ORDER``)
-    and the double integral of the recorded command (:func:`_drive_term`)."""
+    and the double integral of the recorded command (:func:`_drive_term`). ``with_std``: also the
+    (K, 4) standard deviations of these estimates from the local fits' residuals (floored at one
+    encoder count's uniform noise, where the data stand still)."""
     x = np.asarray(run.x, float)
     th = np.asarray(run.theta, float)
     Ts = float(run.Ts)
     K = len(x)
     w = _window(K, Ts, SPAN_S if span_s is None else span_s)
     if w <= ORDER + 1:
-        return np.column_stack([x, np.zeros_like(x), th, np.zeros_like(th)])
+        st = np.column_stack([x, np.zeros_like(x), th, np.zeros_like(th)])
+        return (st, np.full_like(st, np.inf)) if with_std else st
     h = w // 2
     u = np.asarray(run.u, float)[:K - 1] if len(run.u) >= K - 1 else np.pad(run.u, (0, K - 1 - len(run.u)))
     D, V = _drive_term(u, Ts)
@@ -66,12 +69,21 @@ def smoothed_states(run, span_s=None):
     A = np.stack(cols, axis=-1)                                     # (K, w, p)
     AtA = np.einsum('kwi,kwj->kij', A, A) + 1e-18 * np.eye(A.shape[-1])
     out = np.empty((K, 4))
+    std = np.empty((K, 4))
+    inv = np.linalg.inv(AtA)
+    dof = max(w - A.shape[-1], 1)
     for c, sig in ((0, x), (2, th)):
         Y = sig[idx]
         coef = np.linalg.solve(AtA, np.einsum('kwi,kw->ki', A, Y)[..., None])[..., 0]
         out[:, c] = coef[:, 0]
+        res = Y - np.einsum('kwi,ki->kw', A, coef)
+        d = np.abs(np.diff(sig))
+        q = float(np.min(d[d > 0])) if np.any(d > 0) else 1e-9
+        var = np.maximum(np.sum(res ** 2, axis=1) / dof, q * q / 12.0)
+        std[:, c] = np.sqrt(var * inv[:, 0, 0])
+        std[:, c + 1] = np.sqrt(var * inv[:, 1, 1])
         rate = coef[:, 1].copy()
         # a body standing still over the whole span has exactly zero rate (no round-off creep)
         rate[np.ptp(Y, axis=1) == 0.0] = 0.0
         out[:, c + 1] = rate
-    return out
+    return (out, std) if with_std else out
