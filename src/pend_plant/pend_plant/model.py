@@ -74,6 +74,9 @@ def _check(where, key, value, unit, lower, upper):
 
 @dataclass(frozen=True)
 class Model:
+    """The cart-pole model (``kind: cartpole``); :class:`pend_plant.arm.ArmModel` reuses its
+    composition and named-parameter machinery for the helicopter arm with its own key tables."""
+
     name: str
     plant: CartPoleParams
     actuator: Actuator = Actuator()
@@ -82,6 +85,10 @@ class Model:
     description: str = ''
     source: str = ''
     meta: dict = field(default_factory=dict, compare=False)
+
+    kind = 'cartpole'            # the plant type a model file names with ``kind:`` (default)
+    PLANT_KEYS = PLANT_KEYS
+    ACTUATOR_KEYS = ACTUATOR_KEYS
 
     # --- composition -------------------------------------------------------------------------
     def with_effects(self, *effects):
@@ -112,16 +119,16 @@ class Model:
 
     # --- parameters by name ------------------------------------------------------------------
     def param_names(self):
-        names = [f'plant.{k}' for k in PLANT_KEYS] + [f'actuator.{k}' for k in ACTUATOR_KEYS]
+        names = [f'plant.{k}' for k in self.PLANT_KEYS] + [f'actuator.{k}' for k in self.ACTUATOR_KEYS]
         for e in self.effects:
             names += [f'{e.id}.{p.name}' for p in e.params]
         return names
 
     def get(self, name):
         group, _, key = name.partition('.')
-        if group == 'plant' and key in PLANT_KEYS:
+        if group == 'plant' and key in self.PLANT_KEYS:
             return getattr(self.plant, key)
-        if group == 'actuator' and key in ACTUATOR_KEYS:
+        if group == 'actuator' and key in self.ACTUATOR_KEYS:
             return getattr(self.actuator, key)
         e = self.effect(group)
         if e is not None and key in e.values:
@@ -131,11 +138,11 @@ class Model:
     def bounds(self, name):
         """(lower, upper, unit) of a named parameter."""
         group, _, key = name.partition('.')
-        if group == 'plant' and key in PLANT_KEYS:
-            unit, lo, hi, _ = PLANT_KEYS[key]
+        if group == 'plant' and key in self.PLANT_KEYS:
+            unit, lo, hi, _ = self.PLANT_KEYS[key]
             return lo, hi, unit
-        if group == 'actuator' and key in ACTUATOR_KEYS:
-            unit, lo, hi, _ = ACTUATOR_KEYS[key]
+        if group == 'actuator' and key in self.ACTUATOR_KEYS:
+            unit, lo, hi, _ = self.ACTUATOR_KEYS[key]
             return lo, hi, unit
         e = self.effect(group)
         for p in (e.params if e else ()):
@@ -190,8 +197,10 @@ class Model:
             d['description'] = self.description
         if self.source:
             d['source'] = self.source
-        d['plant'] = {k: getattr(self.plant, k) for k in PLANT_KEYS}
-        d['actuator'] = {k: getattr(self.actuator, k) for k in ACTUATOR_KEYS}
+        if self.kind != 'cartpole':
+            d['kind'] = self.kind
+        d['plant'] = {k: getattr(self.plant, k) for k in self.PLANT_KEYS}
+        d['actuator'] = {k: getattr(self.actuator, k) for k in self.ACTUATOR_KEYS}
         d['effects'] = [dict(id=e.id, **e.values) for e in self.effects]
         if self.free:
             d['free'] = list(self.free)
@@ -237,7 +246,7 @@ def _find(name):
     raise ModelError(f'unknown model {name!r}; shipped models: {", ".join(shipped_models())}')
 
 
-_TOP_KEYS = {'name', 'description', 'source', 'plant', 'actuator', 'effects', 'free', 'cases',
+_TOP_KEYS = {'kind', 'name', 'description', 'source', 'plant', 'actuator', 'effects', 'free', 'cases',
              'fit', 'notes'}
 
 
@@ -245,6 +254,12 @@ def model_from_dict(d, where='<dict>', case=None):
     """Build a model from the dictionary form of a model file, validating every key and value."""
     if not isinstance(d, dict):
         raise ModelError(f'{where}: a model file must be a mapping, got {type(d).__name__}')
+    kind = d.get('kind', 'cartpole')
+    if kind == 'arm':  # the helicopter arm (seed 002): its own parameters and effect set
+        from .arm import arm_model_from_dict
+        return arm_model_from_dict(d, where=where, case=case)
+    if kind != 'cartpole':
+        raise ModelError(f'{where}: kind = {kind!r}; known kinds: cartpole, arm')
     unknown = set(d) - _TOP_KEYS
     if unknown:
         raise ModelError(f'{where}: unknown key(s) {sorted(unknown)}; allowed: {sorted(_TOP_KEYS)}')
