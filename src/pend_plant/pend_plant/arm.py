@@ -127,6 +127,7 @@ class ArmModel(Model):
     PLANT_KEYS = PLANT_KEYS
     ACTUATOR_KEYS = ACTUATOR_KEYS
     joints = ('arm',)
+    make_effect = staticmethod(make_arm_effect)
 
     def with_effects(self, *effects):
         for e in effects:

@@ -5,8 +5,11 @@ Used by the simulator node's ``effects`` parameter and the command line (``--add
 from .effects import EffectError, make_effect
 
 
-def parse_effect(spec):
-    """``'id'`` or ``'id:name=value,name=value'`` -> an Effect (unnamed parameters keep defaults)."""
+def parse_effect(spec, make=make_effect):
+    """``'id'`` or ``'id:name=value,name=value'`` -> an Effect (unnamed parameters keep defaults).
+
+    ``make`` builds the effect from its id: a model's own ``make_effect`` (the arm's takes only
+    the effects that apply to it)."""
     spec = spec.strip()
     effect_id, _, rest = spec.partition(':')
     values = {}
@@ -18,7 +21,7 @@ def parse_effect(spec):
             values[name.strip()] = float(value)
         except ValueError:
             raise EffectError(f'{spec!r}: {name.strip()} = {value!r} is not a number') from None
-    return make_effect(effect_id.strip(), **values)
+    return make(effect_id.strip(), **values)
 
 
 def format_effect(effect):

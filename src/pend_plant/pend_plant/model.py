@@ -89,6 +89,7 @@ class Model:
     kind = 'cartpole'            # the plant type a model file names with ``kind:`` (default)
     PLANT_KEYS = PLANT_KEYS
     ACTUATOR_KEYS = ACTUATOR_KEYS
+    make_effect = staticmethod(make_effect)   # builds the effects this plant type takes
 
     # --- composition -------------------------------------------------------------------------
     def with_effects(self, *effects):
