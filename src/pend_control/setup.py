@@ -26,6 +26,8 @@ setup(
             'lqr = pend_control.lqr_node:main',
             'smc = pend_control.smc_node:main',
             'pend-tune = pend_control.cli:main',
+            'arm_pid = pend_control.arm_nodes:main_pid',
+            'arm_state_feedback = pend_control.arm_nodes:main_state_feedback',
         ],
     },
 )

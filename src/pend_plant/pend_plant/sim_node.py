@@ -8,6 +8,13 @@ arrives for ``watchdog_timeout`` s the command is zeroed and a warning logged on
 Service ``reset`` (std_srvs/Trigger) puts the plant back to ``initial_state``. Message stamps are
 the simulated sample times (start time + n * period), so recordings have uniform samples. Parameter changes
 to the model, effects, noise or initial state rebuild the simulator and reset it.
+
+The helicopter arm (``-p model:=cefetmg2024``, any model file with ``kind: arm``): one joint
+``arm`` (position rad, velocity rad/s, effort = thrust torque about the pivot N*m), command topic
+``voltage_cmd`` (std_msgs/Float64, V) and ``voltage_applied`` instead of pwm_cmd/pwm_applied;
+``initial_state`` is (theta rad, thetadot rad/s, motor speed rad/s, current A), a negative first
+entry (the cart default) meaning "at rest hanging"; ``noise_std[1]`` is the angle noise. Run it at
+its sample time: ``-p rate_hz:=10.0 -p watchdog_timeout:=0.35``. See docs/helicopter.md.
 """
 import math
 
@@ -23,6 +30,44 @@ from std_srvs.srv import Trigger
 from .effect_spec import parse_effect
 from .model import load_model
 from .simulate import PlantSimulator, upright
+
+
+# Topics of each plant kind: (command, applied command).
+TOPICS = {'cartpole': ('pwm_cmd', 'pwm_applied'), 'arm': ('voltage_cmd', 'voltage_applied')}
+
+
+def _initial_state(model, values):
+    """The start state from the initial_state parameter; a negative first entry: the default."""
+    x0 = np.array(values, dtype=float)
+    if x0[0] < 0:
+        if model.kind == 'arm':
+            x0 = np.zeros(4)   # at rest, hanging, motor stopped
+        else:
+            x0[0] = upright(model)[0]   # mid-rail
+    return x0
+
+
+def _plant(model, x0, noise, seed):
+    """The simulator of the model's plant kind."""
+    if model.kind == 'arm':
+        from .arm import ArmSimulator
+        return ArmSimulator(model, x0, noise=noise[1], seed=seed)
+    return PlantSimulator(model, x0, noise=noise, seed=seed)
+
+
+def _joint_state(sim, y, msg):
+    """Fill a JointState with the measurement y of the simulator's plant."""
+    if sim.model.kind == 'arm':
+        p, w = sim.model.plant, sim.state[2]
+        msg.name = ['arm']
+        msg.position, msg.velocity = [float(y[0])], [float(y[1])]
+        msg.effort = [float(p.thrust_coefficient * p.arm_length * w * abs(w))]
+        return msg
+    msg.name = ['cart', 'pole']
+    msg.position = [float(y[0]), float(y[2])]
+    msg.velocity = [float(y[1]), float(y[3])]
+    msg.effort = [float(sim.force), 0.0]
+    return msg
 
 
 def _range(lo, hi):
@@ -52,8 +97,10 @@ class PlantSim(Node):
         self._last_cmd_time = None
         self._starved = False
         self._pub = self.create_publisher(JointState, 'joint_states', 100)  # slow readers catch up
-        self._pub_applied = self.create_publisher(Float64, 'pwm_applied', 100)
-        self.create_subscription(Float64, 'pwm_cmd', self._on_cmd, 10)
+        self._kind = self._sim.model.kind
+        self._cmd_topic, applied = TOPICS[self._kind]
+        self._pub_applied = self.create_publisher(Float64, applied, 100)
+        self.create_subscription(Float64, self._cmd_topic, self._on_cmd, 10)
         self.create_service(Trigger, 'reset', self._on_reset)
         self.add_on_set_parameters_callback(self._on_params)
         self._restart_clock()
@@ -66,18 +113,19 @@ class PlantSim(Node):
              for name in ('model', 'effects', 'initial_state', 'noise_std', 'seed', 'rate_hz')}
         p.update(overrides or {})
         model = load_model(p['model'])
-        model = model.with_effects(*[parse_effect(s) for s in p['effects'] if s.strip()])
+        model = model.with_effects(*[parse_effect(s, model.make_effect) for s in p['effects'] if s.strip()])
         x0 = np.array(p['initial_state'], dtype=float)
         if x0.shape != (4,) or not np.all(np.isfinite(x0)):
             raise ValueError('initial_state must be 4 finite numbers')
-        if x0[0] < 0:
-            x0[0] = upright(model)[0]
         noise = tuple(float(v) for v in p['noise_std'])
         if len(noise) != 2 or min(noise) < 0 or not all(map(math.isfinite, noise)):
             raise ValueError('noise_std must be two finite, non-negative numbers')
+        if getattr(self, '_kind', model.kind) != model.kind:
+            raise ValueError(f'model {model.name} is a {model.kind} plant; this node serves a '
+                             f'{self._kind} plant (its topics are fixed at start)')
         period = 1.0 / p['rate_hz']
         self._substeps = max(1, int(round(period / model.plant.sample_time)))
-        return PlantSimulator(model, x0, noise=noise, seed=int(p['seed']))
+        return _plant(model, _initial_state(model, x0), noise, int(p['seed']))
 
     def _on_params(self, params):
         overrides = {p.name: p.value for p in params}
@@ -102,12 +150,12 @@ class PlantSim(Node):
 
     def _on_cmd(self, msg):
         if not math.isfinite(msg.data):
-            self.get_logger().warn(f'ignored non-finite pwm_cmd {msg.data}')
+            self.get_logger().warn(f'ignored non-finite {self._cmd_topic} {msg.data}')
             return
         self._cmd = msg.data
         self._last_cmd_time = self.get_clock().now()
         if self._starved:
-            self.get_logger().info('pwm_cmd is back')
+            self.get_logger().info(f'{self._cmd_topic} is back')
             self._starved = False
 
     def _on_reset(self, request, response):
@@ -119,17 +167,15 @@ class PlantSim(Node):
         return response
 
     def _sim_x0(self):
-        x0 = list(self.get_parameter('initial_state').value)
-        if x0[0] < 0:
-            x0[0] = float(upright(self._sim.model)[0])
-        return x0
+        return [float(v) for v in _initial_state(self._sim.model,
+                                                 self.get_parameter('initial_state').value)]
 
     def _tick(self):
         now = self.get_clock().now()
         timeout = self.get_parameter('watchdog_timeout').value
         if self._last_cmd_time is None or (now - self._last_cmd_time).nanoseconds * 1e-9 > timeout:
             if not self._starved:
-                self.get_logger().warn(f'no pwm_cmd for {timeout} s: command zeroed')
+                self.get_logger().warn(f'no {self._cmd_topic} for {timeout} s: command zeroed')
                 self._starved = True
             self._cmd = 0.0
         # The command in force over the coming period, sent between the state before it and the
@@ -139,12 +185,8 @@ class PlantSim(Node):
             y = self._sim.step(self._cmd)
         self._ticks += 1
         stamp = self._t0_ns + int(round(self._ticks * self._sim.Ts * self._substeps * 1e9))
-        msg = JointState()
+        msg = _joint_state(self._sim, y, JointState())
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
-        msg.name = ['cart', 'pole']
-        msg.position = [float(y[0]), float(y[2])]
-        msg.velocity = [float(y[1]), float(y[3])]
-        msg.effort = [float(self._sim.force), 0.0]
         self._pub.publish(msg)
 
 
