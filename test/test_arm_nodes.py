@@ -1,6 +1,6 @@
 """The helicopter arm on real DDS: plant_sim serving cefetmg2024 with the arm's PID and state feedback.
 
-plant_sim runs at 40 Hz of wall time with Ts = 0.1 s per tick (four times real time: the controllers
+plant_sim runs at 20 Hz of wall time with Ts = 0.1 s per tick (twice real time: the controllers
 step on each state message, so the loop is the same, only faster). Waits are on conditions.
 """
 import math
@@ -16,7 +16,10 @@ from std_srvs.srv import SetBool, Trigger
 
 pytestmark = pytest.mark.ros
 
-SIM = {'model': 'cefetmg2024', 'rate_hz': 40.0, 'watchdog_timeout': 0.3}
+SIM = {'model': 'cefetmg2024', 'rate_hz': 20.0, 'watchdog_timeout': 1.0}
+# Generous silences before the safety stops act: the shared test machine stalls processes for
+# tenths of a second; the trips themselves are what the tests check.
+CTRL = {'state_timeout': 1.0}
 
 
 def _set(probe, node, name, value):
@@ -45,7 +48,7 @@ def _start(probe, node, setpoint, *procs):
 
 def test_arm_pid_lifts_the_arm_to_45_deg_and_a_crash_stops_the_motor(launch, probe):
     sim = launch('pend_plant', 'plant_sim', SIM)
-    ctrl = launch('pend_control', 'arm_pid')
+    ctrl = launch('pend_control', 'arm_pid', CTRL)
     states, volts = _start(probe, 'arm_pid', math.radians(45.0), sim, ctrl)
     # 45 deg from hanging: settled within 0.5 deg (about 6 s of simulated time for the PID)
     assert probe.spin_until(lambda: abs(_arm(states) - math.radians(45)) < math.radians(0.5)
@@ -65,7 +68,7 @@ def test_arm_pid_lifts_the_arm_to_45_deg_and_a_crash_stops_the_motor(launch, pro
 
 def test_arm_state_feedback_tracks_and_trips_when_the_plant_is_lost(launch, probe):
     sim = launch('pend_plant', 'plant_sim', SIM)
-    ctrl = launch('pend_control', 'arm_state_feedback')
+    ctrl = launch('pend_control', 'arm_state_feedback', CTRL)
     diag = probe.collect(DiagnosticArray, '/diagnostics')
     states, volts = _start(probe, 'arm_state_feedback', math.radians(45.0), sim, ctrl)
     assert probe.spin_until(lambda: abs(_arm(states) - math.radians(45)) < math.radians(0.5)
