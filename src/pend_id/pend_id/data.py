@@ -8,12 +8,17 @@ Conventions of a `Run` (SI inside the project, REP 103), whatever the source:
 * ``x``: cart position, m, from the rail's left end;
 * ``theta``: pole angle, rad, 0 upright, positive = pole top displaced toward +x, **unwrapped**
   (a swing through the bottom keeps counting past +-pi);
-* ``setpoint``: cart set-point, m, or ``None``.
+* ``setpoint``: cart set-point, m, or ``None``;
+* ``plant``: ``'cartpole'``, or ``'arm'`` for the helicopter arm (seed 002), whose runs have
+  ``u`` in **V**, ``theta`` = arm angle in rad (0 hanging, positive lifted), ``x = None`` and a
+  ``setpoint`` in rad.
 
 Sources:
 
 * thesis CSV (``data/tcc_identification/``): columns ``t_ms, pwm_pct, x_pct, theta_pct`` and an
   optional ``x_setpoint_pct``; percent converted with :mod:`pend_plant.units` (nowhere else);
+* arm CSV: columns ``t_ms, voltage_v, theta_deg`` and an optional ``theta_setpoint_deg``, one run
+  per file, any uniform sample time; degrees converted with :mod:`pend_plant.units`;
 * rosbag2 (a bag directory with ``metadata.yaml``, MCAP or sqlite3 storage, or a single ``.mcap`` /
   ``.db3`` file), topics ``joint_states`` (``sensor_msgs/JointState``, joints ``cart`` [m] and ``pole``
   [rad]), ``pwm_cmd`` (``std_msgs/Float64``, %) and optionally ``setpoint`` (``std_msgs/Float64``, m).
@@ -22,7 +27,8 @@ Sources:
   before state ``k + 1`` arrived, i.e. the command in force over the interval [t_k, t_k+1). A command
   published in reply to state ``k`` is thus ``u[k]``, the convention of the thesis CSV files
   (the firmware logs the command it computed from that row's measurement). States received before
-  any command get the first command.
+  any command get the first command. An arm bag (``voltage_cmd`` instead of ``pwm_cmd``, joint
+  ``arm``) loads the same way, with ``voltage_applied`` in the role of ``pwm_applied``.
 
 Every problem raises :class:`DataError` naming the file and what is wrong.
 """
@@ -35,10 +41,13 @@ from pathlib import Path
 
 import numpy as np
 
-from pend_plant.units import angle_pct_to_rad, cart_pct_to_m, unwrap_angle_pct
+from pend_plant.units import angle_pct_to_rad, cart_pct_to_m, deg_to_rad, unwrap_angle_pct, volts
 
 CSV_COLUMNS = ('t_ms', 'pwm_pct', 'x_pct', 'theta_pct')
 """Required columns of a thesis CSV run."""
+
+ARM_CSV_COLUMNS = ('t_ms', 'voltage_v', 'theta_deg')
+"""Required columns of a helicopter-arm CSV run (optional: ``theta_setpoint_deg``)."""
 
 MIN_SAMPLES = 10
 """Fewest samples a run must have to be loaded."""
@@ -67,6 +76,7 @@ class Run:
     setpoint: np.ndarray | None
     Ts: float
     source: str
+    plant: str = 'cartpole'
 
     def __len__(self):
         return len(self.t)
@@ -83,7 +93,8 @@ class Run:
     def head(self, n):
         """The first ``n`` samples of the run, as a new Run."""
         sp = None if self.setpoint is None else self.setpoint[:n]
-        return replace(self, t=self.t[:n], u=self.u[:n], x=self.x[:n], theta=self.theta[:n], setpoint=sp)
+        x = None if self.x is None else self.x[:n]
+        return replace(self, t=self.t[:n], u=self.u[:n], x=x, theta=self.theta[:n], setpoint=sp)
 
 
 def load_runs(path, *, kind=None) -> list[Run]:
@@ -127,6 +138,10 @@ def select(runs, angle_limit_pct=THESIS_ANGLE_LIMIT_PCT, *, min_samples=MIN_SAMP
     limit_rad = float(angle_pct_to_rad(angle_limit_pct))
     out = []
     for run in runs:
+        if run.plant != 'cartpole':      # the cut is the cart-pole thesis' own
+            if len(run) >= min_samples:
+                out.append(run)
+            continue
         over = np.flatnonzero(np.abs(run.theta) > limit_rad)
         n = int(over[0]) if over.size else len(run)
         if n >= min_samples:
@@ -143,10 +158,40 @@ def _load_csv(path):
     if not rows:
         raise DataError(f'{path}: empty file')
     header = [h.strip() for h in rows[0]]
+    if 'voltage_v' in header and 'pwm_pct' not in header:
+        return _load_arm_csv(path, header, rows)
     missing = [c for c in CSV_COLUMNS if c not in header]
     if missing:
         raise DataError(f'{path}: missing column(s) {", ".join(missing)} (header is {",".join(header)})')
     names = list(CSV_COLUMNS) + (['x_setpoint_pct'] if 'x_setpoint_pct' in header else [])
+    cols = _columns(path, header, rows, names)
+    t = cols['t_ms'] / 1000.0
+    _check_samples(path, t)
+    Ts = _check_uniform(path, t)
+    theta = angle_pct_to_rad(unwrap_angle_pct(cols['theta_pct']))
+    sp = cart_pct_to_m(cols['x_setpoint_pct']) if 'x_setpoint_pct' in cols else None
+    return Run(name=path.stem, t=t - t[0], u=cols['pwm_pct'], x=cart_pct_to_m(cols['x_pct']),
+               theta=theta, setpoint=sp, Ts=Ts, source=str(path))
+
+
+def _load_arm_csv(path, header, rows):
+    """A helicopter-arm run: ``t_ms, voltage_v, theta_deg[, theta_setpoint_deg]``."""
+    missing = [c for c in ARM_CSV_COLUMNS if c not in header]
+    if missing:
+        raise DataError(f'{path}: missing column(s) {", ".join(missing)} of an arm run '
+                        f'(header is {",".join(header)})')
+    names = list(ARM_CSV_COLUMNS) + (['theta_setpoint_deg'] if 'theta_setpoint_deg' in header else [])
+    cols = _columns(path, header, rows, names)
+    t = cols['t_ms'] / 1000.0
+    _check_samples(path, t)
+    Ts = _check_uniform(path, t)
+    sp = deg_to_rad(cols['theta_setpoint_deg']) if 'theta_setpoint_deg' in cols else None
+    return Run(name=path.stem, t=t - t[0], u=volts(cols['voltage_v']), x=None,
+               theta=deg_to_rad(cols['theta_deg']), setpoint=sp, Ts=Ts, source=str(path), plant='arm')
+
+
+def _columns(path, header, rows, names):
+    """The named columns as float arrays; a cell that is not a number or is empty is an error."""
     cols = {n: np.empty(len(rows) - 1) for n in names}
     for i, row in enumerate(rows[1:]):
         for n in names:
@@ -162,13 +207,7 @@ def _load_csv(path):
         if bad.size:
             raise DataError(f'{path}: NaN/empty value in column {n} at data row {bad[0] + 1} '
                             f'(line {bad[0] + 2}; {bad.size} such rows)')
-    t = cols['t_ms'] / 1000.0
-    _check_samples(path, t)
-    Ts = _check_uniform(path, t)
-    theta = angle_pct_to_rad(unwrap_angle_pct(cols['theta_pct']))
-    sp = cart_pct_to_m(cols['x_setpoint_pct']) if 'x_setpoint_pct' in cols else None
-    return Run(name=path.stem, t=t - t[0], u=cols['pwm_pct'], x=cart_pct_to_m(cols['x_pct']),
-               theta=theta, setpoint=sp, Ts=Ts, source=str(path))
+    return cols
 
 
 def _check_samples(path, t):
@@ -209,21 +248,24 @@ def _load_bag(path):
         conns = reader.connections
         if not conns or sum(c.msgcount for c in conns) == 0:
             raise DataError(f'{path}: empty bag (no messages)')
-        for topic in ('joint_states', 'pwm_cmd'):
+        arm = bool(_topic(conns, 'voltage_cmd')) and not _topic(conns, 'pwm_cmd')
+        cmd, applied_topic = ('voltage_cmd', 'voltage_applied') if arm else ('pwm_cmd', 'pwm_applied')
+        joints = ('arm',) if arm else ('cart', 'pole')
+        for topic in ('joint_states', cmd):
             if not _topic(conns, topic):
                 have = ', '.join(sorted({c.topic for c in conns}))
                 raise DataError(f'{path}: missing topic {topic} (bag has: {have})')
         states, pwm, sp, applied = [], [], [], []
-        wanted = (_topic(conns, 'joint_states') + _topic(conns, 'pwm_cmd') + _topic(conns, 'setpoint')
-                  + _topic(conns, 'pwm_applied'))
+        wanted = (_topic(conns, 'joint_states') + _topic(conns, cmd) + _topic(conns, 'setpoint')
+                  + _topic(conns, applied_topic))
         for conn, stamp, raw in reader.messages(connections=wanted):
             msg = reader.deserialize(raw, conn.msgtype)
             topic = conn.topic.lstrip('/')
             if topic == 'joint_states':
-                states.append(_joint_sample(path, msg, stamp))
-            elif topic == 'pwm_cmd':
+                states.append(_joint_sample(path, msg, stamp, joints))
+            elif topic == cmd:
                 pwm.append((stamp, float(msg.data)))
-            elif topic == 'pwm_applied':
+            elif topic == applied_topic:
                 applied.append((stamp, float(msg.data)))
             else:
                 sp.append((stamp, float(msg.data)))
@@ -232,7 +274,7 @@ def _load_bag(path):
     if not states:
         raise DataError(f'{path}: topic joint_states has no messages')
     if not pwm:
-        raise DataError(f'{path}: topic pwm_cmd has no messages')
+        raise DataError(f'{path}: topic {cmd} has no messages')
     states.sort(key=lambda s: s[0])
     t_ns = np.array([s[0] for s in states], dtype=np.int64)
     recv_ns = np.array([s[3] for s in states], dtype=np.int64)
@@ -240,7 +282,8 @@ def _load_bag(path):
     theta = np.unwrap(np.array([s[2] for s in states]))
     t = (t_ns - t_ns[0]) * 1e-9
     _check_samples(path, t)
-    for name, arr in (('cart position', x), ('pole position', theta)):
+    for name, arr in ((('arm position', theta),) if arm else
+                      (('cart position', x), ('pole position', theta))):
         bad = np.flatnonzero(~np.isfinite(arr))
         if bad.size:
             raise DataError(f'{path}: NaN in joint_states {name} at sample {bad[0]}')
@@ -254,7 +297,7 @@ def _load_bag(path):
     # state holds the last command
     ends = np.append(recv_ns[1:], np.iinfo(np.int64).max)
     ends[cuts - 1] = recv_ns[cuts - 1] + int(round(Ts0 * 1e9))
-    u = _hold(path, 'pwm_cmd', pwm, ends)
+    u = _hold(path, cmd, pwm, ends)
     if applied:
         u = _applied(u, recv_ns, applied)
     setpoint = _hold(path, 'setpoint', sp, ends) if sp else None
@@ -266,23 +309,27 @@ def _load_bag(path):
         seg = t[a:b] - t[a]
         if b - a > 1:
             _check_uniform(path, seg)
-        runs.append(Run(name=f'{name}#{k + 1}' if len(cuts) else name, t=seg, u=u[a:b], x=x[a:b],
-                        theta=theta[a:b], setpoint=None if setpoint is None else setpoint[a:b],
-                        Ts=Ts0, source=str(path)))
+        runs.append(Run(name=f'{name}#{k + 1}' if len(cuts) else name, t=seg, u=u[a:b],
+                        x=None if arm else x[a:b], theta=theta[a:b],
+                        setpoint=None if setpoint is None else setpoint[a:b],
+                        Ts=Ts0, source=str(path), plant='arm' if arm else 'cartpole'))
     if not runs:
         raise DataError(f'{path}: too few samples between the gaps of the recording '
                         f'({len(cuts)} gaps, no stretch of {MIN_SAMPLES} uniform samples)')
     return runs
 
 
-def _joint_sample(path, msg, recv_stamp):
+def _joint_sample(path, msg, recv_stamp, joints=('cart', 'pole')):
+    """(stamp ns, cart position, angle, receive stamp ns); an arm's has no cart (NaN)."""
     names = list(msg.name)
-    for joint in ('cart', 'pole'):
+    for joint in joints:
         if joint not in names:
             raise DataError(f'{path}: joint_states without joint {joint!r} (names {names})')
     stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
     if stamp == 0:
         stamp = recv_stamp
+    if joints == ('arm',):
+        return (stamp, math.nan, float(msg.position[names.index('arm')]), recv_stamp)
     return (stamp, float(msg.position[names.index('cart')]), float(msg.position[names.index('pole')]),
             recv_stamp)
 

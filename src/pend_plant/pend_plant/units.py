@@ -6,6 +6,9 @@ The real plant, its firmware and the thesis documents use percent:
 * pole angle: % of 180 degrees, 0 % upright, +-100 % hanging down (it wraps past +-100 %);
 * actuator command: % of PWM duty, -100...100 %, sign = direction.
 
+The helicopter arm (seed 002) records its angle in degrees (``theta_deg``) and its command in volts
+(``voltage_v``, already SI): :func:`deg_to_rad` / :func:`rad_to_deg` convert the angle.
+
 Everything on ROS topics and inside the core is SI (REP 103: m, rad, s). Importers, the serial
 bridge and displays call these functions and nothing else to convert.
 """
@@ -47,3 +50,18 @@ def unwrap_angle_pct(theta_pct):
     """Remove the +-100 % wraps of a recorded angle (a swing through the bottom), in %."""
     rad = angle_pct_to_rad(theta_pct)
     return angle_rad_to_pct(np.unwrap(rad))
+
+
+def deg_to_rad(theta_deg):
+    """Arm angle from degrees (the arm's CSV files and displays) to radians."""
+    return np.radians(np.asarray(theta_deg, dtype=float))
+
+
+def rad_to_deg(theta_rad):
+    """Arm angle from radians to degrees."""
+    return np.degrees(np.asarray(theta_rad, dtype=float))
+
+
+def volts(v):
+    """Arm command in V, as recorded (volts are SI: only checked to be an array of floats)."""
+    return np.asarray(v, dtype=float)
