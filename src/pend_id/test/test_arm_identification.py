@@ -119,3 +119,28 @@ def test_arx_bias_comes_from_the_adc():
 def test_armax_of_the_arm_matches_the_documents_gz(prbs_runs):
     model = armax(prbs_runs[0], 3, 3, 1, 1)
     _check_against_document(model, prbs_runs[1])
+
+
+def test_arm_bags_load_as_arm_runs(tmp_path):
+    """A bag as plant_sim + recorder write it for the arm: joint ``arm``, ``voltage_cmd`` (V)."""
+    from pend_id.bagfile import BagRecorder, serialize, typestore
+    ts = typestore()
+    Time, Header = ts.types['builtin_interfaces/msg/Time'], ts.types['std_msgs/msg/Header']
+    t0 = 1_700_000_000 * 10**9
+    path = tmp_path / 'arm_bag'
+    with BagRecorder(path) as bag:
+        for k in range(40):                          # Ts = 0.1 s
+            t = t0 + k * 10**8
+            js = ts.types['sensor_msgs/msg/JointState'](
+                header=Header(stamp=Time(sec=t // 10**9, nanosec=t % 10**9), frame_id=''),
+                name=['arm'], position=np.array([0.01 * k]), velocity=np.array([0.1]),
+                effort=np.array([0.0]))
+            bag.write('/joint_states', 'sensor_msgs/msg/JointState',
+                      serialize(js, 'sensor_msgs/msg/JointState'), t)
+            bag.write('/voltage_cmd', 'std_msgs/msg/Float64',
+                      serialize(ts.types['std_msgs/msg/Float64'](data=6.0 + 0.01 * k),
+                                'std_msgs/msg/Float64'), t + 10**6)
+    (run,) = load_runs(path)
+    assert run.plant == 'arm' and run.x is None and run.Ts == pytest.approx(0.1)
+    np.testing.assert_allclose(run.theta, 0.01 * np.arange(40))
+    np.testing.assert_allclose(run.u, 6.0 + 0.01 * np.arange(40))   # u[k] answers state k
