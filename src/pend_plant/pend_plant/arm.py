@@ -443,19 +443,22 @@ def relay_test(model, theta=math.pi / 4, low=3.0, high=9.0, duration=12.0, perio
     switched every ``period`` s (1 ms: a continuous relay, as in the document's Simulink).
 
     Returns (oscillation period s, peak-to-peak amplitude rad, ArmResponse), measured on the
-    second half of the run (the limit cycle) from the upward crossings of ``theta``.
+    second half of the run (the limit cycle) from the upward crossings of ``theta``. The relay
+    reads the true angle (the model's output effects are left out), so ``measured`` is the
+    true (theta, thetadot).
     """
     fast = _arm(model).with_params({'plant.sample_time': period})
     fast = fast.without(*[e.id for e in fast.output_effects])
     sim = ArmSimulator(fast, dt=min(1e-4, period))
     K = int(round(duration / period))
-    th = np.empty(K + 1)
-    th[0] = sim.state[0]
+    X = np.empty((K + 1, 4))
+    X[0] = sim.state
     u = np.empty(K)
     for k in range(K):
-        u[k] = high if th[k] < theta else low
+        u[k] = high if X[k, 0] < theta else low
         sim.step(u[k])
-        th[k + 1] = sim.state[0]
+        X[k + 1] = sim.state
+    th = X[:, 0]
     t = np.arange(K + 1) * period
     half = t >= duration / 2
     up = np.nonzero((th[:-1] < theta) & (th[1:] >= theta) & half[1:])[0]
@@ -463,8 +466,7 @@ def relay_test(model, theta=math.pi / 4, low=3.0, high=9.0, duration=12.0, perio
     tc = t[up] + period * (theta - th[up]) / (th[up + 1] - th[up])
     if len(tc) < 3:
         raise ValueError('the relay produced no sustained oscillation')
-    resp = ArmResponse(t, np.column_stack((th, np.zeros((K + 1, 3)))),
-                       np.column_stack((th, np.zeros(K + 1))), u, u)
+    resp = ArmResponse(t, X, X[:, :2].copy(), u, u.copy())
     return float(np.mean(np.diff(tc))), float(np.ptp(th[half])), resp
 
 
