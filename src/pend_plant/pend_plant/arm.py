@@ -14,7 +14,7 @@ Functions, python-control style: :func:`trim` (operating point), :func:`lineariz
 in the document's state order), :func:`transfer_function`, :func:`reduce_fast_pole` (G1(s)),
 :func:`discretize` (G(z)), :func:`forced_response`, :func:`closed_loop`, :func:`relay_test`.
 """
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 import math
 
 import numpy as np
