@@ -1,25 +1,33 @@
-"""``serial_bridge``: the real plant (its Arduino Due firmware, protocol v1) as ROS 2 topics.
+"""``serial_bridge``: the real plant (its Arduino Due firmware, protocol v2) as ROS 2 topics.
 
-Publishes ``joint_states`` (sensor_msgs/JointState: ``cart`` m / m/s, ``pole`` rad / rad/s,
-one message per INFO frame, velocities by backward difference over the firmware time stamps),
-``pwm_applied`` (std_msgs/Float64, the PWM % the firmware applies) and ``/diagnostics`` (link
-state, frame counters, firmware flags) at 2 Hz and on every event. Subscribes ``pwm_cmd``
-(std_msgs/Float64, % PWM -> ``<PWM#..>``), ``setpoint`` (std_msgs/Float64, m -> ``<SPX#..>`` for
-the on-board controller) and ``cart_goto`` (std_msgs/Float64, m -> ``<POSX#..>``). Services:
-``reference`` (std_srvs/Trigger: ``<SETX>`` + ``<SET0>``), ``enable`` (std_srvs/SetBool:
-``<START>`` / ``<PWM#0>`` + ``<STOP>``), ``onboard_control`` (std_srvs/SetBool: ``<CTRL#..>``);
+Publishes ``joint_states`` (sensor_msgs/JointState: ``cart`` m / m/s / effort N, ``pole`` rad /
+rad/s; one message per INFO frame, stamped with the firmware's sample time ``t_ms`` mapped onto
+the host clock (:class:`pend_bridge.kinematics.FirmwareClock`), velocities by backward difference
+over ``t_ms``, the cart effort the nominal force of the PWM the firmware applies, as ``plant_sim``
+reports it), ``pwm_applied`` (std_msgs/Float64, that PWM in %) and ``/diagnostics`` (link state,
+frame and error counters per reason, host latency, firmware flags) at 2 Hz and on every event.
+Subscribes ``pwm_cmd`` (std_msgs/Float64, % PWM -> ``<PWM#..>``), ``setpoint`` (std_msgs/Float64,
+m -> ``<SPX#..>`` for the on-board controller) and ``cart_goto`` (std_msgs/Float64, m ->
+``<POSX#..>``). Services: ``~/reference`` (std_srvs/Trigger: ``<SETX>`` + ``<SET0>``),
+``~/enable`` (std_srvs/SetBool: ``<START>`` / ``<PWM#0>`` + ``<STOP>``), ``~/onboard_control``
+(std_srvs/SetBool: ``<CTRL#..>``), ``~/reset`` (std_srvs/Trigger: ``<RESET>``, clears a trip);
 each waits for the firmware's flags to confirm.
 
-Safety (:mod:`pend_bridge.safety`): the node starts disarmed (``<STOP>`` on connect) unless
-``auto_enable``; ``sensor_timeout`` s without INFO sends PWM 0 + STOP and latches a trip until the
-next ``enable``; ``command_timeout`` s without ``pwm_cmd`` sends PWM 0; shutdown sends PWM 0 +
-STOP. Without a port, or while the port cannot be opened, the node keeps retrying every
-``reconnect_period`` s and reports the reason as ERROR on /diagnostics. See docs/bridge.md.
+Safety (:mod:`pend_bridge.safety`): the node starts disarmed (``<STOP>`` on connect); ``auto_enable``
+arms once, on the first connection, never after a trip. Sensor loss, link loss, leaving the
+operating limits, a non-finite ``pwm_cmd`` or two ``pwm_cmd`` publishers send PWM 0 + STOP and
+latch a trip until ``~/reset``; ``command_timeout`` s without ``pwm_cmd`` sends PWM 0; after enable
+the first command must be 0; commands are clamped to ``u_max`` (70 %). ``<HB>`` every 0.1 s keeps
+the firmware's host watchdog fed: if this node dies, the firmware stops every motion. Shutdown
+(SIGINT, SIGTERM) sends PWM 0 + STOP. Without a port, or while the port cannot be opened, the
+node keeps retrying every ``reconnect_period`` s and reports the reason as ERROR on /diagnostics.
+See docs/bridge.md.
 """
 import math
 import signal
 import threading
 import time
+from collections import deque
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -34,12 +42,20 @@ from std_msgs.msg import Float64
 from std_srvs.srv import SetBool, Trigger
 
 from pend_plant import units
+from pend_plant.limits import OperatingLimits
+from pend_plant.model import load_model
 
 from .emulator import DEFAULT_GAINS
-from .kinematics import InfoToJoint, cart_m_to_pct
+from .kinematics import FirmwareClock, InfoToJoint, cart_m_to_pct
 from .link import OPEN, SerialLink
-from .protocol import PROTOCOL_VERSION, Flags, Info, flag_names
+from .protocol import PROTOCOL_VERSION, Flags, FrameError, Info, encode, flag_names
 from .safety import COMMAND_STALE, SENSOR_BACK, SENSOR_LOST, BridgeSafety
+
+FIRMWARE_TS = 0.01
+"""The firmware's sample time, s (INFO every Ts; the on-board PI-DF runs at it)."""
+
+HEARTBEAT_PERIOD = 0.1
+"""s between ``<HB>`` frames (the firmware stops everything after 0.3 s without a host frame)."""
 
 FLOATS = {  # name: (default, lo, hi, unit, meaning)
     'sensor_timeout': (0.1, 0.02, 5.0, 's', 'no INFO for this long: PWM 0 + STOP, trip'),
@@ -47,7 +63,9 @@ FLOATS = {  # name: (default, lo, hi, unit, meaning)
     'reconnect_period': (1.0, 0.1, 10.0, 's', 'retry period while the port is missing'),
     'reply_timeout': (0.5, 0.05, 5.0, 's', 'how long services wait for the firmware flags'),
     'rail_length': (units.RAIL_LENGTH_M, 0.1, 5.0, 'm', 'rail length (100 % of the cart range)'),
-    'u_max': (100.0, 1.0, 100.0, '% PWM', 'pwm_cmd is clamped to +-u_max'),
+    'u_max': (70.0, 1.0, 100.0, '% PWM', 'pwm_cmd is clamped to +-u_max (the thesis used 70)'),
+    'malformed_warn_rate': (1.0, 0.0, 1000.0, 'frames/s',
+                            'malformed frames per second (over 5 s) that raise WARN'),
 }
 INTS = {
     'baud': (115200, 300, 4000000, 'baud', 'serial baud rate'),
@@ -71,14 +89,30 @@ def check_param(name, value):
             raise ValueError(f'{name} = {value!r} must be an integer within [{lo}, {hi}] {unit}')
         return value
     if name == 'gains':
-        g = [float(v) for v in value]
-        if len(g) != 8 or not all(map(math.isfinite, g)) or g[3] <= 0 or g[7] <= 0:
-            raise ValueError('gains must be 8 finite numbers: inner Kp, Ki, Kd, Tf, outer Kp, Ki, '
-                             'Kd, Tf (percent units, Tf > 0 s)')
-        return g
+        return check_gains(value)
     if name == 'port' and not isinstance(value, str):
         raise ValueError('port must be a device path string')
     return value
+
+
+def check_gains(value):
+    """The 8 on-board PI-DF gains as floats, or ValueError saying why they would be unsafe."""
+    g = [float(v) for v in value]
+    if len(g) != 8 or not all(map(math.isfinite, g)):
+        raise ValueError('gains must be 8 finite numbers: inner Kp, Ki, Kd, Tf, outer Kp, Ki, '
+                         'Kd, Tf (percent units, s)')
+    for tf in (g[3], g[7]):
+        if not tf > FIRMWARE_TS / 2:
+            raise ValueError(f'gains: Tf = {tf} s must exceed Ts/2 = {FIRMWARE_TS / 2} s (the '
+                             'explicit-Euler derivative filter of the firmware is unstable below)')
+    if any(v > 0 for v in g[:3]) or any(v < 0 for v in g[4:7]):
+        raise ValueError('gains: inner Kp, Ki, Kd must be <= 0 and outer Kp, Ki, Kd >= 0 on this '
+                         'plant (a flipped sign is positive feedback)')
+    try:
+        encode('GAIN', *g)
+    except FrameError as exc:     # the firmware would drop it
+        raise ValueError(f'gains cannot be sent: {exc}') from None
+    return g
 
 
 class SerialBridge(Node):
@@ -98,34 +132,48 @@ class SerialBridge(Node):
             description='on-board cascade PI-DF gains sent as GAIN: inner Kp, Ki, Kd, Tf, '
                         'outer Kp, Ki, Kd, Tf (percent units, s)'))
         self.declare_parameter('auto_enable', False, ParameterDescriptor(
-            description='send START on every connection (else wait for the enable service)'))
+            description='send START on the first connection (else wait for ~/enable); never '
+                        're-arms after a trip or a link loss'))
+        self.declare_parameter('model', 'utfpr2022', ParameterDescriptor(
+            description='plant model whose actuator gain turns the applied PWM into the cart '
+                        'effort (N) of joint_states', read_only=True))
+        actuator = load_model(self.get_parameter('model').value).actuator
+        self._force_per_pct, self._sat_pct = actuator.gain, actuator.saturation
         self.p = {}
         for name in ['port', 'gains', *FLOATS, *INTS]:
             self.p[name] = check_param(name, self.get_parameter(name).value)
         self._lock = threading.Lock()
-        self.safety = BridgeSafety(self.p['sensor_timeout'], self.p['command_timeout'])
+        self.safety = BridgeSafety(self.p['sensor_timeout'], self.p['command_timeout'],
+                                   self.p['u_max'], OperatingLimits.for_rail(self.p['rail_length']))
         self.kin = InfoToJoint(self.p['rail_length'])
+        self.clock = FirmwareClock()
+        self.latency = deque(maxlen=500)   # host latency of the last INFO frames, s
+        self._malformed_hist = deque(maxlen=12)  # (monotonic s, malformed count) at 2 Hz
         self.info = None                 # last Info
         self.version = None              # firmware protocol version (VER reply)
         self.firmware_gains = None
         self.info_count = 0
         self._last_diag_key = None
         self._pub_js = self.create_publisher(JointState, 'joint_states', 100)  # slow readers catch up
+        self._auto_used = False
         self._pub_pwm = self.create_publisher(Float64, 'pwm_applied', 10)
         self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_subscription(Float64, 'pwm_cmd', self._on_pwm, 10)
         self.create_subscription(Float64, 'setpoint', self._on_setpoint, 10)
         self.create_subscription(Float64, 'cart_goto', self._on_goto, 10)
         services = MutuallyExclusiveCallbackGroup()   # they wait for the firmware; timers go on
-        self.create_service(Trigger, 'reference', self._on_reference, callback_group=services)
-        self.create_service(SetBool, 'enable', self._on_enable, callback_group=services)
-        self.create_service(SetBool, 'onboard_control', self._on_onboard, callback_group=services)
+        self.create_service(Trigger, '~/reference', self._on_reference, callback_group=services)
+        self.create_service(SetBool, '~/enable', self._on_enable, callback_group=services)
+        self.create_service(SetBool, '~/onboard_control', self._on_onboard,
+                            callback_group=services)
+        self.create_service(Trigger, '~/reset', self._on_reset, callback_group=services)
         self.add_on_set_parameters_callback(self._on_params)
         self.link = SerialLink(self._on_frame, self._on_connect, port=self.p['port'],
                                baud=self.p['baud'], reconnect_period=self.p['reconnect_period'])
         self._was_open = False
         self._auto_pending = False
         self.create_timer(0.01, self._watchdog)
+        self.create_timer(HEARTBEAT_PERIOD, lambda: self.link.send('HB'))
         self.create_timer(0.5, self._publish_diagnostics)
         if not self.p['port']:
             self.get_logger().error('no serial port set: run with --ros-args -p port:=/dev/ttyACM0 '
@@ -144,8 +192,11 @@ class SerialBridge(Node):
             self.version = None
             self.info = None
             self.kin.reset()
+            self.clock.reset()
             self.safety.watch(self._now())
-            self._auto_pending = bool(self.get_parameter('auto_enable').value)
+            # once per node, on the first connection: a reconnection after a loss never re-arms
+            self._auto_pending = (bool(self.get_parameter('auto_enable').value)
+                                  and not self._auto_used and not self.safety.tripped)
         if self.safety.armed:
             self.safety.disarm('not enabled (call enable)')
         self.get_logger().info(f'connected to {self.link.port}; asking the firmware version')
@@ -157,25 +208,43 @@ class SerialBridge(Node):
 
     def _maybe_auto_enable(self):
         if self._auto_pending and self.version == PROTOCOL_VERSION and self.info is not None:
-            self._auto_pending = False
-            self.link.send('START')
-            self.safety.arm(self._now())
-            self.get_logger().info('auto_enable: sent START, pwm_cmd drives the motor')
+            self._auto_pending, self._auto_used = False, True
+            ok, message = self.safety.arm(self._now())
+            if ok:
+                self.link.send('START')
+                self.get_logger().info('auto_enable: sent START, pwm_cmd drives the motor')
+            else:
+                self.get_logger().warn(f'auto_enable refused: {message}')
 
     def _on_frame(self, frame):
         if frame.command == 'INFO':
             info = Info.from_frame(frame)
             now = self._now()
+            host_ns = self.get_clock().now().nanoseconds
             with self._lock:
                 reading = self.kin.update(info)
+                stamp, latency = self.clock.update(info.t_ms, host_ns * 1e-9)
+                self.latency.append(latency)
                 self.info = info
                 self.info_count += 1
                 self.safety.on_info(now)
+            referenced = (info.flags & (Flags.REF_X | Flags.REF_THETA)) == (Flags.REF_X
+                                                                            | Flags.REF_THETA)
+            why = self.safety.on_state(reading.x, reading.theta, referenced)
+            if why is None and self.safety.armed and info.flags & (Flags.LIMIT_TRIP
+                                                                   | Flags.HOST_LOST):
+                why = f'the firmware stopped the motor ({" ".join(flag_names(info.flags))})'
+                self.safety.disarm(why, trip=True)
+            if why:
+                self._stop_motor(why)
             msg = JointState()
-            msg.header.stamp = self.get_clock().now().to_msg()
+            sec, nsec = divmod(int(round(stamp * 1e9)), 1_000_000_000)
+            msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nsec
             msg.name = ['cart', 'pole']
             msg.position = [reading.x, reading.theta]
             msg.velocity = [reading.xdot, reading.thetadot]
+            pwm = min(max(reading.pwm_pct, -self._sat_pct), self._sat_pct)
+            msg.effort = [self._force_per_pct * pwm, 0.0]
             self._pub_js.publish(msg)
             self._pub_pwm.publish(Float64(data=reading.pwm_pct))
             self._maybe_auto_enable()
@@ -194,22 +263,25 @@ class SerialBridge(Node):
 
     # --- ROS side -------------------------------------------------------------------------------
     def _on_pwm(self, msg):
-        u = msg.data
-        if not math.isfinite(u):
-            self.get_logger().warn(f'ignored non-finite pwm_cmd {u}', throttle_duration_sec=2.0)
+        was_armed = self.safety.armed
+        u, note = self.safety.command(msg.data, self._now())
+        if was_armed and not self.safety.armed:          # a non-finite command tripped
+            self._stop_motor(note)
             return
-        if not self.safety.armed:
-            if u != 0.0:
-                    self.get_logger().warn(f'pwm_cmd ignored: {self.safety.reason}',
-                                       throttle_duration_sec=5.0)
+        if u is None:
+            if msg.data != 0.0:
+                self.get_logger().warn(f'pwm_cmd ignored: {note}', throttle_duration_sec=5.0)
             return
-        u_max = self.p['u_max']
-        if abs(u) > u_max:
-            self.get_logger().warn(f'pwm_cmd {u} % clamped to +-{u_max} %',
-                                   throttle_duration_sec=5.0)
-            u = math.copysign(u_max, u)
-        self.safety.on_command(self._now())
+        if note:
+            self.get_logger().warn(note, throttle_duration_sec=5.0)
         self.link.send('PWM', u)
+
+    def _stop_motor(self, why):
+        """PWM 0 and STOP at once; the trip is already latched in ``safety``."""
+        self.link.send('PWM', 0.0)
+        self.link.send('STOP')
+        self.get_logger().error(f'motor stopped: {why}; call reset, then enable')
+        self._publish_diagnostics()
 
     def _position_pct(self, what, x):
         pct = cart_m_to_pct(x, self.p['rail_length']) if math.isfinite(x) else math.nan
@@ -269,13 +341,15 @@ class SerialBridge(Node):
 
     def _on_enable(self, request, response):
         problem = self._link_problem() if request.data else None
+        if request.data and problem is None and self.safety.tripped:
+            problem = f'tripped ({self.safety.reason}): call reset first'
         if request.data and problem is None:
             self.link.send('START')
-            if self._wait_flags(Flags.CONNECTED, Flags.LIMIT_TRIP):
-                self.safety.arm(self._now())
-                response.success, response.message = True, 'enabled: pwm_cmd drives the motor'
+            if self._wait_flags(Flags.CONNECTED, Flags.LIMIT_TRIP | Flags.HOST_LOST):
+                response.success, response.message = self.safety.arm(self._now())
             else:
-                problem = 'the firmware did not confirm START'
+                problem = ('the firmware did not confirm START (a latched LIMIT_TRIP or '
+                           'HOST_LOST needs reset)')
         elif not request.data:
             self.link.send('PWM', 0.0)
             self.link.send('STOP')
@@ -286,6 +360,25 @@ class SerialBridge(Node):
                                 'disabled here, but the firmware did not confirm STOP')
         if problem:
             response.success, response.message = False, f'enable refused: {problem}'
+        self.get_logger().info(response.message)
+        self._publish_diagnostics()
+        return response
+
+    def _on_reset(self, request, response):
+        """Clear the bridge's trip and the firmware's LIMIT_TRIP / HOST_LOST; stays disabled."""
+        problem = self._link_problem()
+        if problem is None:
+            self.link.send('PWM', 0.0)
+            self.link.send('STOP')
+            self.link.send('RESET')
+            if self._wait_flags(Flags(0), Flags.LIMIT_TRIP | Flags.HOST_LOST | Flags.CONNECTED):
+                self.safety.reset()
+                response.success = True
+                response.message = 'trips cleared: motor off, call enable to drive'
+            else:
+                problem = 'the firmware did not confirm RESET'
+        if problem:
+            response.success, response.message = False, f'reset refused: {problem}'
         self.get_logger().info(response.message)
         self._publish_diagnostics()
         return response
@@ -322,6 +415,8 @@ class SerialBridge(Node):
         self.p.update(new)
         self.safety.sensor_timeout = self.p['sensor_timeout']
         self.safety.command_timeout = self.p['command_timeout']
+        self.safety.u_max = self.p['u_max']
+        self.safety.limits = OperatingLimits.for_rail(self.p['rail_length'])
         self.link.reconnect_period = self.p['reconnect_period']
         self.kin.rail_length = self.p['rail_length']
         if 'port' in new or 'baud' in new:
@@ -339,8 +434,11 @@ class SerialBridge(Node):
         if self._was_open and not is_open:
             self.safety.unwatch()
             self.safety.disarm(f'serial link lost: {self.link.error}', trip=True)
-            self.get_logger().error(f'serial link lost: {self.link.error}; reconnecting')
+            self.get_logger().error(f'serial link lost: {self.link.error}; reconnecting (the '
+                                    'trip stays latched: call reset, then enable)')
         self._was_open = is_open
+        if self.safety.on_publishers(self.count_publishers('pwm_cmd')):
+            self._stop_motor(self.safety.reason)
         for event in self.safety.check(self._now()):
             if event == SENSOR_LOST:
                 self.link.send('PWM', 0.0)
@@ -373,14 +471,29 @@ class SerialBridge(Node):
             return DiagnosticStatus.WARN, self.safety.reason
         if info.flags & Flags.LIMIT_TRIP:
             return DiagnosticStatus.WARN, ('the firmware stopped the motor at the operating '
-                                           'limits (checkLimits); call enable to re-arm')
+                                           'limits (checkLimits); call reset, then enable')
+        if info.flags & Flags.HOST_LOST:
+            return DiagnosticStatus.WARN, ('the firmware stopped every motion: its host '
+                                           'heartbeat timed out; call reset, then enable')
+        rate = self._malformed_rate()
+        if rate > self.p['malformed_warn_rate']:
+            return DiagnosticStatus.WARN, (f'noisy line: {rate:.1f} malformed frames/s (see the '
+                                           'error_* counters)')
         if not info.flags & Flags.REF_X or not info.flags & Flags.REF_THETA:
             return DiagnosticStatus.WARN, 'encoders not referenced: call reference'
         if not self.safety.armed:
             return DiagnosticStatus.OK, self.safety.reason
         return DiagnosticStatus.OK, 'streaming, enabled'
 
+    def _malformed_rate(self):
+        """Malformed frames per second over the last ~5 s (from the 2 Hz diagnostics samples)."""
+        hist = self._malformed_hist
+        if len(hist) < 2 or hist[-1][0] <= hist[0][0]:
+            return 0.0
+        return (hist[-1][1] - hist[0][1]) / (hist[-1][0] - hist[0][0])
+
     def _publish_diagnostics(self):
+        self._malformed_hist.append((self._now(), self.link.parser.malformed))
         level, message = self._status()
         self._last_diag_key = (level, message)
         info = self.info
@@ -393,7 +506,11 @@ class SerialBridge(Node):
             'protocol_bridge': PROTOCOL_VERSION,
             'protocol_firmware': '' if self.version is None else self.version,
             **stats, 'info_frames': self.info_count, 'info_dropped': self.kin.dropped,
+            **{f'error_{k}': v for k, v in self.link.parser.errors.items()},
+            'malformed_per_s': f'{self._malformed_rate():.2f}',
             'last_malformed': self.link.parser.last_error,
+            'reader_errors': self.link.callback_errors,
+            **self._latency_values(),
             'info_age_s': '' if age is None else f'{age:.3f}',
             'armed': self.safety.armed, 'tripped': self.safety.tripped,
             'reason': self.safety.reason,
@@ -410,6 +527,13 @@ class SerialBridge(Node):
         arr.header.stamp = self.get_clock().now().to_msg()
         arr.status = [status]
         self._pub_diag.publish(arr)
+
+    def _latency_values(self):
+        lat = sorted(self.latency)
+        if not lat:
+            return {'latency_p50_ms': '', 'latency_max_ms': ''}
+        return {'latency_p50_ms': f'{lat[len(lat) // 2] * 1e3:.2f}',
+                'latency_max_ms': f'{lat[-1] * 1e3:.2f}'}
 
     def shutdown(self):
         """PWM 0 and STOP, then close the port."""

@@ -1,6 +1,6 @@
 """A firmware emulator: the Arduino Due of the plant on the far side of a pseudo-terminal.
 
-:class:`FirmwareEmulator` opens a pty pair and serves protocol version 1 on the slave side, the
+:class:`FirmwareEmulator` opens a pty pair and serves protocol version 2 on the slave side, the
 way the real firmware serves its USB serial port: every Ts (the model's sample time, 10 ms) it runs
 the thesis' main loop (SPEC section 4): getSerialData() -> updateInfo() -> checkLimits() ->
 controlPlant() or goTo() or the host PWM -> INFO frame, advancing a
@@ -16,14 +16,20 @@ Firmware behaviour emulated:
   of the rail, |theta| <= 36 deg, :class:`pend_plant.limits.OperatingLimits`). The motor is
   driven only while ``isAble`` (``goTo()`` needs only the cart reference and range). Leaving the
   limits while the motor is driven stops it, switches on-board control off and latches
-  ``LIMIT_TRIP``: the motor stays off until the next ``<START>``.
+  ``LIMIT_TRIP``: the motor stays off until ``<RESET>`` (``<START>`` does not clear it).
+* Host heartbeat (v2): no valid host frame for :data:`~pend_bridge.protocol.HEARTBEAT_TIMEOUT`
+  s while connected stops every motion (host PWM, on-board control, ``POSX``), disconnects and
+  latches ``HOST_LOST`` until ``<RESET>``.
+* ``protocol=1`` emulates a firmware of protocol version 1 (no CRC, no heartbeat), for testing
+  that a v2 host refuses it.
 * The motor moves only while ``isConnected`` (``<START>``, cleared by ``<STOP>``). Host PWM
   (``<PWM#pct>``) applies while fresh: no PWM frame for ``pwm_timeout`` s (0.1 s) zeroes it.
   ``<CTRL#1>`` runs the on-board cascade PI-DF (:class:`pend_control.cascade.CascadePIDF`, gains
   from ``<GAIN#...>``, set-point from ``<SPX#...>``, output limit 70 %); ``<POSX#pct>`` moves the
   cart there with a PD law (isManual) while control is off.
 * Fault injection for tests: :meth:`inject` raw bytes, :meth:`drop_info`, :meth:`truncate_info`,
-  :meth:`mute` (no output for a while), and random garbage / drops at given rates.
+  :meth:`mute` (no output for a while), :meth:`unplug` / :meth:`replug` (the USB cable), random
+  garbage / drops at given rates, send ``jitter`` (s) and a firmware clock ``drift`` (ppm).
 """
 import argparse
 from collections import deque
@@ -45,7 +51,8 @@ from pend_plant.model import load_model
 from pend_plant.simulate import PlantSimulator, upright
 
 from .kinematics import angle_to_unit_range
-from .protocol import (PROTOCOL_VERSION, SEQ_MODULUS, Flags, FrameParser, Info, encode)
+from .protocol import (HEARTBEAT_TIMEOUT, PROTOCOL_VERSION, SEQ_MODULUS, Flags, FrameParser,
+                       Info, encode)
 
 DEFAULT_GAINS = (-95.7, -445.0, -1.27, 0.010, 0.088, 0.008, 0.078, 0.250)
 """Boot gains: the thesis' ARMAX root-locus tuning (Table 14), inner then outer Kp, Ki, Kd, Tf."""
@@ -65,11 +72,14 @@ class FirmwareEmulator:
     model: model name/path or Model; x0: initial true state (x m, xdot, theta rad, thetadot),
     default mid-rail and upright; noise: (x m, theta rad) sensor noise std; pwm_timeout: firmware
     PWM watchdog, s; garbage_rate / drop_rate: probability per INFO frame of sending a burst of
-    garbage / of not sending it; link: optional symlink path to the pty.
+    garbage / of not sending it; link: optional symlink path to the pty; jitter: each INFO leaves
+    up to this many s late (uniform; the firmware's time stamps stay on the Ts grid); drift: the
+    firmware clock runs this many ppm fast (t_ms = t (1 + drift 1e-6)); protocol: 2, or 1 to
+    emulate an old firmware.
     """
 
     def __init__(self, model='utfpr2022', x0=None, *, noise=None, seed=None, pwm_timeout=0.1,
-                 garbage_rate=0.0, drop_rate=0.0, link=None):
+                 garbage_rate=0.0, drop_rate=0.0, link=None, jitter=0.0, drift=0.0, protocol=2):
         self.model = load_model(model)
         rail = self.model.plant.rail_length
         self.rail_length = rail if rail > 0 else units.RAIL_LENGTH_M
@@ -81,18 +91,14 @@ class FirmwareEmulator:
         self.limits = OperatingLimits.for_rail(self.rail_length)
         self.pwm_timeout = float(pwm_timeout)
         self.garbage_rate, self.drop_rate = float(garbage_rate), float(drop_rate)
+        self.jitter, self.drift = float(jitter), float(drift)
+        self.protocol = int(protocol)
         self._rng = np.random.default_rng(seed)
-        self._master, self._slave = pty.openpty()
-        tty.setraw(self._slave)
-        os.set_blocking(self._master, False)
-        self.port = os.ttyname(self._slave)
         self.link = link
-        if link:
-            if os.path.islink(link):
-                os.unlink(link)
-            os.symlink(self.port, link)
-        self._parser = FrameParser()
         self._lock = threading.Lock()
+        self._master = self._slave = None
+        self.replug()
+        self._parser = FrameParser(self.protocol)
         self._thread = None
         self._running = False
         self._received = deque(maxlen=20000)  # (firmware time s, Frame) of every command
@@ -102,6 +108,8 @@ class FirmwareEmulator:
         self.connected = self.control_on = self.manual = False
         self.ref_x = self.ref_theta = False
         self.trip = False
+        self.host_lost = False
+        self._host_t = -math.inf          # firmware time of the last valid host frame
         self.able = False
         self.setpoint_pct = 50.0
         self.goto_pct = None
@@ -112,6 +120,7 @@ class FirmwareEmulator:
         self._host_pwm_t = -math.inf
         self.pwm = 0.0
         self.sent_bytes = 0
+        self.sent_times = deque(maxlen=20000)  # (seq, perf_counter s) of every INFO written
         self._pending = bytearray()
         self._drop = self._truncate = 0
         self._mute_until = -math.inf
@@ -131,6 +140,33 @@ class FirmwareEmulator:
         """Send the next ``n`` INFO frames cut in the middle (no closing ``>``)."""
         with self._lock:
             self._truncate += int(n)
+
+    def unplug(self):
+        """Pull the USB cable: the pty disappears (the host's reads fail); the firmware runs on."""
+        with self._lock:
+            fds, self._master, self._slave = (self._master, self._slave), None, None
+        for fd in fds:
+            if fd is not None:
+                try:
+                    os.close(fd)
+                except OSError:
+                    pass
+        if self.link and os.path.islink(self.link):
+            os.unlink(self.link)
+
+    def replug(self):
+        """Plug the cable back in: a new pty (a new device path), ``link`` points at it."""
+        master, slave = pty.openpty()
+        tty.setraw(slave)
+        os.set_blocking(master, False)
+        self.port = os.ttyname(slave)
+        if self.link:
+            if os.path.islink(self.link):
+                os.unlink(self.link)
+            os.symlink(self.port, self.link)
+        with self._lock:
+            self._master, self._slave = master, slave
+        return self.port
 
     def mute(self, seconds):
         """Send nothing for ``seconds`` of firmware time; commands are still read and obeyed."""
@@ -158,7 +194,8 @@ class FirmwareEmulator:
         for bit, on in ((Flags.CONNECTED, self.connected), (Flags.CONTROL_ON, self.control_on),
                         (Flags.ABLE, self.able), (Flags.MANUAL, self.manual),
                         (Flags.REF_X, self.ref_x), (Flags.REF_THETA, self.ref_theta),
-                        (Flags.PWM_FRESH, self._pwm_fresh()), (Flags.LIMIT_TRIP, self.trip)):
+                        (Flags.PWM_FRESH, self._pwm_fresh()), (Flags.LIMIT_TRIP, self.trip),
+                        (Flags.HOST_LOST, self.host_lost)):
             if on:
                 f |= bit
         return f
@@ -167,42 +204,57 @@ class FirmwareEmulator:
         return self.sim.t - self._host_pwm_t <= self.pwm_timeout + 1e-9
 
     def _write(self, data):
+        if self._master is None:              # unplugged
+            return
         try:
             n = os.write(self._master, data)
-        except (BlockingIOError, OSError):   # nobody reads: the bytes are lost, as on USB CDC
+        except (BlockingIOError, OSError, TypeError):  # nobody reads: lost, as on USB CDC
             return
         self.sent_bytes += n
 
     def _reply(self, *frame):
         if not self.muted:
-            self._write(encode(*frame))
+            self._write(encode(*frame, version=self.protocol))
 
     def _read_commands(self):
         """getSerialData(): every complete frame received since the last cycle."""
         frames = []
-        while True:
+        while self._master is not None:
             try:
                 chunk = os.read(self._master, 4096)
-            except (BlockingIOError, OSError):
+            except (BlockingIOError, OSError, TypeError):
                 break
             if not chunk:
                 break
             frames += self._parser.feed(chunk)
         for frame in frames:
             self._received.append((self.sim.t, frame))
+            self._host_t = self.sim.t
             self._obey(frame)
+        if (self.protocol >= 2 and self.connected
+                and self.sim.t - self._host_t > HEARTBEAT_TIMEOUT + 1e-9):
+            # the host is gone (crashed, killed, cable pulled): nothing may keep moving
+            self.connected = self.control_on = self.manual = False
+            self.host_pwm, self._host_pwm_t = 0.0, -math.inf
+            self.host_lost = True
 
     def _obey(self, frame):
         cmd, v = frame.command, frame.values
         if cmd == 'START':
-            self.connected, self.trip = True, False
-            self._reply('VER', PROTOCOL_VERSION)
+            self.connected = True
+            if self.protocol < 2:
+                self.trip = False              # version 1 cleared the trip on START
+            self._reply('VER', self.protocol)
             self._reply('GAIN', *self.gains)
         elif cmd == 'STOP':
             self.connected = self.control_on = self.manual = False
             self.host_pwm, self._host_pwm_t = 0.0, -math.inf
         elif cmd == 'VER':
-            self._reply('VER', PROTOCOL_VERSION)
+            self._reply('VER', self.protocol)
+        elif cmd == 'RESET':
+            self.trip = self.host_lost = False
+        elif cmd == 'HB':
+            pass                               # its arrival is all that counts
         elif cmd == 'SETX':
             self.ref_x = True
         elif cmd == 'SET0':
@@ -254,7 +306,7 @@ class FirmwareEmulator:
         self.able = cart_ok and self.ref_theta and abs(y[2]) <= self.limits.theta_max
         fresh = self._pwm_fresh()
         driving = self.control_on or self.manual or (fresh and self.host_pwm != 0.0)
-        if not self.connected or self.trip:
+        if not self.connected or self.trip or self.host_lost:
             return 0.0
         if self.manual:
             if not cart_ok:
@@ -276,7 +328,8 @@ class FirmwareEmulator:
         return float(np.clip(self.host_pwm, -100.0, 100.0)) if fresh else 0.0
 
     def _send_info(self, y):
-        info = Info(self.seq, int(round(self.sim.t * 1000)) % SEQ_MODULUS,
+        t_ms = int(round(self.sim.t * (1.0 + self.drift * 1e-6) * 1000)) % SEQ_MODULUS
+        info = Info(self.seq, t_ms,
                     float(units.cart_m_to_pct(y[0], self.rail_length)),
                     float(units.angle_rad_to_pct(y[2])), self.pwm, self.setpoint_pct, self.flags)
         self._history.append((self.seq, y.copy(), self.pwm))
@@ -297,8 +350,9 @@ class FirmwareEmulator:
             self._write(pending)
         if drop:
             return
-        data = info.encode()
+        data = info.encode(self.protocol)
         self._write(data[:len(data) // 2] if truncate else data + b'\r\n')
+        self.sent_times.append((info.seq, time.perf_counter()))
 
     def step(self):
         """One firmware cycle (Ts): read commands, sense, decide the PWM, report, advance."""
@@ -321,7 +375,9 @@ class FirmwareEmulator:
         while self._running:
             self.step()
             next_t += self.Ts
-            delay = next_t - time.monotonic()
+            # the next INFO leaves up to `jitter` late; the schedule itself does not drift
+            late = self._rng.uniform(0.0, self.jitter) if self.jitter else 0.0
+            delay = next_t + late - time.monotonic()
             if delay > 0:
                 time.sleep(delay)
             elif delay < -5 * self.Ts:        # fell behind (a loaded machine): resynchronise
@@ -335,13 +391,7 @@ class FirmwareEmulator:
 
     def close(self):
         self.stop()
-        for fd in (self._master, self._slave):
-            try:
-                os.close(fd)
-            except OSError:
-                pass
-        if self.link and os.path.islink(self.link):
-            os.unlink(self.link)
+        self.unplug()
 
     def __enter__(self):
         return self
@@ -391,7 +441,15 @@ def main(argv=None):
                    help='probability per INFO of a burst of garbage bytes (fault injection)')
     p.add_argument('--drop-rate', type=float, default=0.0,
                    help='probability per INFO of not sending it (fault injection)')
+    p.add_argument('--jitter', type=float, default=0.0,
+                   help='each INFO leaves up to this many s late (uniform, fault injection)')
+    p.add_argument('--drift', type=float, default=0.0,
+                   help='the firmware clock runs this many ppm fast')
+    p.add_argument('--protocol', type=int, choices=(1, 2), default=PROTOCOL_VERSION,
+                   help='protocol version to speak (1: an old firmware, no CRC, no heartbeat)')
     args = p.parse_args(argv)
+    if not 0.0 <= args.jitter <= 0.05:
+        p.error('--jitter must be within [0, 0.05] s')
     for name in ('garbage_rate', 'drop_rate'):
         if not 0.0 <= getattr(args, name) <= 1.0:
             p.error(f'--{name.replace("_", "-")} must be within [0, 1]')
@@ -401,13 +459,14 @@ def main(argv=None):
         p.error(str(exc))
     emu = FirmwareEmulator(model, args.initial_state, noise=args.noise, seed=args.seed,
                            garbage_rate=args.garbage_rate, drop_rate=args.drop_rate,
-                           link=args.link)
+                           link=args.link, jitter=args.jitter, drift=args.drift,
+                           protocol=args.protocol)
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     signal.signal(signal.SIGINT, signal.default_int_handler)   # even if started with SIGINT ignored
     where = f'{emu.port} (link {args.link})' if args.link else emu.port
     effects = ', '.join(e.id for e in emu.model.effects) or 'none'
-    print(f'firmware emulator, protocol v{PROTOCOL_VERSION}, model {emu.model.name} '
+    print(f'firmware emulator, protocol v{emu.protocol}, model {emu.model.name} '
           f'(effects: {effects}): '
           f'serving on {where}', flush=True)
     emu.start()

@@ -7,6 +7,7 @@ difference taken the short way round a +-100 % wrap), the same estimate the thes
 :class:`pend_plant.simulate.PlantSimulator` use. After a gap longer than ``max_gap`` s, or on the
 first frame, velocities are 0. Missing ``seq`` numbers are counted as dropped frames.
 """
+from collections import deque
 from dataclasses import dataclass
 import math
 
@@ -76,3 +77,43 @@ def cart_m_to_pct(x_m, rail_length):
 def angle_to_unit_range(theta):
     """Radians wrapped to [-pi, pi)."""
     return (theta + math.pi) % (2 * math.pi) - math.pi
+
+
+class FirmwareClock:
+    """Host time of each firmware sample, from the firmware's own ``t_ms``.
+
+    ``stamp = t_fw + offset``: ``t_fw`` the firmware time (unwrapped across the 2^32 ms wrap),
+    ``offset`` the smallest ``host_receive - t_fw`` over the last ``window`` s of firmware time.
+    The smallest delay is the one with the least queueing, so stamps keep the firmware's uniform
+    sample spacing (host scheduling jitter does not enter them) while following a firmware clock
+    that drifts from the host's. ``latency = host_receive - stamp`` (>= 0) is what the host added:
+    USB, the OS, the reader thread.
+    """
+
+    def __init__(self, window=5.0):
+        self.window = float(window)
+        self.reset()
+
+    def reset(self):
+        self._t_ms = None
+        self._base = 0          # ms added to t_ms for the wraps seen
+        self._mins = deque()    # (t_fw s, offset s) with increasing offsets: a sliding minimum
+
+    def update(self, t_ms, host_now):
+        """(stamp s, latency s) of a sample taken at firmware ``t_ms`` and received at
+        ``host_now`` (s on the host clock the stamps are meant for)."""
+        if self._t_ms is not None and t_ms < self._t_ms:
+            if self._t_ms - t_ms > SEQ_MODULUS // 2:
+                self._base += SEQ_MODULUS
+            else:                    # the firmware restarted its clock: start over
+                self._mins.clear()
+        self._t_ms = t_ms
+        t_fw = (self._base + t_ms) * 1e-3
+        offset = host_now - t_fw
+        while self._mins and self._mins[-1][1] >= offset:
+            self._mins.pop()
+        self._mins.append((t_fw, offset))
+        while self._mins[0][0] < t_fw - self.window:
+            self._mins.popleft()
+        stamp = t_fw + self._mins[0][1]
+        return stamp, host_now - stamp

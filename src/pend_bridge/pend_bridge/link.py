@@ -32,6 +32,7 @@ class SerialLink:
         self.parser = FrameParser()
         self.error = ''                  # why the port is not open, or the last I/O error
         self.opens = 0                   # successful opens (reconnections + 1)
+        self.callback_errors = 0         # exceptions caught in the reader (port reopened)
         self._ser = None
         self._write_lock = threading.Lock()
         self._running = False
@@ -67,6 +68,8 @@ class SerialLink:
         self._close('stopped')
 
     def send(self, command, *values):
+        """Encode and write one frame; False if the port is closed or the write failed. A frame
+        that cannot be encoded raises FrameError (check values before they get here)."""
         data = encode(command, *values)
         with self._write_lock:
             ser = self._ser
@@ -102,10 +105,10 @@ class SerialLink:
         try:
             ser = serial.Serial(self.port, self.baud, timeout=self.read_timeout,
                                 write_timeout=0.5)
-        except (serial.SerialException, OSError, ValueError) as exc:
+            ser.reset_input_buffer()     # an unplug right now fails here: retry, do not die
+        except (serial.SerialException, OSError, ValueError, TypeError) as exc:
             self.error = f'cannot open {self.port}: {exc}'
             return
-        ser.reset_input_buffer()
         self.parser.discard_partial()
         with self._write_lock:
             self._ser = ser
@@ -115,19 +118,30 @@ class SerialLink:
             self.on_connect()
 
     def _run(self):
+        # The reader must outlive anything a frame or a callback can throw: a dead reader never
+        # reconnects, and the bridge would sit on a silent port.
         while self._running:
-            if self._reconfigure:
-                self._reconfigure = False
-                self._close('reconfigured')
-            ser = self._ser
-            if ser is None:
-                self._open()
-                continue
             try:
-                data = ser.read(max(1, ser.in_waiting))
-            except (serial.SerialException, OSError, TypeError) as exc:
-                self._close(f'read failed: {exc}')
-                continue
-            if data:
-                for frame in self.parser.feed(data):
-                    self.on_frame(frame)
+                self._cycle()
+            except Exception as exc:     # noqa: BLE001 - reported, the port reopened
+                self.callback_errors += 1
+                self._close(f'reader error: {type(exc).__name__}: {exc}')
+                time.sleep(0.05)
+
+    def _cycle(self):
+        """One pass of the reader loop: (re)open, or read and deliver frames."""
+        if self._reconfigure:
+            self._reconfigure = False
+            self._close('reconfigured')
+        ser = self._ser
+        if ser is None:
+            self._open()
+            return
+        try:
+            data = ser.read(max(1, ser.in_waiting))
+        except (serial.SerialException, OSError, TypeError) as exc:
+            self._close(f'read failed: {exc}')
+            return
+        if data:
+            for frame in self.parser.feed(data):
+                self.on_frame(frame)

@@ -16,8 +16,9 @@ from pend_plant import units
 class Host:
     """The test's end of the pty: pyserial, a parser, and the emulator stepped by hand."""
 
-    def __init__(self, emu):
+    def __init__(self, emu, heartbeat=True):
         self.emu = emu
+        self.heartbeat = heartbeat      # an HB per cycle, as serial_bridge keeps the link alive
         self.ser = serial.Serial(emu.port, 115200, timeout=0)
         self.parser = FrameParser()
         self.frames = []
@@ -27,6 +28,8 @@ class Host:
 
     def run(self, steps=1):
         for _ in range(steps):
+            if self.heartbeat:
+                self.send('HB')
             self.emu.step()
             self.frames += self.parser.feed(self.ser.read(65536))
         time.sleep(0.002)
@@ -97,7 +100,7 @@ def test_host_pwm_moves_the_cart_and_the_firmware_watchdog_zeroes_it(host):
     assert info.pwm_pct == 0.0 and not info.flags & Flags.CONNECTED
 
 
-def test_leaving_the_limits_stops_the_motor_and_latches_until_start(host):
+def test_leaving_the_limits_stops_the_motor_and_latches_until_reset(host):
     arm(host)
     for _ in range(200):                    # push until the pole falls past 36 deg
         host.send('PWM', 30.0)
@@ -112,10 +115,56 @@ def test_leaving_the_limits_stops_the_motor_and_latches_until_start(host):
     host.send('PWM', 30.0)
     info = host.run(2)
     assert info.flags & Flags.ABLE and info.flags & Flags.LIMIT_TRIP and info.pwm_pct == 0.0
-    host.send('START')                       # re-armed
+    host.send('START')                       # START does not clear a limit trip (v1 did)
+    host.send('PWM', 30.0)
+    info = host.run(2)
+    assert info.pwm_pct == 0.0 and info.flags & Flags.LIMIT_TRIP
+    host.send('RESET')                       # only an explicit reset does
     host.send('PWM', 30.0)
     info = host.run(2)
     assert info.pwm_pct == 30.0 and not info.flags & Flags.LIMIT_TRIP
+
+
+@pytest.mark.parametrize('host', [[0.433, 0.0, math.radians(2.0), 0.0]], indirect=True)
+@pytest.mark.parametrize('motion', ['pwm', 'ctrl', 'posx'])
+def test_without_the_host_heartbeat_every_motion_stops(host, motion):
+    arm(host)
+    host.send(*{'pwm': ('PWM', 5.0), 'ctrl': ('CTRL', 1), 'posx': ('POSX', 80.0)}[motion])
+    for _ in range(20):                      # moving, with heartbeats (and PWM kept fresh)
+        if motion == 'pwm':
+            host.send('PWM', 5.0)
+        info = host.run()
+    assert info.pwm_pct != 0.0 and info.flags & Flags.CONNECTED
+    host.heartbeat = False                   # the host dies: not a byte more
+    n = len(host.infos())
+    host.run(40)
+    infos = host.infos()[n:]
+    stopped = [k for k, i in enumerate(infos) if i.pwm_pct == 0.0]
+    assert stopped and stopped[0] <= 31                # 0.3 s at Ts = 10 ms (+1 cycle)
+    assert all(i.pwm_pct == 0.0 for i in infos[stopped[0]:])
+    last = infos[-1]
+    assert last.flags & Flags.HOST_LOST and not last.flags & (Flags.CONNECTED | Flags.CONTROL_ON
+                                                              | Flags.MANUAL)
+    host.heartbeat = True                    # the host is back: nothing moves until RESET + START
+    host.emu.sim.reset([0.433, 0.0, 0.0, 0.0])   # (and the pole back up by hand)
+    host.send('START')
+    host.send('PWM', 20.0)
+    assert host.run(2).pwm_pct == 0.0 and host.infos()[-1].flags & Flags.HOST_LOST
+    host.send('RESET')
+    host.send('START')
+    host.send('PWM', 20.0)
+    assert host.run(2).pwm_pct == 20.0
+
+
+def test_a_v1_firmware_answers_without_crc():
+    h = Host(FirmwareEmulator('utfpr2022', protocol=1))
+    try:
+        h.ser.write(b'<VER>')
+        h.run(2)
+        assert Frame('VER', (1,)) in h.frames          # read by a v2 parser (negotiation)
+        assert not h.infos() and h.parser.errors['no_crc'] >= 1   # its INFO is refused
+    finally:
+        h.close()
 
 
 @pytest.mark.parametrize('host', [[0.433, 0.0, math.radians(2.0), 0.0]], indirect=True)
@@ -196,14 +245,17 @@ def test_safety_trips_on_sensor_loss_and_zeroes_stale_commands():
     s = BridgeSafety(sensor_timeout=0.1, command_timeout=0.2)
     s.watch(0.0)
     s.on_info(0.0)
-    s.arm(0.0)
+    assert s.arm(0.0)[0]
     assert s.check(0.05) == []
-    s.on_command(0.05)
+    assert s.command(0.0, 0.05) == (0.0, '')
     assert s.check(0.2) == [SENSOR_LOST] and not s.armed and s.tripped
     s.on_info(0.3)
-    assert s.check(0.31) == [SENSOR_BACK] and not s.armed       # stays off until enable
-    s.arm(0.4)
-    s.on_command(0.4)
+    assert s.check(0.31) == [SENSOR_BACK] and not s.armed       # stays off...
+    ok, why = s.arm(0.35)
+    assert not ok and 'call reset' in why                        # ...even on enable
+    s.reset()
+    assert s.arm(0.4)[0]
+    assert s.command(0.0, 0.4)[0] == 0.0
     s.on_info(0.55)
     assert s.check(0.55) == []
     s.on_info(0.65)
@@ -223,3 +275,30 @@ def test_random_fault_rates_garble_and_drop_but_never_corrupt_a_frame():
         assert all(i.t_ms == 10 * i.seq for i in h.infos())
     finally:
         h.close()
+
+
+def test_bridge_safety_second_line_of_defence():
+    from pend_plant.limits import OperatingLimits
+    s = BridgeSafety(u_max=70.0, limits=OperatingLimits.for_rail(0.866))
+    s.watch(0.0)
+    s.on_info(0.0)
+    assert s.command(10.0, 0.0)[0] is None                       # not armed: nothing sent
+    assert s.arm(0.0)[0]
+    u, why = s.command(30.0, 0.01)                               # armed: zero first
+    assert u == 0.0 and 'held at 0' in why
+    assert s.command(0.5, 0.02) == (0.5, '')
+    assert s.command(30.0, 0.03) == (30.0, '')
+    assert s.command(100.0, 0.04)[0] == 70.0                     # clamped to u_max
+    assert s.command(-100.0, 0.05)[0] == -70.0
+    assert s.on_state(0.433, math.radians(30), referenced=True) is None
+    assert s.on_state(0.433, math.radians(40), referenced=False) is None
+    assert 'pole' in s.on_state(0.433, math.radians(40), referenced=True)
+    assert s.tripped and not s.armed and s.command(10.0, 0.06)[0] is None
+    s.reset()
+    assert s.arm(0.1)[0] and s.command(0.0, 0.1)[0] == 0.0
+    u, why = s.command(math.nan, 0.11)                           # NaN: 0 % and a trip
+    assert u == 0.0 and s.tripped and 'non-finite' in why
+    s.reset()
+    assert s.arm(0.2)[0] and not s.on_publishers(1)
+    assert s.on_publishers(2) and s.tripped and 'publish pwm_cmd' in s.reason
+    assert 'cart' in BridgeSafety(limits=OperatingLimits.for_rail(0.866)).limits.violation(0.01, 0)

@@ -1,12 +1,13 @@
-"""Protocol v1: encode/decode, the streaming parser under chunking, malformed input and garbage."""
+"""Protocol v2: CRC, encode/decode, the streaming parser under chunking, malformed input and garbage."""
 import math
 
 import numpy as np
 import pytest
 
 from pend_bridge.kinematics import InfoToJoint, wrap_pct
-from pend_bridge.protocol import (COMMANDS, MAX_FRAME_LEN, PROTOCOL_VERSION, Flags, Frame,
-                                  FrameError, FrameParser, Info, decode, encode, flag_names)
+from pend_bridge.protocol import (COMMANDS, MAX_FRAME_LEN, PROTOCOL_VERSION, REASONS, Flags,
+                                  Frame, FrameError, FrameParser, Info, crc16, decode, encode,
+                                  flag_names)
 from pend_plant import units
 
 SAMPLES = [
@@ -14,8 +15,13 @@ SAMPLES = [
     Frame('SETX'), Frame('SET0'), Frame('SPX', (35.5,)), Frame('POSX', (80.25,)),
     Frame('FAN_SPD', (40,)), Frame('PWM', (-12.5,)), Frame('CTRL', (1,)),
     Frame('GAIN', (-95.7, -445.0, -1.27, 0.01, 0.088, 0.008, 0.078, 0.25)),
-    Frame('INFO', (7, 70, 49.875, -3.125, 12.5, 50.0, 53)),
+    Frame('INFO', (7, 70, 49.875, -3.125, 12.5, 50.0, 53)), Frame('HB'), Frame('RESET'),
 ]
+
+
+def crc(body):
+    """A v2 frame body: ``body*CRC``."""
+    return f'{body}*{crc16(body.encode()):04X}'
 
 
 def stream():
@@ -28,9 +34,46 @@ def test_every_command_round_trips():
         data = frame.encode()
         assert data.startswith(b'<') and data.endswith(b'>')
         assert decode(data[1:-1]) == frame
-    assert encode('PWM', 10) == b'<PWM#10.00>'
-    assert encode('START') == b'<START>'
-    assert encode('INFO', 1, 2, 3.14159, 0, 0, 50, 5) == b'<INFO#1,2,3.142,0.000,0.00,50.00,5>'
+    assert crc16(b'123456789') == 0x29B1                 # CRC-16/CCITT-FALSE check value
+    assert encode('PWM', 10) == b'<PWM#10.00*F070>'
+    assert encode('START') == f'<{crc("START")}>'.encode()
+    assert encode('INFO', 1, 2, 3.14159, 0, 0, 50, 5) == f'<{crc("INFO#1,2,3.142,0.000,0.00,50.00,5")}>'.encode()
+    assert encode('PWM', 10, version=1) == b'<PWM#10.00>'
+
+
+def test_a_flipped_digit_is_caught_by_the_crc():
+    good = encode('PWM', 10.0)
+    assert decode(good[1:-1]) == Frame('PWM', (10.0,))
+    for i in range(1, len(good) - 1):       # every single-character corruption of the body
+        for repl in b'0123456789.#*,-ABCDEF':
+            bad = bytearray(good)
+            if bad[i] == repl:
+                continue
+            bad[i] = repl
+            with pytest.raises(FrameError):
+                decode(bytes(bad[1:-1]))
+    with pytest.raises(FrameError) as err:
+        decode('PWM#90.00*F070')               # v1 decoded this as a valid 90 %
+    assert err.value.reason == 'crc'
+    with pytest.raises(FrameError) as err:
+        decode('PWM#10.00')
+    assert err.value.reason == 'no_crc'
+    # negotiation: VER is read without a CRC, so a v1 firmware is recognised and refused by name
+    assert decode('VER#1') == Frame('VER', (1,))
+    assert decode('PWM#10.00', version=1) == Frame('PWM', (10.0,))
+
+
+def test_encode_refuses_what_the_receiver_would_drop():
+    with pytest.raises(FrameError, match='outside'):
+        encode('GAIN', 1e12, 0, 0, 0.01, 0, 0, 0, 0.25)
+    with pytest.raises(FrameError, match='outside'):
+        encode('GAIN', 1, 0, 0, 0.00004, 0, 0, 0, 0.25)       # 0.0000 on the wire
+    with pytest.raises(FrameError, match='outside'):
+        encode('INFO', 1, 2, 1e9, 0, 0, 50, 5)
+    with pytest.raises(FrameError, match='outside'):
+        encode('INFO', 1, 2, 50, 0, 0, 500, 5)
+    longest = encode('GAIN', *[-9999.9999] * 3 + [99.9999] + [9999.9999] * 3 + [99.9999])
+    assert len(longest) - 2 <= MAX_FRAME_LEN
 
 
 @pytest.mark.parametrize('command, values, why', [
@@ -42,16 +85,20 @@ def test_encode_refuses_bad_values(command, values, why):
         encode(command, *values)
 
 
-@pytest.mark.parametrize('body, why', [
-    ('PWM#abc', 'not a number'), ('PWM#nan', 'not a number'), ('PWM#1,2', 'needs 1'),
-    ('INFO#1,2,3', 'needs 7'), ('HELLO', 'unknown'), ('pwm#1', 'bad command'),
-    ('', 'bad command'), ('INFO#1.5,2,3,4,5,6,7', 'not an integer'),
-    ('INFO#1,2,3,4,5,6,999', 'outside'), ('PWM#1e999', 'not finite'),
-    (b'PWM#\xff', 'non-ASCII'), ('GAIN#1,2,3,0,1,2,3,4', 'outside'),
+@pytest.mark.parametrize('body, why, reason', [
+    ('PWM#abc', 'not a number', 'field_value'), ('PWM#nan', 'not a number', 'field_value'),
+    ('PWM#1,2', 'needs 1', 'field_count'), ('INFO#1,2,3', 'needs 7', 'field_count'),
+    ('HELLO', 'unknown', 'unknown_command'), ('pwm#1', 'bad command', 'syntax'),
+    ('', 'bad command', 'syntax'), ('INFO#1.5,2,3,4,5,6,7', 'not an integer', 'field_value'),
+    ('INFO#1,2,3,4,5,6,99999', 'outside', 'field_value'),
+    ('PWM#1e999', 'not finite', 'field_value'), ('GAIN#1,2,3,0,1,2,3,4', 'outside', 'field_value'),
 ])
-def test_decode_says_why_a_frame_is_malformed(body, why):
-    with pytest.raises(FrameError, match=why):
-        decode(body)
+def test_decode_says_why_a_frame_is_malformed(body, why, reason):
+    with pytest.raises(FrameError, match=why) as err:
+        decode(crc(body))
+    assert err.value.reason == reason
+    with pytest.raises(FrameError, match='non-ASCII'):
+        decode(b'PWM#\xff')
 
 
 def test_parser_gives_the_same_frames_for_every_split_point():
@@ -67,9 +114,9 @@ def test_parser_gives_the_same_frames_for_every_split_point():
 
 def test_malformed_frames_are_counted_and_skipped_keeping_the_good_ones():
     good = [Frame('PWM', (1.0,)), Frame('STOP'), Frame('SPX', (20.0,))]
-    data = (b'noise' + good[0].encode() + b'<PWM#x>' + b'<INFO#1,2' + good[1].encode()
-            + b'<BOGUS#1>' + b'<' + b'A' * (MAX_FRAME_LEN + 10) + b'>' + b'>>' + good[2].encode()
-            + b'<PWM#1,2>')
+    data = (b'noise' + good[0].encode() + f'<{crc("PWM#x")}>'.encode() + b'<INFO#1,2'
+            + good[1].encode() + f'<{crc("BOGUS#1")}>'.encode() + b'<' + b'A' * (MAX_FRAME_LEN + 10)
+            + b'>' + b'>>' + good[2].encode() + f'<{crc("PWM#1,2")}>'.encode())
     p = FrameParser()
     frames = []
     for i in range(0, len(data), 7):
@@ -81,7 +128,19 @@ def test_malformed_frames_are_counted_and_skipped_keeping_the_good_ones():
     # skipped outside frames: 'noise', the 10 extra A's, their '>' and '>>'
     assert p.skipped_bytes == len(b'noise') + 10 + 1 + 2
     assert 'needs 1' in p.last_error
-    assert p.errors['truncated frame b\'INFO#1,2\''] == 1
+    assert p.errors['truncated'] == 1 and p.errors['too_long'] == 1
+    assert p.errors['field_value'] == 1 and p.errors['field_count'] == 1
+    assert p.errors['unknown_command'] == 1
+
+
+def test_error_counters_stay_bounded_on_a_noisy_line():
+    rng = np.random.default_rng(11)
+    p = FrameParser()
+    for _ in range(300):     # random frames with random content: one key per reason, no more
+        body = bytes(rng.integers(32, 127, int(rng.integers(0, 40)), dtype=np.uint8))
+        p.feed(b'<' + body + b'>')
+    assert set(p.errors) == set(REASONS)
+    assert sum(p.errors.values()) == p.malformed > 250
 
 
 def test_random_garbage_between_frames_never_loses_a_good_frame():
@@ -92,7 +151,7 @@ def test_random_garbage_between_frames_never_loses_a_good_frame():
             data += rng.integers(0, 256, int(rng.integers(1, 60)), dtype=np.uint8).tobytes()
         f = Frame('INFO', (k, 10 * k, round(rng.uniform(0, 100), 3),
                            round(rng.uniform(-100, 100), 3), round(rng.uniform(-100, 100), 2),
-                           50.0, int(rng.integers(0, 256))))
+                           50.0, int(rng.integers(0, 512))))
         expected.append(f)
         data += f.encode()
     p = FrameParser()
@@ -112,11 +171,11 @@ def test_pure_garbage_never_raises():
     for _ in range(200):
         p.feed(rng.integers(0, 256, 256, dtype=np.uint8).tobytes())
     p.feed(b'<' + bytes(range(256)) + b'>')
-    assert p.feed(b'<STOP>') == [Frame('STOP')]
+    assert p.feed(encode('STOP')) == [Frame('STOP')]
 
 
 def test_info_fields_and_flags():
-    info = Info.from_frame(decode('INFO#5,50,25.000,10.000,-3.50,60.00,53'))
+    info = Info.from_frame(decode(crc('INFO#5,50,25.000,10.000,-3.50,60.00,53')))
     assert info.flags == Flags.CONNECTED | Flags.ABLE | Flags.REF_X | Flags.REF_THETA
     assert flag_names(info.flags) == ['CONNECTED', 'ABLE', 'REF_X', 'REF_THETA']
     assert Info.from_frame(decode(info.encode()[1:-1])) == info

@@ -1,7 +1,8 @@
 """``cascade_pidf``: the thesis' cascade PI-DF as a ROS 2 node (see :mod:`pend_control.node_base`).
 
 Parameters: ``preset`` (read-only: whitebox_rootlocus, armax_rootlocus, ziegler_nichols; sets the
-defaults), ``inner.Kp|Ki|Kd|Tf`` and ``outer.Kp|Ki|Kd|Tf`` in the thesis' percent units, the
+defaults), ``inner.Kp|Ki|Kd|Tf`` and ``outer.Kp|Ki|Kd|Tf`` in the thesis' percent units (inner gains <= 0,
+outer gains >= 0: the other sign is positive feedback and is refused), the
 set-point weights ``b`` and ``c``, ``theta_ref_max`` (rad, limit of the outer loop's output),
 ``u_max`` (% PWM).
 """
@@ -14,6 +15,13 @@ from .node_base import ControllerNode, Spec, run
 from .presets import PRESETS, preset
 
 UNITS = {'Kp': '%PWM/%', 'Ki': '%PWM/(% s)', 'Kd': '%PWM s/%', 'Tf': 's'}
+# The plant's signs (thesis presets): the inner loop pushes the cart under the pole (u = -Kp theta
+# with Kp < 0), the outer loop leans the pole toward the set-point (Kp > 0). A flipped sign is
+# positive feedback, so it is refused rather than run.
+SIGNS = {'inner': (-1e5, 0.0, 'inner-loop gains are <= 0 on this plant (a positive one is '
+                              'positive feedback)'),
+         'outer': (0.0, 1e5, 'outer-loop gains are >= 0 on this plant (a negative one is '
+                             'positive feedback)')}
 
 
 class CascadeNode(ControllerNode):
@@ -33,9 +41,10 @@ class CascadeNode(ControllerNode):
         for loop, what in (('inner', 'theta loop (% of 180 deg in)'),
                            ('outer', 'cart loop (% of rail in, % of 180 deg out)')):
             for gain, value in self.gains[loop].items():
-                lo, hi = (Ts / 2 + 1e-9, 100.0) if gain == 'Tf' else (-1e5, 1e5)
+                lo, hi, why = SIGNS[loop] if gain != 'Tf' else (
+                    Ts / 2 + 1e-9, 100.0, 'the explicit-Euler derivative filter needs Tf > Ts/2')
                 out.append(Spec(f'{loop}.{gain}', value, lo, hi, f'{gain} of the {what}',
-                                UNITS[gain]))
+                                UNITS[gain], why=why))
         return out + [Spec('b', 1.0, 0.0, 1.0, 'proportional set-point weight'),
                       Spec('c', 0.0, 0.0, 1.0, 'derivative set-point weight'),
                       Spec('theta_ref_max', math.radians(10.0), 0.001, 0.6,

@@ -1,29 +1,37 @@
 """What every controller node shares: topics, parameters, services, safety and diagnostics.
 
 Topics: subscribes ``joint_states`` (sensor_msgs/JointState, joints ``cart`` m and ``pole`` rad,
-velocities from ``velocity``) and ``setpoint`` (std_msgs/Float64, cart position in m); publishes
+velocities from ``velocity``; sensor-data QoS, depth 1: only the newest state counts) and ``setpoint`` (std_msgs/Float64, cart position in m); publishes
 ``pwm_cmd`` (std_msgs/Float64, % PWM) once per state message, and ``/diagnostics``
 (diagnostic_msgs/DiagnosticArray) at 2 Hz and on every change of state.
 
 Services: ``~/enable`` (std_srvs/SetBool) starts or stops control; ``~/reset`` (std_srvs/Trigger)
 clears the controller's memory and a trip. The node starts disabled and publishes 0 % until
-enabled. Leaving the operating limits or ``state_timeout`` s without a state message disables
-control (0 % PWM), logs the reason and reports it as ERROR on /diagnostics
-(:class:`pend_control.supervisor.Supervisor`).
+enabled. Leaving the operating limits, ``state_timeout`` s without a state message, a non-finite
+state or a state whose header stamp is more than ``max_state_age`` s away from the node's clock
+(a replayed bag, a stalled publisher) trips control (0 % PWM at once), logs the reason and
+reports it as ERROR on /diagnostics (:class:`pend_control.supervisor.Supervisor`). A trip latches:
+``~/enable`` is refused until ``~/reset``. SIGINT and SIGTERM publish a final 0 % before the node
+exits (:func:`run`).
 
 Parameters (all declared with descriptors and ranges; changes apply live, without resetting the
 controller or the plant; NaN, inf, wrong types and out-of-range values are refused with a reason):
 the controller's own (see each node) plus ``u_max`` (% PWM), ``state_timeout`` (s),
-``cart_min``/``cart_max`` (m), ``theta_max`` (rad), and the read-only ``model``.
+``max_state_age`` (s), ``cart_min``/``cart_max`` (m), ``theta_max`` (rad, at most the 36 deg of
+the firmware's checkLimits()), and the read-only ``model``.
 """
 import math
+import signal
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (FloatingPointRange, ParameterDescriptor, ParameterType,
                                 SetParametersResult)
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data, QoSProfile
+from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import SetBool, Trigger
@@ -37,9 +45,10 @@ from .supervisor import TRIPPED, Supervisor
 class Spec:
     """A floating-point parameter: name, default, [lo, hi], unit and meaning."""
 
-    def __init__(self, name, default, lo, hi, doc, unit=''):
+    def __init__(self, name, default, lo, hi, doc, unit='', why=''):
         self.name, self.default, self.lo, self.hi, self.doc, self.unit = (
             name, float(default), float(lo), float(hi), doc, unit)
+        self.why = why          # the reason of the range, said when a value is refused
 
     def descriptor(self):
         return ParameterDescriptor(
@@ -55,7 +64,8 @@ class Spec:
         if not math.isfinite(value):
             raise ValueError(f'{self.name} = {value} is not finite')
         if not self.lo <= value <= self.hi:
-            raise ValueError(f'{self.name} = {value} is outside [{self.lo}, {self.hi}] {self.unit}')
+            raise ValueError(f'{self.name} = {value} is outside [{self.lo}, {self.hi}] {self.unit}'
+                             + (f': {self.why}' if self.why else ''))
         return value
 
 
@@ -78,9 +88,12 @@ class ControllerNode(Node):
         self._specs = {s.name: s for s in self.specs(self.model) + [
             Spec('u_max', 70.0, 1.0, 100.0, 'output limit (the thesis firmware used 70)', '% PWM'),
             Spec('state_timeout', 0.1, 0.005, 10.0, 'joint_states silence that stops control', 's'),
+            Spec('max_state_age', 0.5, 0.01, 10.0, 'a state stamped further than this from now '
+                 'trips control (replayed or stalled data)', 's'),
             Spec('cart_min', limits.cart_min, 0.0, max(rail, 0.866), 'lowest cart position', 'm'),
             Spec('cart_max', limits.cart_max, 0.0, max(rail, 0.866), 'highest cart position', 'm'),
-            Spec('theta_max', limits.theta_max, 0.01, math.pi / 2, 'largest |theta|', 'rad')]}
+            Spec('theta_max', limits.theta_max, 0.01, limits.theta_max, 'largest |theta|', 'rad',
+                 why='beyond the firmware\'s +-36 deg checkLimits() the pole cannot be caught')]}
         values = {}
         for spec in self._specs.values():
             values[spec.name] = spec.check(self.declare_parameter(
@@ -91,10 +104,14 @@ class ControllerNode(Node):
         self.setpoint = None
         self._enable_x = None
         self._last_state = None
+        self.max_state_age = values['max_state_age']
+        self.rejected_states = 0
         self.add_on_set_parameters_callback(self._on_params)
         self._pub = self.create_publisher(Float64, 'pwm_cmd', 10)
         self._diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_subscription(JointState, 'joint_states', self._on_state, 10)
+        # only the newest state matters to a controller: a queue would feed it old states late
+        self.create_subscription(JointState, 'joint_states', self._on_state,
+                                 QoSProfile(**{**_qos_fields(qos_profile_sensor_data), 'depth': 1}))
         self.create_subscription(Float64, 'setpoint', self._on_setpoint, 10)
         self.create_service(SetBool, '~/enable', self._on_enable)
         self.create_service(Trigger, '~/reset', self._on_reset)
@@ -133,6 +150,8 @@ class ControllerNode(Node):
             try:
                 if name == 'state_timeout':
                     self.supervisor.set_timeout(value)
+                elif name == 'max_state_age':
+                    self.max_state_age = value
                 elif name not in new:
                     self.apply(self.controller, name, value)
             except ValueError as exc:
@@ -149,8 +168,22 @@ class ControllerNode(Node):
             self.get_logger().warn('joint_states without cart and pole positions and velocities',
                                    throttle_duration_sec=2.0)
             return
+        now = self._now()
+        stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        if not abs(now - stamp) <= self.max_state_age:
+            # a replayed bag or a stalled publisher: acting on it would steer the real plant with
+            # the past. Never observed, so a running controller also trips on its watchdog.
+            self.rejected_states += 1
+            why = (f'state stamped {now - stamp:.3f} s from now (max_state_age '
+                   f'{self.max_state_age} s): replayed or stale data')
+            if self.supervisor.running:
+                self.supervisor.trip(why)
+                self._tripped(why)
+            else:
+                self.get_logger().warn(f'ignored a {why}', throttle_duration_sec=2.0)
+            return
         self._last_state = meas
-        why = self.supervisor.observe(self._now(), meas)
+        why = self.supervisor.observe(now, meas)
         if why:
             self._tripped(why)
         u = 0.0
@@ -213,6 +246,7 @@ class ControllerNode(Node):
         status.message = sup.reason
         status.values = [KeyValue(key='state', value=sup.state),
                          KeyValue(key='setpoint_m', value=str(self.setpoint)),
+                         KeyValue(key='rejected_states', value=str(self.rejected_states)),
                          KeyValue(key='last_state', value=str(self._last_state))]
         msg = DiagnosticArray()
         msg.header.stamp = self.get_clock().now().to_msg()
@@ -220,14 +254,33 @@ class ControllerNode(Node):
         self._diag.publish(msg)
 
     def stop_motor(self):
+        """Publish 0 % and wait (briefly) until the subscribers have it: the last word to the
+        motor must not be lost in the shutdown."""
+        self.supervisor.disable('node shutting down')
         try:
             self._pub.publish(Float64(data=0.0))
-        except Exception:   # context already shut down
-            pass
+            self._pub.wait_for_all_acked(Duration(seconds=0.5))
+            self.get_logger().info('shutting down: published pwm_cmd 0 %')
+        except Exception as exc:   # never hide it: the bridge's command_timeout is the fallback
+            print(f'{self.get_name()}: could not publish the final 0 %: {exc}', flush=True)
+
+
+def _qos_fields(profile):
+    return {k: getattr(profile, k) for k in ('history', 'reliability', 'durability')}
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
 
 
 def run(node_class, args=None):
-    rclpy.init(args=args)
+    """Spin a controller node; SIGINT/SIGTERM end it with a final 0 % on ``pwm_cmd``.
+
+    rclpy's own signal handler would shut the context down before that last message could be
+    sent, so Python handles the signals and the context stays valid until ``stop_motor`` ran."""
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGINT, signal.default_int_handler)   # even if started with SIGINT ignored
+    signal.signal(signal.SIGTERM, _interrupt)
     node = node_class()
     try:
         rclpy.spin(node)

@@ -1,8 +1,10 @@
 """Safety supervisor shared by every controller node: operating limits and a sensor watchdog.
 
 Plain Python (no ROS). States: ``disabled`` (start; after ``disable()``), ``running``,
-``tripped`` (left the operating limits or lost the state messages; the reason is kept). Only a
-running supervisor lets a command through; otherwise :meth:`command` returns 0 % PWM. The firmware
+``tripped`` (left the operating limits, lost the state messages, got a non-finite or stale state;
+the reason is kept). A trip latches: :meth:`enable` refuses until :meth:`disable` (the nodes'
+``~/reset``) clears it. Only a running supervisor lets a command through; otherwise
+:meth:`command` returns 0 % PWM. The firmware
 did the same in ``checkLimits()`` (SPEC section 1): cart within 5-95 % of the rail, |theta| <= 36 deg.
 """
 import math
@@ -35,7 +37,10 @@ class Supervisor:
         return self.state == RUNNING
 
     def enable(self, now):
-        """Try to start control; (success, message). Refused outside the limits or without data."""
+        """Try to start control; (success, message). Refused while tripped (a trip is cleared only
+        by an explicit reset), outside the limits or without recent data."""
+        if self.state == TRIPPED:
+            return False, f'tripped ({self.reason}): call reset before enable'
         if self.last_measurement is None or self.stale(now):
             return False, 'no recent state message: cannot enable'
         why = self.limits.violation(self.last_measurement[0], self.last_measurement[2])

@@ -49,3 +49,15 @@ def test_watchdog_trips_when_states_stop():
     assert 'no state message' in why and s.state == TRIPPED
     s.disable()
     assert s.state == DISABLED
+
+
+def test_a_trip_latches_until_an_explicit_reset():
+    s = sup()
+    s.observe(0.0, (0.433, 0, 0, 0))
+    s.enable(0.0)
+    assert 'pole' in s.observe(0.01, (0.433, 0, math.radians(40), 0))
+    s.observe(0.02, (0.433, 0, 0, 0))                      # back inside, fresh data
+    ok, msg = s.enable(0.02)
+    assert not ok and 'call reset' in msg and s.state == TRIPPED
+    s.disable('trip cleared by reset')                      # what ~/reset does
+    assert s.enable(0.02)[0] and s.state == RUNNING
