@@ -24,7 +24,10 @@ pytestmark = pytest.mark.ros
 @pytest.fixture
 def emulator():
     # a viscous cart, so that a short push does not coast into the end stop
-    model = load_model('utfpr2022').with_effects(parse_effect('cart_viscous:b_v=2.0'))
+    # a viscous cart and a stiff pivot: a short push neither coasts into the end stop nor lets
+    # the pole fall past the bridge's own limit check
+    model = load_model('utfpr2022').with_effects(parse_effect('cart_viscous:b_v=5.0'),
+                                                 parse_effect('pole_coulomb:b_c=2.0'))
     emu = FirmwareEmulator(model, [0.433, 0.0, 0.0, 0.0]).start()
     yield emu
     emu.close()
@@ -52,7 +55,7 @@ def test_bridge_streams_si_states_obeys_commands_and_stops_safely(launch, probe,
     assert 'not referenced' in bridge_status(diags)[1] or probe.spin_until(
         lambda: 'not referenced' in bridge_status(diags)[1], 3)
 
-    reply = probe.call(Trigger, 'reference', Trigger.Request())
+    reply = probe.call(Trigger, '/serial_bridge/reference', Trigger.Request())
     assert reply.success, reply.message
     n = len(states)
     assert probe.spin_until(lambda: len(states) > n + 5)
@@ -66,8 +69,10 @@ def test_bridge_streams_si_states_obeys_commands_and_stops_safely(launch, probe,
     assert bridge.wait_for_output('pwm_cmd ignored: not enabled', 3)
     assert all(f.values[0] == 0.0 for _, f in emu.received if f.command == 'PWM')
 
-    reply = probe.call(SetBool, 'enable', SetBool.Request(data=True))
+    reply = probe.call(SetBool, '/serial_bridge/enable', SetBool.Request(data=True))
     assert reply.success, reply.message
+    pub.publish(Float64(data=0.0))                     # after enable the first command is 0
+    probe.spin_for(0.02)
     n0 = len(states)
     x_start = states[-1].position[0]
     for _ in range(25):                                # 0.25 s of +10 % PWM at 100 Hz
@@ -105,7 +110,11 @@ def test_bridge_streams_si_states_obeys_commands_and_stops_safely(launch, probe,
     assert probe.spin_until(lambda: len(states) > n + 20, 3)
 
     # the firmware goes silent: ERROR on /diagnostics, PWM 0 and STOP sent, trip latched
-    reply = probe.call(SetBool, 'enable', SetBool.Request(data=True))
+    reply = probe.call(SetBool, '/serial_bridge/enable', SetBool.Request(data=True))
+    assert reply.success, reply.message
+    # stamps come from the firmware's t_ms: uniform at Ts whatever the host's receive times
+    stamps = [s.header.stamp.sec + s.header.stamp.nanosec * 1e-9 for s in states[-20:]]
+    assert np.allclose(np.diff(stamps), 0.01, atol=2e-3), np.diff(stamps)
     assert reply.success, reply.message
     t_mute = emu.sim.t
     emu.mute(1.5)
@@ -122,6 +131,11 @@ def test_bridge_streams_si_states_obeys_commands_and_stops_safely(launch, probe,
     pub.publish(Float64(data=10.0))
     probe.spin_for(0.1)
     assert emu.last_pwm_command()[1] == 0.0
+    reply = probe.call(SetBool, '/serial_bridge/enable', SetBool.Request(data=True))
+    assert not reply.success and 'call reset' in reply.message    # latched until reset
+    reply = probe.call(Trigger, '/serial_bridge/reset', Trigger.Request())
+    assert reply.success, reply.message
+    assert probe.call(SetBool, '/serial_bridge/enable', SetBool.Request(data=True)).success
 
     # Ctrl-C: PWM 0 and STOP, exit 0
     n_stop = len(emu.commands('STOP'))
@@ -162,21 +176,21 @@ def test_emulator_executable_and_a_bridge_started_without_port(launch, probe, tm
     assert probe.spin_until(lambda: len(states) >= 20, 10), bridge.output()
     assert probe.spin_until(lambda: 'CONNECTED' in bridge_status(diags)[2].get(
         'firmware_flags', ''), 5), bridge_status(diags)
-    assert bridge_status(diags)[2]['protocol_firmware'] == '1'
+    assert bridge_status(diags)[2]['protocol_firmware'] == '2'
 
     # the firmware's own cascade PI-DF: set-point over ROS (m -> SPX %), switched on by service
-    assert probe.call(Trigger, 'reference', Trigger.Request()).success
+    assert probe.call(Trigger, '/serial_bridge/reference', Trigger.Request()).success
     sp = probe.node.create_publisher(Float64, 'setpoint', 10)
     assert probe.spin_until(lambda: sp.get_subscription_count() > 0, 5)
     sp.publish(Float64(data=0.52))
-    reply = probe.call(SetBool, 'onboard_control', SetBool.Request(data=True))
+    reply = probe.call(SetBool, '/serial_bridge/onboard_control', SetBool.Request(data=True))
     assert reply.success, reply.message
     probe.spin_for(2.5)
     assert states[-1].position[0] == pytest.approx(0.52, abs=0.02)
     assert max(abs(s.position[1]) for s in states[-50:]) < 0.02
     assert 'CONTROL_ON' in bridge_status(diags)[2]['firmware_flags']
 
-    reply = probe.call(SetBool, 'enable', SetBool.Request(data=False))
+    reply = probe.call(SetBool, '/serial_bridge/enable', SetBool.Request(data=False))
     assert reply.success, reply.message
     assert emu.stop() == 0
     assert probe.spin_until(lambda: bridge_status(diags)[0] == 2, 5)   # link or data lost

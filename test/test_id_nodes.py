@@ -132,7 +132,7 @@ def test_recorder_sigterm_then_replay_at_recorded_timing(launch, probe, tmp_path
     probe.node.destroy_publisher(pub)
 
     got, stamps = [], []
-    sub = probe.node.create_subscription(Float64, 'pwm_cmd', lambda m, info: (got.append(m.data), stamps.append(
+    sub = probe.node.create_subscription(Float64, '/replay/pwm_cmd', lambda m, info: (got.append(m.data), stamps.append(
         info['source_timestamp'])), 1000)
 
     def replay(params):

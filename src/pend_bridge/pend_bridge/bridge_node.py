@@ -202,7 +202,8 @@ class SerialBridge(Node):
         self.get_logger().info(f'connected to {self.link.port}; asking the firmware version')
         self.link.send('PWM', 0.0)
         self.link.send('STOP')
-        self.link.send('VER')
+        # negotiation: VER without a CRC, so that a v1 firmware understands and answers it
+        self.link.send_raw(encode('VER', version=1))
         self.link.send('GAIN', *self.p['gains'])
         self.link.send('FAN_SPD', self.p['fan_pct'])
 
@@ -251,8 +252,10 @@ class SerialBridge(Node):
         elif frame.command == 'VER':
             self.version = frame.values[0] if frame.values else None
             if self.version != PROTOCOL_VERSION:
-                self.get_logger().error(f'firmware speaks protocol v{self.version}, this bridge '
-                                        f'v{PROTOCOL_VERSION}: commands are not forwarded')
+                self.get_logger().error(
+                    f'firmware speaks protocol v{self.version}, this bridge v{PROTOCOL_VERSION} '
+                    '(CRC on every frame, host heartbeat): refused, nothing is forwarded; flash '
+                    'the firmware of src/pend_bridge/firmware')
                 self.safety.disarm(f'protocol mismatch: firmware v{self.version}, bridge '
                                    f'v{PROTOCOL_VERSION}')
                 self.link.send('STOP')
@@ -318,10 +321,12 @@ class SerialBridge(Node):
     def _link_problem(self):
         if self.link.state != OPEN:
             return f'serial link {self.link.state}: {self.link.error}'
+        if self.version is not None and self.version != PROTOCOL_VERSION:
+            return f'firmware protocol v{self.version}, bridge v{PROTOCOL_VERSION}'
         if self.safety.sensor_lost or self.info is None:
             return 'no INFO frames from the firmware'
         if self.version != PROTOCOL_VERSION:
-            return f'firmware protocol v{self.version}, bridge v{PROTOCOL_VERSION}'
+            return 'the firmware did not answer VER'
         return None
 
     def _on_reference(self, request, response):

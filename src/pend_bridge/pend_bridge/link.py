@@ -70,7 +70,10 @@ class SerialLink:
     def send(self, command, *values):
         """Encode and write one frame; False if the port is closed or the write failed. A frame
         that cannot be encoded raises FrameError (check values before they get here)."""
-        data = encode(command, *values)
+        return self.send_raw(encode(command, *values))
+
+    def send_raw(self, data):
+        """Write already-encoded bytes (version negotiation); False if closed or failed."""
         with self._write_lock:
             ser = self._ser
             if ser is None:

@@ -53,7 +53,8 @@ class Spec:
     def descriptor(self):
         return ParameterDescriptor(
             name=self.name, type=ParameterType.PARAMETER_DOUBLE,
-            description=f'{self.doc} [{self.unit}]' if self.unit else self.doc,
+            description=(f'{self.doc} [{self.unit}]' if self.unit else self.doc)
+            + (f' ({self.why})' if self.why else ''),
             floating_point_range=[FloatingPointRange(from_value=self.lo, to_value=self.hi, step=0.0)])
 
     def check(self, value):

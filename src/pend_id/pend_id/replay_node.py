@@ -6,10 +6,18 @@ stamps keep their recorded values. Message ``k`` goes out ``(t_k - t_0) / rate``
 (``t`` the recorded receive time). With ``loop`` the bag restarts after its last message; otherwise
 the node exits when the bag is done.
 
+Safety: a replay must never drive a live plant. Commands and plant states (:data:`LIVE_TOPICS`:
+``pwm_cmd``, ``joint_states``, ``pwm_applied``, ``setpoint``, ``cart_goto``) are published under
+``replay/`` (``/replay/joint_states``, ...) unless ``live_control`` is true, in so many words; and even
+then the node refuses to start while another node publishes ``joint_states`` or ``pwm_applied`` (a
+plant or a bridge is up). Controllers also reject the recorded, stale header stamps.
+
 Parameters: ``bag`` (folder; if empty at start, the node waits until it is set, then plays it),
 ``topics`` (string[]; empty = all), ``rate`` (time factor > 0, 2 = twice as fast; may be changed while
 playing), ``loop`` (bool, may be changed while playing), ``delay`` (s to wait before the first message,
-for subscribers to connect).
+for subscribers to connect), ``live_control`` (bool, read-only, default false: see above), ``clock``
+(bool, read-only: publish ``/clock`` (rosgraph_msgs/Clock) from the bag's recorded times, for nodes run
+with ``use_sim_time``).
 """
 import os
 import threading
@@ -21,9 +29,16 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
 
 from .bagfile import BagError, bag_info, iter_raw
 from .nodes.common import describe, message_class, number_in, set_result, validate
+
+LIVE_TOPICS = ('pwm_cmd', 'joint_states', 'pwm_applied', 'setpoint', 'cart_goto')
+"""Topics that move or describe the real plant: replayed under ``replay/`` unless ``live_control``."""
+PLANT_TOPICS = ('joint_states', 'pwm_applied')
+"""Published by a live plant (``plant_sim``, ``serial_bridge``): with ``live_control`` the replay
+refuses while another node publishes one of them."""
 
 RULES = {'rate': number_in(0.0, 100.0, '(time factor)', open_low=True), 'delay': number_in(0.0, 60.0, 's')}
 
@@ -38,6 +53,14 @@ class Replay(Node):
         self.declare_parameter('loop', False, describe('restart the bag after its last message'))
         self.declare_parameter('delay', 1.0, describe('s before the first message', lo=0.0, hi=60.0,
                                                       read_only=True))
+        self.declare_parameter('live_control', False, describe(
+            'publish pwm_cmd, joint_states, pwm_applied, setpoint, cart_goto under their own names '
+            '(else under replay/); refused while a plant publishes', read_only=True))
+        self.declare_parameter('clock', False, describe('publish /clock from the recorded times',
+                                                        read_only=True))
+        self.live = bool(self.get_parameter('live_control').value)
+        self._clock_pub = (self.create_publisher(Clock, '/clock', 10)
+                           if self.get_parameter('clock').value else None)
         p = {n: self.get_parameter(n).value for n in ('bag', 'topics', 'rate', 'loop', 'delay')}
         reason = validate(RULES, p)
         if reason:
@@ -69,11 +92,31 @@ class Replay(Node):
             raise ValueError(f'{path}: no messages to play')
         return path, topics, info['duration_s']
 
+    def out_topic(self, topic):
+        """Where a recorded topic is published: commands and plant states under replay/."""
+        name = topic.lstrip('/')
+        return topic if self.live or name not in LIVE_TOPICS else f'/replay/{name}'
+
+    def live_plant(self):
+        """The plant topics someone else publishes now ('' if none)."""
+        for name in PLANT_TOPICS:
+            own = 1 if any(t.lstrip('/') == name for t in getattr(self, 'topics', ())) else 0
+            if self.count_publishers(f'/{name}') > own:
+                return name
+        return ''
+
     def _begin(self, path, topics, duration):
         qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        if self.live:
+            busy = self.live_plant()
+            if busy:
+                raise ValueError(f'live_control refused: another node publishes /{busy} (a plant or '
+                                 'a bridge is running); a replay must not drive it')
         self.path, self.topics = path, list(topics)
-        self.pubs = {t: self.create_publisher(message_class(typ), t, qos) for t, typ in topics.items()}
-        self.get_logger().info(f'playing {path} ({duration:.2f} s, {", ".join(self.topics)}) at rate '
+        self.pubs = {t: self.create_publisher(message_class(typ), self.out_topic(t), qos)
+                     for t, typ in topics.items()}
+        self.get_logger().info(f'playing {path} ({duration:.2f} s, '
+                               f'{", ".join(self.out_topic(t) for t in self.topics)}) at rate '
                                f'{self.rate:g}{", looping" if self.loop else ""}')
         self._thread = threading.Thread(target=self._play, args=(self.get_parameter('delay').value,),
                                         daemon=True)
@@ -98,7 +141,10 @@ class Replay(Node):
             if 'loop' in values:
                 self.loop = bool(values['loop'])
             if opened:
-                self._begin(*opened)
+                try:
+                    self._begin(*opened)
+                except ValueError as err:
+                    reason = str(err)
         return set_result(reason)
 
     def _wait_until(self, target):
@@ -133,7 +179,14 @@ class Replay(Node):
                     if not self._wait_until(target):
                         return
                     try:
+                        if self.live and topic.lstrip('/') in LIVE_TOPICS and self.live_plant():
+                            self.get_logger().error('replay stopped: a plant started publishing')
+                            return
                         self.pubs[topic].publish(data)
+                        if self._clock_pub is not None:
+                            msg = Clock()
+                            msg.clock.sec, msg.clock.nanosec = divmod(t_ns, 1_000_000_000)
+                            self._clock_pub.publish(msg)
                     except Exception:              # the context went down under us (Ctrl-C)
                         if not rclpy.ok():
                             return
