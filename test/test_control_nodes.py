@@ -208,7 +208,8 @@ def test_leaving_the_limits_or_losing_states_stops_the_motor(launch, probe_facto
                                              for d in probe.diag))
     assert ctrl.wait_for_output('control stopped: pole at 40.0 deg', 2.0)
     feed(0.3, 0.433, 0.03)                                          # back inside: stays off
-    assert all(u == 0.0 for t, u in probe.pwm if t > t_out)
+    # (the first command after t_out may answer a state sent before it, as above)
+    assert all(u == 0.0 for u in [u for t, u in probe.pwm if t > t_out][1:])
     # reset clears the trip, enable again, then the state messages stop
     assert probe.call(Trigger, '/cascade_pidf/reset', Trigger.Request()).success
     assert probe.enable().success
