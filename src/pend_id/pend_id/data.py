@@ -17,7 +17,11 @@ Sources:
 * rosbag2 (a bag directory with ``metadata.yaml``, MCAP or sqlite3 storage, or a single ``.mcap`` /
   ``.db3`` file), topics ``joint_states`` (``sensor_msgs/JointState``, joints ``cart`` [m] and ``pole``
   [rad]), ``pwm_cmd`` (``std_msgs/Float64``, %) and optionally ``setpoint`` (``std_msgs/Float64``, m).
-  The run is sampled at the joint_states header stamps (receive stamps if the header is zero);
+  The run is sampled at the joint_states header stamps (receive stamps if the header is zero),
+  put onto a fitted uniform grid: stamps may jitter by up to ``JITTER_TOL`` (25 %) of Ts, the
+  plant's clock may drift from the host's (the fitted Ts absorbs it), up to ``MAX_FILL`` (2) lost
+  samples in a row are filled by linear interpolation and a longer gap splits the run into
+  segments ``name#1``, ``name#2``, ... (see :func:`_grid`);
   pwm_cmd and setpoint are resampled by zero-order hold: ``u[k]`` is the latest command received
   before state ``k + 1`` arrived, i.e. the command in force over the interval [t_k, t_k+1). A command
   published in reply to state ``k`` is thus ``u[k]``, the convention of the thesis CSV files
@@ -192,6 +196,43 @@ def _check_uniform(path, t):
 
 # ---------------------------------------------------------------------------------------------- bags
 
+JITTER_TOL = 0.25
+"""Largest deviation of a bag's sample stamp from its fitted uniform grid, as a fraction of Ts."""
+
+MAX_FILL = 2
+"""Most consecutive lost samples (seq gaps) a bag's run is filled across, by linear interpolation
+of the positions; a longer gap splits the run."""
+
+
+def _grid(path, t):
+    """Sample times of a live recording onto a uniform grid: (slot of each sample, fitted time of
+    every slot s, fitted Ts s).
+
+    Each step is a whole number of periods (``round(dt / Ts)``, Ts the median step; a step that
+    rounds to 0 periods is an error), so lost samples leave empty slots. A straight line fitted to
+    time against slot gives Ts and absorbs a clock that drifts from the host's; every stamp must
+    then lie within ``JITTER_TOL * Ts`` of it."""
+    dt = np.diff(t)
+    Ts = float(np.median(dt))
+    if not Ts > 0:
+        raise DataError(f'{path}: time does not increase (median step {Ts} s)')
+    steps = np.rint(dt / Ts).astype(np.int64)
+    if (steps < 1).any():
+        k = int(np.flatnonzero(steps < 1)[0])
+        raise DataError(f'{path}: non-uniform time: step {dt[k]:.6g} s between samples {k} and '
+                        f'{k + 1} (t = {t[k]:.6g} s -> {t[k + 1]:.6g} s), expected Ts = {Ts:.6g} s')
+    slots = np.r_[0, np.cumsum(steps)]
+    b, a = np.polyfit(slots, t, 1)
+    resid = t - (a + b * slots)
+    bad = np.flatnonzero(np.abs(resid) > JITTER_TOL * b)
+    if bad.size:
+        k = int(bad[0])
+        raise DataError(f'{path}: non-uniform time: sample {k} (t = {t[k]:.6g} s) lies '
+                        f'{resid[k] * 1e3:+.3g} ms off the uniform grid of Ts = {b:.6g} s (more '
+                        f'than {JITTER_TOL:.0%} of Ts; {bad.size} such samples)')
+    return slots, a + b * np.arange(slots[-1] + 1), float(b)
+
+
 def _topic(conns, name):
     return [c for c in conns if c.topic.lstrip('/') == name]
 
@@ -244,34 +285,47 @@ def _load_bag(path):
         bad = np.flatnonzero(~np.isfinite(arr))
         if bad.size:
             raise DataError(f'{path}: NaN in joint_states {name} at sample {bad[0]}')
-    # States lost on a live system (a missed message, a stalled node) leave gaps of whole sample
-    # periods: the run is split there into segments, each with its own initial conditions, as a
-    # multi-experiment data set; jitter that is not such a gap is still an error.
-    dt = np.diff(t)
-    Ts0 = float(np.median(dt)) if len(dt) else 0.0
-    cuts = np.flatnonzero(dt > (1.0 + 10 * TIME_TOL) * Ts0) + 1 if Ts0 > 0 else np.array([], int)
-    # interval ends: the receipt of the next state (one period on, where it was lost); the last
+    # Real timing (a bridge on a real plant): stamps jitter around a uniform grid, frames get lost,
+    # the plant's clock drifts from the host's. The stamps are put onto a fitted grid (_grid);
+    # up to MAX_FILL lost samples in a row are filled, a longer gap splits the run into segments,
+    # each with its own initial conditions (a multi-experiment data set).
+    slots, grid_s, Ts0 = _grid(path, t)
+    n = int(slots[-1]) + 1
+    lat = int(np.median(recv_ns - t_ns))
+    recv_full = t_ns[0] + np.rint(grid_s * 1e9).astype(np.int64) + lat
+    recv_full[slots] = recv_ns
+    idx = np.arange(n)
+    x, theta = np.interp(idx, slots, x), np.interp(idx, slots, theta)
+    gaps = np.diff(slots) - 1
+    long_gap = np.flatnonzero(gaps > MAX_FILL)
+    bounds = [(0, int(slots[long_gap[0]]) + 1 if len(long_gap) else n)]
+    for j, g in enumerate(long_gap):
+        start = int(slots[g + 1])
+        stop = int(slots[long_gap[j + 1]]) + 1 if j + 1 < len(long_gap) else n
+        bounds.append((start, stop))
+    # interval ends: the receipt of the next state (one period on at a segment's end); the last
     # state holds the last command
-    ends = np.append(recv_ns[1:], np.iinfo(np.int64).max)
-    ends[cuts - 1] = recv_ns[cuts - 1] + int(round(Ts0 * 1e9))
+    Ts_ns = int(round(Ts0 * 1e9))
+    ends = np.append(recv_full[1:], np.iinfo(np.int64).max)
+    for _, stop in bounds[:-1]:
+        ends[stop - 1] = recv_full[stop - 1] + Ts_ns
     u = _hold(path, 'pwm_cmd', pwm, ends)
     if applied:
-        u = _applied(u, recv_ns, applied)
+        u = _applied(u, recv_full, applied)
     setpoint = _hold(path, 'setpoint', sp, ends) if sp else None
     name = path.stem if path.is_file() else path.name
     runs = []
-    for k, (a, b) in enumerate(zip(np.r_[0, cuts], np.r_[cuts, len(t)])):
-        if b - a < MIN_SAMPLES and len(cuts):
+    split = len(bounds) > 1
+    for k, (a, b) in enumerate(bounds):
+        if b - a < MIN_SAMPLES and split:
             continue                     # a scrap between two gaps
-        seg = t[a:b] - t[a]
-        if b - a > 1:
-            _check_uniform(path, seg)
-        runs.append(Run(name=f'{name}#{k + 1}' if len(cuts) else name, t=seg, u=u[a:b], x=x[a:b],
-                        theta=theta[a:b], setpoint=None if setpoint is None else setpoint[a:b],
-                        Ts=Ts0, source=str(path)))
+        runs.append(Run(name=f'{name}#{k + 1}' if split else name, t=np.arange(b - a) * Ts0,
+                        u=u[a:b], x=x[a:b], theta=theta[a:b],
+                        setpoint=None if setpoint is None else setpoint[a:b], Ts=Ts0,
+                        source=str(path)))
     if not runs:
         raise DataError(f'{path}: too few samples between the gaps of the recording '
-                        f'({len(cuts)} gaps, no stretch of {MIN_SAMPLES} uniform samples)')
+                        f'({len(bounds) - 1} gaps, no stretch of {MIN_SAMPLES} uniform samples)')
     return runs
 
 

@@ -96,7 +96,7 @@ TS = get_typestore(Stores.ROS2_JAZZY)
 
 
 def write_bag(path, storage, n=30, topics=('joint_states', '/pwm_cmd', 'setpoint'), with_messages=True,
-              skip=(), jitter_at=None):
+              skip=(), jitter_at=None, stamps=None):
     JointState = TS.types['sensor_msgs/msg/JointState']
     Header = TS.types['std_msgs/msg/Header']
     Time = TS.types['builtin_interfaces/msg/Time']
@@ -110,7 +110,7 @@ def write_bag(path, storage, n=30, topics=('joint_states', '/pwm_cmd', 'setpoint
         if not with_messages:
             return
         for k in range(n):
-            stamp = t0 + k * 10_000_000 + (3_000_000 if k == jitter_at else 0)
+            stamp = t0 + (stamps[k] if stamps else k * 10_000_000) + (3_000_000 if k == jitter_at else 0)
             if 'joint_states' in conns and k not in skip:
                 msg = JointState(Header(Time(stamp // 10**9, stamp % 10**9), 'base'), ['pole', 'cart'],
                                  np.array([0.01 * k, 0.3 + 0.001 * k]), np.array([1.0, 0.1]), np.array([]))
@@ -163,15 +163,32 @@ def test_bag_too_few_samples(tmp_path):
 
 
 def test_bag_with_lost_states_is_split_at_the_gaps(tmp_path):
-    """A live recording that lost states (a stalled node) becomes segments, each uniform."""
+    """A live recording that lost states: a gap of more than MAX_FILL (2) samples splits it into
+    segments, each uniform; a single lost sample (35) is filled."""
     write_bag(tmp_path / 'bag', StoragePlugin.MCAP, n=40, skip=(12, 13, 14, 35))
     runs = load_runs(tmp_path / 'bag')
-    assert [r.name for r in runs] == ['bag#1', 'bag#2']     # the 3-sample scrap after 35 is dropped
+    assert [r.name for r in runs] == ['bag#1', 'bag#2']
     first, second = runs
-    assert len(first) == 12 and len(second) == 20 and second.t[0] == 0.0
-    assert second.x == pytest.approx(0.3 + 0.001 * np.arange(15, 35))
-    assert second.u == pytest.approx(np.arange(15.0, 35.0))   # commands stay with their states
+    assert len(first) == 12 and len(second) == 25 and second.t[0] == 0.0
+    assert second.x == pytest.approx(0.3 + 0.001 * np.arange(15, 40))
+    assert second.u == pytest.approx(np.arange(15.0, 40.0))   # commands stay with their states
     assert first.Ts == second.Ts == pytest.approx(0.01)
+
+
+def test_bag_with_real_timing_jitter_drops_and_drift_is_accepted(tmp_path):
+    """What a bridge on a real plant records: stamps jittering (+-2 ms of 10), lost frames, a
+    firmware clock 500 ppm fast. One run on the fitted grid; the fitted Ts shows the drift."""
+    rng = np.random.default_rng(5)
+    n = 1000
+    lost = {40, 41, 100, 200, 777}
+    stamps = {k: int(k * 10_005_000 + rng.uniform(-2e6, 2e6)) for k in range(n)}
+    write_bag(tmp_path / 'bag', StoragePlugin.MCAP, n=n, skip=lost, stamps=stamps)
+    (run,) = load_runs(tmp_path / 'bag')
+    # slope std of a line fitted through +-2 ms uniform jitter: 1.15 ms / (sqrt(n) std(k)) = 1.3e-7 s
+    assert len(run) == n and run.Ts == pytest.approx(0.01 * 1.0005, abs=4 * 1.3e-7)
+    assert run.t == pytest.approx(np.arange(n) * run.Ts)
+    assert run.x == pytest.approx(0.3 + 0.001 * np.arange(n))      # filled across the drops
+    assert run.u == pytest.approx(np.arange(float(n)))
 
 
 def test_bag_with_jitter_is_still_an_error(tmp_path):
