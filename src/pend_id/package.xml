@@ -12,6 +12,7 @@
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>pend_plant</exec_depend>
   <exec_depend>pend_control</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
