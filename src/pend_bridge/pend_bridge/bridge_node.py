@@ -55,7 +55,7 @@ FIRMWARE_TS = 0.01
 """The firmware's sample time, s (INFO every Ts; the on-board PI-DF runs at it)."""
 
 HEARTBEAT_PERIOD = 0.1
-"""s between ``<HB>`` frames (the firmware stops everything after 0.3 s without a host frame)."""
+"""s between ``<HB>`` frames (the firmware stops everything after 0.5 s without a host frame)."""
 
 FLOATS = {  # name: (default, lo, hi, unit, meaning)
     'sensor_timeout': (0.1, 0.02, 5.0, 's', 'no INFO for this long: PWM 0 + STOP, trip'),
@@ -169,11 +169,11 @@ class SerialBridge(Node):
         self.create_service(Trigger, '~/reset', self._on_reset, callback_group=services)
         self.add_on_set_parameters_callback(self._on_params)
         self.link = SerialLink(self._on_frame, self._on_connect, port=self.p['port'],
-                               baud=self.p['baud'], reconnect_period=self.p['reconnect_period'])
+                               baud=self.p['baud'], reconnect_period=self.p['reconnect_period'],
+                               heartbeat_period=HEARTBEAT_PERIOD)
         self._was_open = False
         self._auto_pending = False
         self.create_timer(0.01, self._watchdog)
-        self.create_timer(HEARTBEAT_PERIOD, lambda: self.link.send('HB'))
         self.create_timer(0.5, self._publish_diagnostics)
         if not self.p['port']:
             self.get_logger().error('no serial port set: run with --ros-args -p port:=/dev/ttyACM0 '

@@ -88,16 +88,32 @@ class FirmwareClock:
     sample spacing (host scheduling jitter does not enter them) while following a firmware clock
     that drifts from the host's. ``latency = host_receive - stamp`` (>= 0) is what the host added:
     USB, the OS, the reader thread.
+
+    If even the smallest latency over the last ``recent`` s exceeds ``max_latency``, the firmware's
+    clock has slipped behind the host's (a board reset without a link loss, an emulator that
+    stalled): the offset is re-anchored there, so stamps never lag the receipt for long. A host
+    stall does not trigger it: the frames queued meanwhile arrive in a burst whose last ones have
+    small latencies again.
     """
 
-    def __init__(self, window=5.0):
-        self.window = float(window)
+    def __init__(self, window=5.0, recent=0.5, max_latency=0.05):
+        self.window, self.recent, self.max_latency = float(window), float(recent), float(max_latency)
+        self.reanchors = 0
         self.reset()
 
     def reset(self):
         self._t_ms = None
         self._base = 0          # ms added to t_ms for the wraps seen
-        self._mins = deque()    # (t_fw s, offset s) with increasing offsets: a sliding minimum
+        self._long = deque()    # (t_fw s, offset s), increasing offsets: sliding minimum
+        self._short = deque()   # the same over the last `recent` s
+
+    @staticmethod
+    def _push(mins, t_fw, offset, span):
+        while mins and mins[-1][1] >= offset:
+            mins.pop()
+        mins.append((t_fw, offset))
+        while mins[0][0] < t_fw - span:
+            mins.popleft()
 
     def update(self, t_ms, host_now):
         """(stamp s, latency s) of a sample taken at firmware ``t_ms`` and received at
@@ -106,14 +122,20 @@ class FirmwareClock:
             if self._t_ms - t_ms > SEQ_MODULUS // 2:
                 self._base += SEQ_MODULUS
             else:                    # the firmware restarted its clock: start over
-                self._mins.clear()
+                self._long.clear()
+                self._short.clear()
+        first = self._t_ms is None
         self._t_ms = t_ms
         t_fw = (self._base + t_ms) * 1e-3
         offset = host_now - t_fw
-        while self._mins and self._mins[-1][1] >= offset:
-            self._mins.pop()
-        self._mins.append((t_fw, offset))
-        while self._mins[0][0] < t_fw - self.window:
-            self._mins.popleft()
-        stamp = t_fw + self._mins[0][1]
+        self._push(self._long, t_fw, offset, self.window)
+        self._push(self._short, t_fw, offset, self.recent)
+        if first:
+            self._since = t_fw
+        if (self._short[0][1] - self._long[0][1] > self.max_latency
+                and t_fw - self._since >= self.recent):
+            self._long = deque(self._short)
+            self._since = t_fw
+            self.reanchors += 1
+        stamp = t_fw + self._long[0][1]
         return stamp, host_now - stamp

@@ -5,7 +5,8 @@ every ``reconnect_period`` s while it is missing or cannot be opened), reads wha
 feeds it to a :class:`~pend_bridge.protocol.FrameParser` and hands every good frame to
 ``on_frame(frame)``. A read or write error (cable pulled, board reset, emulator gone) closes the
 port and the thread goes back to reconnecting. ``on_connect()`` runs after each successful open,
-in the reader thread, before any frame of the new connection is delivered.
+in the reader thread, before any frame of the new connection is delivered. With
+``heartbeat_period`` the reader thread also sends ``<HB>`` that often while the port is open.
 """
 import threading
 import time
@@ -23,12 +24,16 @@ class SerialLink:
     """Thread-safe serial link; ``send(command, *values)`` returns False if the port is closed."""
 
     def __init__(self, on_frame, on_connect=None, *, port='', baud=115200, reconnect_period=1.0,
-                 read_timeout=0.02):
+                 read_timeout=0.02, heartbeat_period=None):
         self.on_frame = on_frame
         self.on_connect = on_connect
         self.port, self.baud = port, int(baud)
         self.reconnect_period = float(reconnect_period)
         self.read_timeout = float(read_timeout)
+        # the heartbeat goes out from the reader thread, not from a ROS timer: a busy executor
+        # must not starve the firmware's host watchdog
+        self.heartbeat_period = heartbeat_period
+        self._next_hb = 0.0
         self.parser = FrameParser()
         self.error = ''                  # why the port is not open, or the last I/O error
         self.opens = 0                   # successful opens (reconnections + 1)
@@ -140,6 +145,9 @@ class SerialLink:
         if ser is None:
             self._open()
             return
+        if self.heartbeat_period and time.monotonic() >= self._next_hb:
+            self._next_hb = time.monotonic() + self.heartbeat_period
+            self.send('HB')
         try:
             data = ser.read(max(1, ser.in_waiting))
         except (serial.SerialException, OSError, TypeError) as exc:

@@ -39,7 +39,7 @@ SEQ_MODULUS = 2 ** 32
 GAIN_MAX = 1e4
 """Largest |gain| a GAIN frame carries (the thesis' gains are below 500)."""
 
-HEARTBEAT_TIMEOUT = 0.3
+HEARTBEAT_TIMEOUT = 0.5
 """s without a host frame after which the firmware stops every motion (v2; the host sends HB)."""
 
 REASONS = ('crc', 'no_crc', 'syntax', 'unknown_command', 'field_count', 'field_value',

@@ -8,7 +8,8 @@ import serial
 
 from pend_bridge.emulator import FirmwareEmulator
 from pend_bridge.link import CLOSED, NO_PORT, OPEN, SerialLink
-from pend_bridge.protocol import PROTOCOL_VERSION, Flags, Frame, FrameParser, Info, encode
+from pend_bridge.protocol import (HEARTBEAT_TIMEOUT, PROTOCOL_VERSION, Flags, Frame, FrameParser,
+                                  Info, encode)
 from pend_bridge.safety import COMMAND_STALE, SENSOR_BACK, SENSOR_LOST, BridgeSafety
 from pend_plant import units
 
@@ -137,10 +138,11 @@ def test_without_the_host_heartbeat_every_motion_stops(host, motion):
     assert info.pwm_pct != 0.0 and info.flags & Flags.CONNECTED
     host.heartbeat = False                   # the host dies: not a byte more
     n = len(host.infos())
-    host.run(40)
+    host.run(60)
     infos = host.infos()[n:]
     stopped = [k for k, i in enumerate(infos) if i.pwm_pct == 0.0]
-    assert stopped and stopped[0] <= 31                # 0.3 s at Ts = 10 ms (+1 cycle)
+    limit = round(HEARTBEAT_TIMEOUT / host.emu.Ts) + 1            # (+1 cycle)
+    assert stopped and (stopped[0] <= limit if motion != 'pwm' else stopped[0] <= 11)
     assert all(i.pwm_pct == 0.0 for i in infos[stopped[0]:])
     last = infos[-1]
     assert last.flags & Flags.HOST_LOST and not last.flags & (Flags.CONNECTED | Flags.CONTROL_ON

@@ -205,3 +205,31 @@ def test_info_to_joint_state_in_si_with_backward_differences():
     e = conv.update(Info(6, 3050, 60.0, -99.5, 0.0, 40.0, Flags(0)))
     assert e.xdot == 0.0 and conv.dropped == 1
     assert wrap_pct(100.0) == -100.0 and wrap_pct(-150.0) == 50.0
+
+
+def test_firmware_clock_stamps_on_the_firmware_grid_through_jitter_drift_and_slips():
+    from pend_bridge.kinematics import FirmwareClock
+    rng = np.random.default_rng(2)
+    clock = FirmwareClock()
+    host0, drift = 1000.0, 200e-6                 # the firmware clock runs 200 ppm slow
+    stamps, lat = [], []
+    for k in range(3000):                          # 30 s at 100 Hz
+        t_ms = 10 * k
+        true = host0 + t_ms * 1e-3 * (1 + drift)
+        delay = 0.001 + rng.exponential(0.002) + (0.3 if k % 500 == 7 else 0.0)  # host stalls
+        s, l = clock.update(t_ms, true + delay)
+        stamps.append(s - true)
+        lat.append(l)
+    err = np.array(stamps[600:])
+    assert np.all(err > 0.0) and np.all(err < 0.003)          # within the smallest delays
+    assert np.all(np.array(lat) >= 0.0) and clock.reanchors == 0
+    # the firmware's clock stops for 2 s (a stalled board or emulator) and goes on: re-anchored
+    for k in range(3000, 3200):
+        true = host0 + 10 * k * 1e-3 * (1 + drift) + 2.0
+        s, _ = clock.update(10 * k, true + 0.001)
+    assert clock.reanchors == 1 and abs(s - true) < 0.003
+    # t_ms wraps at 2^32 ms: no jump
+    c = FirmwareClock()
+    a, _ = c.update(2 ** 32 - 10, 5.0)
+    b, _ = c.update(0, 5.01)
+    assert b - a == pytest.approx(0.01)

@@ -89,7 +89,7 @@ class ControllerNode(Node):
         self._specs = {s.name: s for s in self.specs(self.model) + [
             Spec('u_max', 70.0, 1.0, 100.0, 'output limit (the thesis firmware used 70)', '% PWM'),
             Spec('state_timeout', 0.1, 0.005, 10.0, 'joint_states silence that stops control', 's'),
-            Spec('max_state_age', 0.5, 0.01, 10.0, 'a state stamped further than this from now '
+            Spec('max_state_age', 2.0, 0.01, 10.0, 'a state stamped further than this from now '
                  'trips control (replayed or stalled data)', 's'),
             Spec('cart_min', limits.cart_min, 0.0, max(rail, 0.866), 'lowest cart position', 'm'),
             Spec('cart_max', limits.cart_max, 0.0, max(rail, 0.866), 'highest cart position', 'm'),
