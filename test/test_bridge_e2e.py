@@ -31,10 +31,14 @@ BURN = 'import time\nend = time.time() + 60\nwhile time.time() < end: pass\n'
 
 def test_real_plant_path_records_bags_the_tools_accept(launch, probe, tmp_path):
     # the firmware in its own process, as the real board is: upright at rest (an equilibrium until
-    # the controller runs; the set-point steps excite it), sensor noise, late and lost INFO frames
+    # the controller runs; the set-point steps excite it), sensor noise, late and lost INFO frames.
+    # A damped pivot slows the fall (time constant ~1.5 s instead of ~0.2 s): on a 2-core machine
+    # with a load of 20 the processes stall for tenths of a second, which the bare plant does
+    # not survive (this test is about the data path, not the controller's margins)
     link = str(tmp_path / 'due')
     emu = launch('pend_bridge', 'firmware_emulator', args=[
-        '--link', link, '--effect', 'cart_viscous:b_v=2.0', '--initial-state', '0.433,0,0,0',
+        '--link', link, '--effect', 'cart_viscous:b_v=2.0', '--effect', 'pole_viscous:b_v=0.5',
+        '--initial-state', '0.433,0,0,0',
         '--noise', '1e-4,1e-3', '--seed', '3', '--jitter', '0.003', '--drop-rate', '0.01'])
     assert emu.wait_for_output('serving on', 30), emu.output()
     # more load on the loaded machine: a busy loop at the lowest priority

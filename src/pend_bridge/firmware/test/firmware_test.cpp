@@ -1,8 +1,10 @@
 // Host test of the firmware's portable C++ (built by CMake from src/pend_bridge/test/test_firmware.py):
 //   firmware_test vectors FILE      check CRC, decode and encode against the shared golden frames
-//   firmware_test pidf[-double] G1 .. G8 TS U_MAX THETA_REF_MAX_PCT
+//   firmware_test pidf-double G1 .. G8 TS U_MAX THETA_REF_MAX_PCT
 //                                   read "x_pct theta_pct setpoint_pct" lines on stdin, print the
-//                                   on-board cascade PI-DF's output per line (float, or double)
+//                                   on-board cascade PI-DF's output per line, in double as the
+//                                   firmware runs it (`pidf`: in float, for comparison only: its
+//                                   integrators drift by ~5e-4 % PWM over 20 s)
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
