@@ -120,7 +120,9 @@ class FirmwareEmulator:
         self._host_pwm_t = -math.inf
         self.pwm = 0.0
         self.sent_bytes = 0
-        self.sent_times = deque(maxlen=20000)  # (seq, perf_counter s) of every INFO written
+        self.sent_times = deque(maxlen=200000)  # (seq, perf_counter s) of every INFO written
+        self.timestamps = None                # see start(timestamps=True)
+        self._rx = deque()
         self._pending = bytearray()
         self._drop = self._truncate = 0
         self._mute_until = -math.inf
@@ -219,7 +221,10 @@ class FirmwareEmulator:
     def _read_commands(self):
         """getSerialData(): every complete frame received since the last cycle."""
         frames = []
-        while self._master is not None:
+        if self.timestamps is not None:            # the receiver thread has read them already
+            while self._rx:
+                frames.append(self._rx.popleft())
+        while self.timestamps is None and self._master is not None:
             try:
                 chunk = os.read(self._master, 4096)
             except (BlockingIOError, OSError, TypeError):
@@ -363,12 +368,39 @@ class FirmwareEmulator:
         self.sim.step(self.pwm)
 
     # --- running in real time ---------------------------------------------------------------
-    def start(self):
-        """Run :meth:`step` every Ts of wall time in a background thread."""
+    def start(self, timestamps=False):
+        """Run :meth:`step` every Ts of wall time in a background thread.
+
+        ``timestamps``: a second thread reads the port as bytes arrive and keeps
+        (perf_counter s, Frame) of every host frame in :attr:`timestamps` (for latency
+        benchmarks; the firmware cycle itself still obeys them once per Ts)."""
+        if timestamps:
+            self.timestamps = deque(maxlen=200000)
+            self._rx_thread = threading.Thread(target=self._receive, name='firmware-rx',
+                                               daemon=True)
         self._running = True
         self._thread = threading.Thread(target=self._run, name='firmware', daemon=True)
         self._thread.start()
+        if timestamps:
+            self._rx_thread.start()
         return self
+
+    def _receive(self):
+        import select
+        while self._running:
+            fd = self._master
+            if fd is None:
+                time.sleep(0.01)
+                continue
+            try:
+                ready, _, _ = select.select([fd], [], [], 0.05)
+                chunk = os.read(fd, 4096) if ready else b''
+            except (BlockingIOError, OSError, ValueError, TypeError):
+                continue
+            now = time.perf_counter()
+            for frame in self._parser.feed(chunk):
+                self.timestamps.append((now, frame))
+                self._rx.append(frame)
 
     def _run(self):
         next_t = time.monotonic()

@@ -1,0 +1,1 @@
+../pend_protocol.h
