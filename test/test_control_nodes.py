@@ -222,4 +222,7 @@ def test_leaving_the_limits_or_losing_states_stops_the_motor(launch, probe_facto
     assert [u for t, u in probe.pwm if t > t_quiet] == [0.0]           # one stop command
     assert ctrl.wait_for_output('control stopped: no state message', 2.0)
     refused = probe.enable()
+    assert not refused.success and 'call reset' in refused.message     # the trip latches
+    assert probe.call(Trigger, '/cascade_pidf/reset', Trigger.Request()).success
+    refused = probe.enable()
     assert not refused.success and 'no recent state' in refused.message

@@ -41,6 +41,15 @@ def test_controller_nan_stale_latch_and_signals(launch, probe):
             states.publish(state_msg(probe, 0.433, theta, age))
             probe.spin_for(0.01)
 
+    def first_zero(n):
+        return next(k for k in range(n, len(pwm)) if pwm[k].data == 0.0)
+
+    def zero_at_once(n):
+        # the answer to the faulty state is 0 %; at most one earlier answer may still be in
+        # flight (the probe published states right before it)
+        probe.spin_until(lambda: any(m.data == 0.0 for m in pwm[n:]), 2)
+        return any(m.data == 0.0 for m in pwm[n:n + 2])
+
     for sig in (signal.SIGTERM, signal.SIGINT):
         ctrl = launch('pend_control', 'cascade_pidf', {'state_timeout': 0.5})
         pwm.clear()
@@ -53,10 +62,9 @@ def test_controller_nan_stale_latch_and_signals(launch, probe):
             # a NaN state: 0 % at once (the very answer to it), tripped, latched
             n = len(pwm)
             states.publish(state_msg(probe, 0.433, math.nan))
-            probe.spin_until(lambda: len(pwm) > n, 2)
-            assert pwm[n].data == 0.0
+            assert zero_at_once(n)
             feed(0.2)
-            assert all(m.data == 0.0 for m in pwm[n:])
+            assert all(m.data == 0.0 for m in pwm[first_zero(n):])
             reply = probe.call(SetBool, '/cascade_pidf/enable', SetBool.Request(data=True))
             assert not reply.success and 'call reset' in reply.message
             assert probe.call(Trigger, '/cascade_pidf/reset', Trigger.Request()).success
@@ -66,11 +74,10 @@ def test_controller_nan_stale_latch_and_signals(launch, probe):
             # a state stamped 5 s ago (a replay): rejected and tripped, 0 % at once
             n = len(pwm)
             states.publish(state_msg(probe, 0.433, lean, age=5.0))
-            probe.spin_until(lambda: len(pwm) > n, 2)
-            assert pwm[n].data == 0.0
+            assert zero_at_once(n)
             assert ctrl.wait_for_output('replayed or stale data', 2)
             feed(0.2)
-            assert all(m.data == 0.0 for m in pwm[n:])
+            assert all(m.data == 0.0 for m in pwm[first_zero(n):])
             assert probe.call(Trigger, '/cascade_pidf/reset', Trigger.Request()).success
             assert probe.call(SetBool, '/cascade_pidf/enable', SetBool.Request(data=True)).success
             feed(0.2)

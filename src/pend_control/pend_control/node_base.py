@@ -8,8 +8,8 @@ velocities from ``velocity``; sensor-data QoS, depth 1: only the newest state co
 Services: ``~/enable`` (std_srvs/SetBool) starts or stops control; ``~/reset`` (std_srvs/Trigger)
 clears the controller's memory and a trip. The node starts disabled and publishes 0 % until
 enabled. Leaving the operating limits, ``state_timeout`` s without a state message, a non-finite
-state or a state whose header stamp is more than ``max_state_age`` s away from the node's clock
-(a replayed bag, a stalled publisher) trips control (0 % PWM at once), logs the reason and
+state or, while running, a state whose header stamp jumps more than ``max_state_age`` s away from
+the stream's (a replayed bag or a second publisher mixed into the live one) trips control (0 % PWM at once), logs the reason and
 reports it as ERROR on /diagnostics (:class:`pend_control.supervisor.Supervisor`). A trip latches:
 ``~/enable`` is refused until ``~/reset``. SIGINT and SIGTERM publish a final 0 % before the node
 exits (:func:`run`).
@@ -89,8 +89,8 @@ class ControllerNode(Node):
         self._specs = {s.name: s for s in self.specs(self.model) + [
             Spec('u_max', 70.0, 1.0, 100.0, 'output limit (the thesis firmware used 70)', '% PWM'),
             Spec('state_timeout', 0.1, 0.005, 10.0, 'joint_states silence that stops control', 's'),
-            Spec('max_state_age', 2.0, 0.01, 10.0, 'a state stamped further than this from now '
-                 'trips control (replayed or stalled data)', 's'),
+            Spec('max_state_age', 0.5, 0.01, 10.0, 'while running, a state stamped this much '
+                 'further from the clock than the last one trips control (replayed data)', 's'),
             Spec('cart_min', limits.cart_min, 0.0, max(rail, 0.866), 'lowest cart position', 'm'),
             Spec('cart_max', limits.cart_max, 0.0, max(rail, 0.866), 'highest cart position', 'm'),
             Spec('theta_max', limits.theta_max, 0.01, limits.theta_max, 'largest |theta|', 'rad',
@@ -106,6 +106,7 @@ class ControllerNode(Node):
         self._enable_x = None
         self._last_state = None
         self.max_state_age = values['max_state_age']
+        self._lag = 0.0          # clock minus stamp of the last accepted state, s
         self.rejected_states = 0
         self.add_on_set_parameters_callback(self._on_params)
         self._pub = self.create_publisher(Float64, 'pwm_cmd', 10)
@@ -170,19 +171,19 @@ class ControllerNode(Node):
                                    throttle_duration_sec=2.0)
             return
         now = self._now()
-        stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-        if not abs(now - stamp) <= self.max_state_age:
-            # a replayed bag or a stalled publisher: acting on it would steer the real plant with
-            # the past. Never observed, so a running controller also trips on its watchdog.
+        lag = now - (msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
+        if self.supervisor.running and not abs(lag - self._lag) <= self.max_state_age:
+            # A state whose stamp jumps away from the stream's: a replayed bag or a second
+            # publisher mixed into the live one. Acting on it would steer the real plant with the
+            # past. (The lag itself is learned while disabled: plant_sim's simulated stamps fall
+            # behind the clock on a loaded machine, by a slowly growing amount.)
             self.rejected_states += 1
-            why = (f'state stamped {now - stamp:.3f} s from now (max_state_age '
+            why = (f'state stamped {lag - self._lag:+.3f} s away from the stream (max_state_age '
                    f'{self.max_state_age} s): replayed or stale data')
-            if self.supervisor.running:
-                self.supervisor.trip(why)
-                self._tripped(why)
-            else:
-                self.get_logger().warn(f'ignored a {why}', throttle_duration_sec=2.0)
+            self.supervisor.trip(why)
+            self._tripped(why)
             return
+        self._lag = lag
         self._last_state = meas
         why = self.supervisor.observe(now, meas)
         if why:
