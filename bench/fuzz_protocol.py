@@ -37,9 +37,12 @@ def main(argv=None):
     for name, strategy, check in PROPERTIES:
         count = [0]
 
-        def counted(case, check=check):
-            count[0] += 1
-            check(case)
+        def make(check):
+            def counted(case):
+                count[0] += 1
+                check(case)
+            return counted
+        counted = make(check)
         run = settings(max_examples=args.examples, derandomize=False, deadline=None,
                        database=None, suppress_health_check=list(HealthCheck))(
             given(strategy)(counted))
