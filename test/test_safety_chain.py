@@ -142,8 +142,11 @@ def stopped_within(emu, t0, limit=HEARTBEAT_TIMEOUT + 0.02):
 
 def test_bridge_second_line_of_defence(launch, probe, emulator):
     emu = emulator
+    # sensor_timeout 0.5 s: the emulator shares this process with the probe, and on a loaded
+    # machine INFO gaps of 0.1 s happen (the sensor-loss rule is tested in test_bridge_node.py)
     bridge = launch('pend_bridge', 'serial_bridge', {'port': emu.link, 'auto_enable': True,
-                                                     'reconnect_period': 0.2})
+                                                     'reconnect_period': 0.2,
+                                                     'sensor_timeout': 0.5})
     states = probe.collect(JointState, 'joint_states')
     assert probe.spin_until(lambda: len(states) > 10, 20), bridge.output()
     assert srv(probe, 'reference').success
