@@ -30,20 +30,16 @@ BURN = 'import time\nend = time.time() + 60\nwhile time.time() < end: pass\n'
 
 
 @pytest.mark.xfail(strict=False, reason=(
-    'real time across four processes: on the shared 2-core machine at a load average of ~20 a '
-    'host process stalls for more than 0.5 s and the firmware heartbeat stops the motor (the '
-    'safety rule working as designed), or the pole is lost; passes on an unloaded machine. '
-    'See docs/bridge.md, Tests.'))
+    'real time across four processes: on the shared 2-core machine at load averages of 12-20 '
+    'a host process stalls for tenths of a second, the pole is lost or the firmware heartbeat '
+    '(0.5 s) stops the motor, as designed. Not yet seen passing here. See docs/bridge.md, Tests.'))
 def test_real_plant_path_records_bags_the_tools_accept(launch, probe, tmp_path):
     # the firmware in its own process, as the real board is: upright at rest (an equilibrium until
     # the controller runs; the set-point steps excite it), sensor noise, late and lost INFO frames.
-    # A damped pivot slows the fall (time constant ~1.5 s instead of ~0.2 s): on a 2-core machine
-    # with a load of 20 the processes stall for tenths of a second, which the bare plant does
-    # not survive (this test is about the data path, not the controller's margins)
+    # (A damped pivot to slow the fall is no way out: the thesis cascade is unstable on it.)
     link = str(tmp_path / 'due')
     emu = launch('pend_bridge', 'firmware_emulator', args=[
-        '--link', link, '--effect', 'cart_viscous:b_v=2.0', '--effect', 'pole_viscous:b_v=0.2',
-        '--initial-state', '0.433,0,0,0',
+        '--link', link, '--effect', 'cart_viscous:b_v=2.0', '--initial-state', '0.433,0,0,0',
         '--noise', '1e-4,1e-3', '--seed', '3', '--jitter', '0.003', '--drop-rate', '0.01'])
     assert emu.wait_for_output('serving on', 30), emu.output()
     # more load on the loaded machine: a busy loop at the lowest priority
