@@ -5,7 +5,8 @@ every ``reconnect_period`` s while it is missing or cannot be opened), reads wha
 feeds it to a :class:`~pend_bridge.protocol.FrameParser` and hands every good frame to
 ``on_frame(frame)``. A read or write error (cable pulled, board reset, emulator gone) closes the
 port and the thread goes back to reconnecting. ``on_connect()`` runs after each successful open,
-in the reader thread, before any frame of the new connection is delivered.
+in the reader thread, before any frame of the new connection is delivered. With
+``heartbeat_period`` the reader thread also sends ``<HB>`` that often while the port is open.
 """
 import threading
 import time
@@ -23,15 +24,20 @@ class SerialLink:
     """Thread-safe serial link; ``send(command, *values)`` returns False if the port is closed."""
 
     def __init__(self, on_frame, on_connect=None, *, port='', baud=115200, reconnect_period=1.0,
-                 read_timeout=0.02):
+                 read_timeout=0.02, heartbeat_period=None):
         self.on_frame = on_frame
         self.on_connect = on_connect
         self.port, self.baud = port, int(baud)
         self.reconnect_period = float(reconnect_period)
         self.read_timeout = float(read_timeout)
+        # the heartbeat goes out from the reader thread, not from a ROS timer: a busy executor
+        # must not starve the firmware's host watchdog
+        self.heartbeat_period = heartbeat_period
+        self._next_hb = 0.0
         self.parser = FrameParser()
         self.error = ''                  # why the port is not open, or the last I/O error
         self.opens = 0                   # successful opens (reconnections + 1)
+        self.callback_errors = 0         # exceptions caught in the reader (port reopened)
         self._ser = None
         self._write_lock = threading.Lock()
         self._running = False
@@ -67,7 +73,12 @@ class SerialLink:
         self._close('stopped')
 
     def send(self, command, *values):
-        data = encode(command, *values)
+        """Encode and write one frame; False if the port is closed or the write failed. A frame
+        that cannot be encoded raises FrameError (check values before they get here)."""
+        return self.send_raw(encode(command, *values))
+
+    def send_raw(self, data):
+        """Write already-encoded bytes (version negotiation); False if closed or failed."""
         with self._write_lock:
             ser = self._ser
             if ser is None:
@@ -102,10 +113,10 @@ class SerialLink:
         try:
             ser = serial.Serial(self.port, self.baud, timeout=self.read_timeout,
                                 write_timeout=0.5)
-        except (serial.SerialException, OSError, ValueError) as exc:
+            ser.reset_input_buffer()     # an unplug right now fails here: retry, do not die
+        except (serial.SerialException, OSError, ValueError, TypeError) as exc:
             self.error = f'cannot open {self.port}: {exc}'
             return
-        ser.reset_input_buffer()
         self.parser.discard_partial()
         with self._write_lock:
             self._ser = ser
@@ -115,19 +126,33 @@ class SerialLink:
             self.on_connect()
 
     def _run(self):
+        # The reader must outlive anything a frame or a callback can throw: a dead reader never
+        # reconnects, and the bridge would sit on a silent port.
         while self._running:
-            if self._reconfigure:
-                self._reconfigure = False
-                self._close('reconfigured')
-            ser = self._ser
-            if ser is None:
-                self._open()
-                continue
             try:
-                data = ser.read(max(1, ser.in_waiting))
-            except (serial.SerialException, OSError, TypeError) as exc:
-                self._close(f'read failed: {exc}')
-                continue
-            if data:
-                for frame in self.parser.feed(data):
-                    self.on_frame(frame)
+                self._cycle()
+            except Exception as exc:     # noqa: BLE001 - reported, the port reopened
+                self.callback_errors += 1
+                self._close(f'reader error: {type(exc).__name__}: {exc}')
+                time.sleep(0.05)
+
+    def _cycle(self):
+        """One pass of the reader loop: (re)open, or read and deliver frames."""
+        if self._reconfigure:
+            self._reconfigure = False
+            self._close('reconfigured')
+        ser = self._ser
+        if ser is None:
+            self._open()
+            return
+        if self.heartbeat_period and time.monotonic() >= self._next_hb:
+            self._next_hb = time.monotonic() + self.heartbeat_period
+            self.send('HB')
+        try:
+            data = ser.read(max(1, ser.in_waiting))
+        except (serial.SerialException, OSError, TypeError) as exc:
+            self._close(f'read failed: {exc}')
+            return
+        if data:
+            for frame in self.parser.feed(data):
+                self.on_frame(frame)
