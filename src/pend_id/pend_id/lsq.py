@@ -19,7 +19,7 @@ Stops (``reason``):
   (robust on piecewise-smooth costs, where the promise of the local model is unreliable);
 * ``'no decrease along the damped Gauss-Newton direction'``: no damping up to 1e12 finds a
   lower, feasible point: a local minimum within the resolution of the cost (or a bound);
-* ``'max_iter'``.
+* ``'maximum number of iterations reached'``.
 
 ``fun(x) -> (r, aux)``: the residual vector and anything the Jacobian needs (``aux`` of the
 accepted point is passed to ``jac(x, r, aux)``, which returns J with one row per residual).
@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-REASONS = ('max_iter', 'expected improvement below tol',
+REASONS = ('maximum number of iterations reached', 'expected improvement below tol',
            'no decrease along the damped Gauss-Newton direction', 'relative decrease below rtol')
 
 

@@ -80,14 +80,14 @@ def test_non_convergence_is_reported():
 
 
 def test_correct_model_needs_nothing_but_measured_initial_states_invent_damping():
-    """The trap of the issue: start every window from measured positions and differentiated
-    velocities, and damping effects 'explain' the initial-state error; with the initial states
-    estimated as nuisance unknowns, the correct model needs nothing."""
+    """The trap: start every window from measured positions and differentiated velocities, and
+    damping effects 'explain' the initial-state error; with smoothed origins corrected within
+    their uncertainty (the method), the correct model needs nothing."""
     runs = list(nominal_runs())
     include = ['cart_viscous', 'pole_viscous', 'pole_air_drag', 'cart_coulomb']
-    good = api.diagnose(runs, NOMINAL, include=include)
+    good = api.diagnose(runs, NOMINAL, include=include, nominal_values=False)
     assert good['needed'] is False, [(c['effect'], c['delta_bic'], c['heldout_gain']) for c in good['candidates']]
-    naive = api.diagnose(runs, NOMINAL, include=include, nuisance=False)
+    naive = api.diagnose(runs, NOMINAL, include=include, states='measured', nominal_values=False)
     assert naive['needed'] is True
     assert naive['best'] in ('cart_viscous', 'pole_viscous', 'pole_air_drag')
 

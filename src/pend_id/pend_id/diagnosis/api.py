@@ -113,7 +113,8 @@ def _base(session, model):
 
 
 def diagnose(runs, model, *, horizon_s=HORIZON_S, dt=2.5e-3, include=None, exclude=(), holdout=True,
-             nuisance=None, progress=None, session=None, exclude_inconsistent=False, nominal_values=True):
+             nuisance=None, progress=None, session=None, exclude_inconsistent=False, nominal_values=True,
+             states='smoothed'):
     """Rank the catalog's effects missing from ``model`` by the evidence of the data (best first).
 
     ``needed`` is True when the best candidate is worth adding (see :mod:`.candidates`).
@@ -124,7 +125,7 @@ def diagnose(runs, model, *, horizon_s=HORIZON_S, dt=2.5e-3, include=None, exclu
     model = load_model(model)
     check, runs = screen_runs(runs, model, exclude_inconsistent)
     s = session or Session(runs, horizon_s=horizon_s, dt=dt, holdout=holdout, nuisance=nuisance,
-                           progress=progress)
+                           progress=progress, states=states)
     base, base_val = _base(s, model)
     scales = cand.data_scales(base.model, s.est_runs)
     ranked = cand.rank(s, base, cand.candidate_ids(model, include, exclude), scales, base_val)

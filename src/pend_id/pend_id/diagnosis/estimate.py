@@ -310,8 +310,41 @@ def solve(prob, p_init=None, s0_init=None, *, max_iter=20, tol=1e-3, lam=1e-3, p
     return res
 
 
+def _solve_fixed_origins(prob, p_init, s0_init, *, max_iter, tol, progress):
+    """Window origins fixed (smoothed and corrected by :func:`_project`, or measured): a plain
+    least-squares problem in the parameters, solved by the project's one engine
+    (:func:`pend_id.lsq.levenberg_marquardt`) in scaled units."""
+    from ..lsq import covariance, levenberg_marquardt
+    W = prob.W
+    s0 = _initial_s0(W, False) if s0_init is None else np.array(s0_init, float)
+    p = np.clip(np.asarray(prob.p0 if p_init is None else p_init, float), prob.lower, prob.upper)
+    sc = prob.scale
+
+    def fun(z):
+        return prob.evaluate(s0, z * sc).ravel(), None
+
+    def jac(z, r, aux):
+        _, _, B = _jacobians(prob, z * sc, s0)
+        return B.reshape(-1, B.shape[-1])
+
+    res = levenberg_marquardt(fun, jac, p / sc, lower=prob.lower / sc, upper=prob.upper / sc,
+                              tol=1e-10, rtol=tol, max_iter=max_iter, lam0=1e-3,
+                              progress=None if progress is None else
+                              (lambda it, c, e, lam: progress(it, 0.5 * c, 0.0, lam)))
+    p = res.x * sc
+    n_res = int(prob.mask.sum()) * 2
+    std = {}
+    if len(p) and res.H.size:
+        sd = np.sqrt(np.clip(np.diag(covariance(res, n_res)), 0, None)) * sc
+        std = {n: float(v) for n, v in zip(prob.free_names, sd)}
+    return Result({n: float(v) for n, v in zip(prob.free_names, p)}, p, s0, 0.5 * res.cost, std,
+                  res.converged, res.iterations, res.reason, n_res)
+
+
 def _solve(prob, p_init=None, s0_init=None, *, max_iter=30, tol=1e-5, lam=1e-3, progress=None,
            inner_iter=6):
+    if not prob.nuisance:
+        return _solve_fixed_origins(prob, p_init, s0_init, max_iter=max_iter, tol=tol, progress=progress)
     W = prob.W
     N = len(W)
     npar = len(prob.p0)

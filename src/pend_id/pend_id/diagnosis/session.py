@@ -31,6 +31,12 @@ LOOKBACK_S = 0.2
 """State-estimation span before each prediction origin, s."""
 
 
+STATES = ('smoothed', 'estimated', 'measured')
+"""Where windows start: ``smoothed`` measured states corrected within their uncertainty (the
+method); ``estimated``: every window's state a free unknown (the first release's method, kept as
+an ablation); ``measured``: positions and forward-difference rates as logged (the naive ablation)."""
+
+
 def split_runs(runs, holdout=True):
     """(estimation runs, held-out runs). See the module docstring for the rule."""
     runs = list(runs)
@@ -110,10 +116,10 @@ class Session:
                  lookback_s=LOOKBACK_S, progress=None, states='smoothed'):
         if not runs:
             raise ValueError('no runs')
-        if states not in ('smoothed', 'estimated'):
-            raise ValueError(f"states must be 'smoothed' or 'estimated', not {states!r}")
+        if states not in STATES:
+            raise ValueError(f"states must be one of {', '.join(STATES)}, not {states!r}")
         self.smoothed = states == 'smoothed'
-        nuisance = (not self.smoothed) if nuisance is None else nuisance
+        nuisance = (states == 'estimated') if nuisance is None else nuisance
         self.runs = list(runs)
         self.horizon_s = horizon_s
         self.dt = dt
