@@ -108,3 +108,16 @@ def test_draws_are_reproducible_and_within_their_ranges():
                 v /= d1['gain'] * d1['excitation_rms_pct']
             assert lo <= v <= hi
     assert realise.draw('none', 5)['params'] == {}
+
+
+@pytest.mark.parametrize('hidden', [{'pole_viscous': {'b_v': 2e-3}}, {'pole_coulomb': {'b_c': 4e-3}},
+                                    {'pole_stribeck': {'b_s': 1e-2, 'eta_s': 1.0}}, {'cart_viscous': {'b_v': 1.0}}],
+                         ids=lambda h: next(iter(h)))
+def test_hybrid_and_bullet_agree_on_a_swing_with_friction(hidden):
+    """Two friction methods (exact stick-slip events; PyBullet's velocity motor with a force limit,
+    applied torques) give the same 3 s swing."""
+    a = _run(hybrid.factory(lab.Mechanics(hidden), SWING.copy(), 0.0), 300)
+    b = _run(bullet.factory(lab.Mechanics(hidden), SWING.copy(), 0.0), 300)
+    free = _run(hybrid.factory(lab.Mechanics({}), SWING.copy(), 0.0), 300)
+    assert np.max(np.abs(a[:, 2] - free[:, 2])) > 0.05     # the friction matters over these 3 s
+    assert np.max(np.abs(a[:, 2] - b[:, 2])) < 5e-3
