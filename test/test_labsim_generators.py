@@ -111,7 +111,7 @@ def test_draws_are_reproducible_and_within_their_ranges():
 
 
 @pytest.mark.parametrize('hidden', [{'pole_viscous': {'b_v': 2e-3}}, {'pole_coulomb': {'b_c': 4e-3}},
-                                    {'pole_stribeck': {'b_s': 1e-2, 'eta_s': 1.0}}, {'cart_viscous': {'b_v': 1.0}}],
+                                    {'pole_stribeck': {'b_s': 1e-2, 'eta_s': 1.0}}, {'cart_viscous': {'b_v': 4.0}}],
                          ids=lambda h: next(iter(h)))
 def test_hybrid_and_bullet_agree_on_a_swing_with_friction(hidden):
     """Two friction methods (exact stick-slip events; PyBullet's velocity motor with a force limit,
