@@ -78,7 +78,9 @@ def evaluate(folder, truth, *, do_fit=True, progress=None):
     rec = {'effect': hidden, 'generator': truth['generator'], 'seed': truth['seed'], 'folder': str(folder),
            'needed': res['needed'], 'best': res['best'], 'first': order[0] if order else None,
            'ranking': order[:5], 'true_params': truth['params'], 'true_gain': truth['gain'],
-           'redraws': truth['redraws'], 'diagnose_s': res['elapsed_s']}
+           'redraws': truth['redraws'], 'diagnose_s': res['elapsed_s'],
+           'nominal_beating_best': [c.get('param') for c in res.get('nominal_candidates', ())
+                                    if c.get('beats_best_effect')]}
     base_gain = res['baseline']['params'].get('actuator.gain')
     if hidden == 'none':
         rec['false_alarm'] = bool(res['needed'])
@@ -100,6 +102,7 @@ def evaluate(folder, truth, *, do_fit=True, progress=None):
         rec['rank'] = next((i + 1 for i, e in enumerate(order) if e in ok), None)
         mine = next((c for c in cands if c['effect'] == hidden), None)
         rec['heldout_gain'] = None if mine is None else mine['heldout_gain']
+        rec['cv_gain'] = None if mine is None else mine.get('cv_gain')
         est = dict(mine['params']) if mine else {}
         gain = (mine or {}).get('free_params', {}).get('actuator.gain', base_gain)
         rec['size_from'] = 'diagnose'
