@@ -5,7 +5,7 @@ PYTHON ?= python3
 VENV ?= .venv
 STAMP := $(VENV)/.installed
 ACTIVATE := source env.sh
-PKG_SOURCES := $(shell find src -type f \( -name '*.py' -o -name '*.yaml' -o -name '*.xml' -o -name '*.cfg' \) -not -path '*/__pycache__/*' 2>/dev/null)
+PKG_SOURCES := $(shell find src -type f \( -name '*.py' -o -name '*.yaml' -o -name '*.xml' -o -name '*.cfg' -o -name '*.html' -o -name '*.js' -o -name '*.css' \) -not -path '*/__pycache__/*' 2>/dev/null)
 
 .PHONY: demo test build venv clean bench
 

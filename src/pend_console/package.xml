@@ -1,0 +1,25 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>pend_console</name>
+  <version>0.1.0</version>
+  <description>Operator console: a web page served by a node, driving and watching the running cart-pole graph, with the model's k-step prediction drawn over the live plant.</description>
+  <maintainer email="maintainers@pend.invalid">pend maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>pend_plant</exec_depend>
+  <exec_depend>pend_id</exec_depend>
+  <exec_depend>python3-websockets</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

@@ -1,0 +1,232 @@
+"""``console``: the operator console, a web page served by a node (see docs/console.md).
+
+Subscribes ``joint_states``, ``pwm_applied``, ``pwm_cmd``, ``setpoint``, ``/diagnostics``,
+``/parameter_events``; publishes ``setpoint`` and ``cart_goto`` (std_msgs/Float64, m) when the
+commanding page asks. Calls the services of the running plant, controller and identifier, found
+by name in the graph. The console commands nothing by itself: a page that disappears stops
+nothing, the controllers' and the bridge's watchdogs keep the motor safe.
+"""
+import asyncio
+from concurrent.futures import ProcessPoolExecutor
+import multiprocessing
+import signal
+import time
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                ParameterEvent)
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import parameter_value_to_python
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+from std_srvs.srv import SetBool, Trigger
+
+from .core import CommandError, State
+from .graph import Graph, _jsonable
+from .web import WebServer
+
+
+def _desc(text, lo=None, hi=None, integer=False, read_only=True):
+    d = ParameterDescriptor(description=text, read_only=read_only)
+    if integer:
+        d.integer_range = [IntegerRange(from_value=lo, to_value=hi, step=1)]
+    elif lo is not None:
+        d.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
+    return d
+
+
+class Console(Node):
+    def __init__(self):
+        super().__init__('console')
+        p = {n: self.declare_parameter(n, v, d).value for n, v, d in [
+            ('port', 8080, _desc('TCP port of the page (0: any free port, logged)', 0, 65535, True)),
+            ('bind', '127.0.0.1', _desc('address to serve on; another than loopback only when asked')),
+            ('rate_hz', 25.0, _desc('updates sent to the pages per second', 20.0, 60.0)),
+            ('window_s', 30.0, _desc('span of the live plots, s', 5.0, 120.0)),
+            ('plants', ['plant_sim', 'serial_bridge'], _desc('plant node names, first running wins')),
+            ('controllers', ['cascade_pidf', 'lqr', 'smc'], _desc('controller node names')),
+            ('identifier', 'identifier', _desc('identifier node name')),
+            ('model', '', _desc('model drawn over the plant at start ("" none; the page changes it)',
+                                read_only=False)),
+            ('prediction_period', 3.0, _desc('s between model overlay updates', 0.5, 60.0)),
+            ('prediction_span', 6.0, _desc('s of the latest samples the overlay predicts', 1.0, 30.0))]}
+        self.p = p
+        self.state = State(p['window_s'])
+        self.state.overlay['model'] = p['model']
+        self.graph = Graph(self, p['plants'], p['controllers'], p['identifier'])
+        self._pub_sp = self.create_publisher(Float64, 'setpoint', 10)
+        self._pub_goto = self.create_publisher(Float64, 'cart_goto', 10)
+        self.create_subscription(JointState, 'joint_states', self._on_state, 100)
+        self.create_subscription(Float64, 'pwm_applied', lambda m: self._on_u(m, True), 100)
+        self.create_subscription(Float64, 'pwm_cmd', lambda m: self._on_u(m, False), 100)
+        self.create_subscription(Float64, 'setpoint', self._on_setpoint, 10)
+        self.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 50)
+        self.create_subscription(ParameterEvent, '/parameter_events', self._on_param_event, 50)
+        self.web = WebServer(self.state, self.act, p['bind'], p['port'], p['rate_hz'])
+        port = self.web.start()
+        self.create_timer(1.0, self._refresh)
+        self._pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context('spawn'))
+        self._weights = {}
+        self.web.submit(self._overlay_loop())
+        self.get_logger().info(f'console at http://{p["bind"]}:{port}/')
+
+    # --- topics --------------------------------------------------------------------------
+    def _on_state(self, msg):
+        try:
+            i, j = msg.name.index('cart'), msg.name.index('pole')
+            x, th = msg.position[i], msg.position[j]
+        except (ValueError, IndexError):
+            return
+        t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        with self.state.lock:
+            self.state.samples.add(t, x, th, time.monotonic())
+
+    def _on_u(self, msg, applied):
+        with self.state.lock:
+            self.state.samples.command(msg.data, applied, time.monotonic())
+
+    def _on_setpoint(self, msg):
+        with self.state.lock:
+            self.state.setpoint = msg.data
+
+    def _on_diag(self, msg):
+        with self.state.lock:
+            for s in msg.status:
+                self.state.diagnostic(s.name, s.level, s.message, {kv.key: kv.value for kv in s.values})
+
+    def _on_param_event(self, msg):
+        node = msg.node.rsplit('/', 1)[-1]
+        with self.state.lock:
+            params = self.state.params.get(node)
+            for prm in (msg.new_parameters + msg.changed_parameters) if params else ():
+                if prm.name in params:
+                    params[prm.name]['value'] = _jsonable(parameter_value_to_python(prm.value))
+
+    def _refresh(self):
+        plant, controllers, identifier, new = self.graph.refresh()
+        with self.state.lock:
+            self.state.set_graph(plant, controllers, identifier)
+        for name in new:
+            if name != identifier:
+                self.web.submit(self._describe(name))
+
+    async def _describe(self, name):
+        try:
+            params = await self.graph.describe(name)
+        except CommandError as err:          # not answering yet: the next refresh retries
+            self.get_logger().warn(f'parameters of {name}: {err}')
+            self.graph.services.pop(name, None)
+            return
+        with self.state.lock:
+            self.state.params[name] = params
+
+    # --- requests from the commanding page ------------------------------------------------
+    async def act(self, client, op, a):
+        s, g = self.state, self.graph
+        with s.lock:
+            ctrl, plant, ident = s.controller, s.graph['plant'], s.graph['identifier']
+            limits = s.params.get(ctrl, {})
+        if op == 'select_controller':
+            with s.lock:
+                s.chosen = a['node']
+            return True, f'controller {a["node"]} selected'
+        if op in ('enable', 'reset'):
+            req = SetBool.Request(data=a['on']) if op == 'enable' else Trigger.Request()
+            return await g.call(ctrl, op, req)
+        if op in ('setpoint', 'goto'):
+            lo, hi = (limits.get(k, {}).get('value') for k in ('cart_min', 'cart_max'))
+            if op == 'setpoint' and lo is not None and not lo <= a['x'] <= hi:
+                return False, f'refused setpoint {a["x"]:.4f} m: outside [{lo:.4f}, {hi:.4f}] m ({ctrl})'
+            if op == 'goto' and plant != 'serial_bridge':
+                return False, 'go-to is the firmware\'s POSX: it needs serial_bridge'
+            (self._pub_sp if op == 'setpoint' else self._pub_goto).publish(Float64(data=a['x']))
+            return True, f'{op} {a["x"]:.4f} m'
+        if op == 'param':
+            if a['node'] not in (ctrl, plant):
+                return False, f'{a["node"]} is not the running controller or plant'
+            return await g.set_param(a['node'], a['name'], a['value'])
+        if op == 'plant_reset':
+            return await g.call(plant, 'reset', Trigger.Request())
+        if op in ('reference', 'arm', 'onboard'):
+            leaf = {'arm': 'enable', 'onboard': 'onboard_control'}.get(op, op)
+            req = Trigger.Request() if op == 'reference' else SetBool.Request(data=a['on'])
+            return await g.call(plant if plant == 'serial_bridge' else None, leaf, req)
+        if op in ('fan', 'onboard_gains'):
+            name, value = ('fan_pct', a['pct']) if op == 'fan' else ('gains', a['gains'])
+            return await g.set_param(plant if plant == 'serial_bridge' else None, name, value)
+        if op.startswith('id_'):
+            ok, msg = await g.call(ident, op[3:], Trigger.Request(), 900.0 if op == 'id_diagnose' else 10.0)
+            with s.lock:
+                s.identifier['message'] = msg
+            return ok, msg
+        if op == 'model':
+            return await self._set_model(a['name'])
+        return False, f'unhandled request {op}'
+
+    async def _set_model(self, name):
+        if name:
+            try:
+                from pend_plant.model import load_model
+                load_model(name)
+            except Exception as err:
+                return False, f'model {name!r}: {err}'
+        with self.state.lock:
+            self.state.overlay = {'model': name, 'fit_pct': None,
+                                  'message': 'waiting for data' if name else 'no model selected'}
+        return True, f'model {name or "(none)"} drawn over the plant'
+
+    # --- the model overlay ----------------------------------------------------------------
+    async def _overlay_loop(self):
+        loop = asyncio.get_running_loop()
+        while True:
+            await asyncio.sleep(self.p['prediction_period'])
+            with self.state.lock:
+                model = self.state.overlay['model']
+                arrays = self.state.samples.run_arrays(self.p['prediction_span']) if model else None
+            if not arrays:
+                continue
+            t, u, x, th, t0 = arrays
+            try:
+                pred = await loop.run_in_executor(self._pool, _predict, t, u, x, th,
+                                                  model, t0, self._weights.get(model))
+            except Exception as err:
+                with self.state.lock:
+                    self.state.overlay['message'] = f'prediction failed: {err}'
+                continue
+            self._weights[model] = pred.pop('weights')
+            with self.state.lock:
+                if self.state.overlay['model'] != model:
+                    continue
+                self.state.overlay.update(fit_pct=pred['fit_pct'], message=(
+                    f'{pred["horizon_s"]:g} s prediction on the last {t[-1] - t[0]:.1f} s'))
+            self.web.publish_prediction(pred)
+
+    def close(self):
+        self.web.stop()
+        self._pool.shutdown(wait=False, cancel_futures=True)
+
+
+def _predict(t, u, x, th, model, t0, weights):
+    # in the worker process: the estimation's CPU and GIL stay away from the node's threads
+    from .prediction import live_prediction
+    return live_prediction(t, u, x, th, model, t0=t0, weights=weights)
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = Console()
+    signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.close()
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()
