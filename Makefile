@@ -26,6 +26,7 @@ demo: build
 	$(ACTIVATE) && pend-demo --out demo_out
 
 test: build
+	.ci/install-browser
 	$(ACTIVATE) && python -m pytest
 
 bench: build

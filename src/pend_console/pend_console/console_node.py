@@ -116,7 +116,7 @@ class Console(Node):
         try:
             params = await self.graph.describe(name)
         except CommandError as err:          # not answering yet: the next refresh retries
-            self.get_logger().warn(f'parameters of {name}: {err}')
+            self.get_logger().debug(f'parameters of {name}: {err}')
             self.graph.services.pop(name, None)
             return
         with self.state.lock:

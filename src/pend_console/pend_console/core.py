@@ -216,7 +216,8 @@ class Samples:
         rows = list(self.rows)
         if len(rows) < 3:
             return None
-        gaps = sorted(b[1] - a[1] for a, b in zip(rows[-200:-1], rows[-199:]))
+        tail = rows[-200:]
+        gaps = sorted(b[1] - a[1] for a, b in zip(tail, tail[1:]))
         Ts = gaps[len(gaps) // 2]
         start = len(rows) - 1
         t_end = rows[-1][1]
@@ -283,7 +284,8 @@ class State:
             self.controller = sorted(controllers)[0] if controllers else None
 
     def diagnostic(self, name, level, message, values):
-        self.diagnostics[name] = {'level': int(level), 'message': message, 'values': dict(values)}
+        level = level[0] if isinstance(level, (bytes, bytearray)) else int(level)  # a byte in rclpy
+        self.diagnostics[name] = {'level': level, 'message': message, 'values': dict(values)}
         node = name.split(':')[0].strip()
         if node == self.graph.get('identifier'):
             self.identifier['message'] = message

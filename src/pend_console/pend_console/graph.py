@@ -81,6 +81,8 @@ class Graph:
     async def describe(self, node, timeout=5.0):
         """{name: {value, lo, hi, description, type, read_only}} of the node's parameters."""
         pc = self.params[node]
+        if not pc.services_are_ready():
+            raise CommandError('parameter services not discovered yet')
         names = (await wait(pc.list_parameters(), timeout)).result.names
         names = [n for n in names if n not in ('use_sim_time', 'start_type_description_service')]
         descs = (await wait(pc.describe_parameters(names), timeout)).descriptors
@@ -100,8 +102,8 @@ class Graph:
     async def set_param(self, node, name, value, timeout=5.0):
         """Set one parameter through the node's own set_parameters: (accepted, reason)."""
         pc = self.params.get(node)
-        if pc is None:
-            raise CommandError(f'{node} is not running')
+        if pc is None or not pc.services_are_ready():
+            raise CommandError(f'{node or "no such node"} is not running (or not reachable yet)')
         res = await wait(pc.set_parameters([Parameter(name, value=value)]), timeout)
         r = res.results[0]
         return bool(r.successful), r.reason or f'{name} = {value}'

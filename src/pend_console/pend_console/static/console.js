@@ -145,7 +145,8 @@
         tr.insertCell().append(inp);
         const r = tr.insertCell(); r.className = 'range';
         r.textContent = p.lo != null ? `[${+p.lo.toPrecision(4)}, ${+p.hi.toPrecision(4)}]` : '';
-        const m = tr.insertCell(); m.className = 'msg'; m.dataset.paramMsg = p.name;
+        const mr = body.insertRow(); mr.className = 'msgrow'; mr.hidden = true;
+        const m = mr.insertCell(); m.colSpan = 3; m.className = 'msg'; m.dataset.paramMsg = p.name;
       }
     }
     for (const p of params) {
@@ -158,10 +159,11 @@
   async function setParam(node, name, inp) {
     inp.dataset.editing = '1';
     const cell = document.querySelector(`[data-param-msg="${name}"]`);
-    cell.textContent = '…'; cell.className = 'msg';
+    cell.textContent = '…'; cell.className = 'msg'; cell.parentElement.hidden = false;
     const r = await send('param', { node, name, value: inp.value });
-    cell.textContent = r.ok ? 'applied' : r.message;
+    cell.textContent = r.ok ? `${name} applied` : `refused by ${node}: ${r.message}`;
     cell.className = 'msg ' + (r.ok ? 'ok' : 'bad');
+    inp.classList.toggle('refused', !r.ok);
     delete inp.dataset.editing;
   }
 

@@ -1,0 +1,134 @@
+"""The operator console in a real headless browser (Debian's chromium, driven by Playwright),
+against real nodes on DDS: plant_sim, the lqr controller and the console.
+
+Pass criteria (written before the run): the page loads and finds plant_sim and lqr; enabling
+from the page starts control; a set-point typed in % of the rail moves the cart there (the
+page's own plot data ends within 1 cm of it); NaN and out-of-range gains are refused with the
+node's reason shown next to the field, and a valid one is applied; a second browser sees the
+same live data, is read-only and its requests are refused; a pole knocked past the limit shows
+TRIPPED with the reason and the motor at 0 % on the page (and 0 % on pwm_cmd). Screenshots go to
+test-artifacts/console/.
+"""
+import math
+import os
+import re
+
+import pytest
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+from std_msgs.msg import Float64
+
+pytestmark = pytest.mark.ros
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+ARTIFACTS = os.path.join(ROOT, 'test-artifacts', 'console')
+CHROMIUM = '/usr/bin/chromium'
+CHROMIUM_ARGS = ['--headless', '--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run',
+                 '--disable-background-networking', '--disable-component-update', '--disable-sync']
+
+
+@pytest.fixture
+def browser():
+    """Debian's chromium through Playwright (never a browser build of Playwright's own)."""
+    from playwright.sync_api import sync_playwright
+    if not os.access(CHROMIUM, os.X_OK):
+        pytest.fail(f'{CHROMIUM} missing: run .ci/install-browser (make test does)')
+    with sync_playwright() as pw:
+        b = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        yield b
+        b.close()
+
+
+def start_console(launch):
+    """plant_sim + lqr + console on this test's DDS domain; the console's URL."""
+    from ament_index_python.packages import get_package_share_directory
+    config = os.path.join(get_package_share_directory('pend_control'), 'config', 'lqr.yaml')
+    launch('pend_plant', 'plant_sim', {'initial_state': [-1.0, 0.0, 0.0, 0.0], 'watchdog_timeout': 0.5})
+    # state_timeout: a loaded 2-core machine stalls the nodes for tens of ms now and then
+    launch('pend_control', 'lqr', {'state_timeout': 0.5}, args=['--ros-args', '--params-file', config])
+    console = launch('pend_console', 'console', {'port': 0})
+    assert console.wait_for_output('console at http://', timeout=60), console.output()
+    port = re.search(r'console at http://127\.0\.0\.1:(\d+)/', console.output()).group(1)
+    return f'http://127.0.0.1:{port}/', console
+
+
+def open_page(browser, url):
+    page = browser.new_context(viewport={'width': 1400, 'height': 1050}).new_page()
+    errors = []
+    page.on('pageerror', lambda e: errors.append(str(e)))
+    page.goto(url)
+    page.wait_for_function('window.__pend && window.__pend.status && window.__pend.status.controller === "lqr"'
+                           ' && window.__pend.buf.t.length > 20 && window.__pend.status.params.length > 0', timeout=60000)
+    return page, errors
+
+
+def last_result(page, op):
+    page.wait_for_function(f'window.__pend.results.some(r => r.op === "{op}")', timeout=20000)
+    return page.evaluate(f'window.__pend.results.filter(r => r.op === "{op}").pop()')
+
+
+def test_console_drives_the_loop_refuses_bad_gains_shows_a_trip_and_locks_a_second_browser(
+        launch, probe, browser):
+    os.makedirs(ARTIFACTS, exist_ok=True)
+    url, console = start_console(launch)
+    page, errors = open_page(browser, url)
+    assert page.text_content('#role') == 'you command'
+    assert page.text_content('#plant') == 'plant: plant_sim'
+    assert page.is_visible('input[data-param="q_x"]')
+
+    # a second browser: same live data, read-only, its requests refused by the node
+    other, other_errors = open_page(browser, url)
+    assert 'read-only' in other.text_content('#role')
+    assert other.is_visible('#readonly-note') and other.is_disabled('#enable')
+    assert other.is_disabled('input[data-param="q_x"]')
+    r = other.evaluate('window.__pend.send("enable", {on: true})')
+    assert not r['ok'] and 'read-only' in r['message']
+
+    # enable, then a set-point typed in % of the rail: the cart's plot follows
+    page.click('#enable')
+    assert last_result(page, 'enable')['ok'], console.output()
+    page.wait_for_function('document.querySelector("#safety-state").textContent === "running"', timeout=10000)
+    assert page.input_value('#unit') == '%'
+    page.fill('#setpoint', '60')
+    page.click('#setpoint-go')
+    assert last_result(page, 'setpoint')['ok']
+    target = 0.6 * 0.866
+    follows = f'(p => Math.abs(p.buf.x[p.buf.x.length - 1] - {target}) < 0.01)(window.__pend)'
+    page.wait_for_function(follows, timeout=30000)
+    other.wait_for_function(follows, timeout=10000)           # the other browser sees it too
+    assert page.text_content('#sp-now') == 'now 60.0 %'
+
+    # gains: NaN and out of range refused with the node's reason; a good one applied
+    for text, why in (('NaN', 'nan'), ('2e6', '1000000')):
+        page.fill('input[data-param="q_x"]', text)
+        page.press('input[data-param="q_x"]', 'Enter')
+        page.wait_for_function('document.querySelector(\'[data-param-msg="q_x"]\').textContent.startsWith("refused")',
+                               timeout=15000)
+        msg = page.text_content('[data-param-msg="q_x"]')
+        assert 'refused by lqr' in msg and why in msg.lower(), msg
+    page.fill('input[data-param="q_x"]', '2')
+    page.press('input[data-param="q_x"]', 'Enter')
+    page.wait_for_function('document.querySelector(\'[data-param-msg="q_x"]\').textContent === "q_x applied"',
+                           timeout=15000)
+    page.wait_for_function('window.__pend.status.params.find(p => p.name === "q_x").value === 2',
+                           timeout=10000)                     # read back from the node's events
+    page.wait_for_function(follows, timeout=20000)            # still balancing at the set-point
+    page.screenshot(path=os.path.join(ARTIFACTS, 'console.png'))
+    other.screenshot(path=os.path.join(ARTIFACTS, 'console-readonly.png'))
+
+    # knock the pole past the limit (plant_sim restarts tilted by 46 deg): trip, reason, 0 %
+    pwm = probe.collect(Float64, 'pwm_cmd')
+    value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=[-1.0, 0.0, 0.8, 0.0])
+    res = probe.call(SetParameters, '/plant_sim/set_parameters',
+                     SetParameters.Request(parameters=[Parameter(name='initial_state', value=value)]))
+    assert res.results[0].successful, res.results[0].reason
+    page.wait_for_function('document.querySelector("#safety-state").textContent === "tripped"', timeout=15000)
+    reason = page.text_content('#safety-reason')
+    assert 'beyond the' in reason and 'deg limit' in reason, reason
+    page.wait_for_function('document.querySelector("#u-now").textContent === "0.0 %"', timeout=10000)
+    probe.spin_until(lambda: len(pwm) > 10, timeout=10)
+    assert pwm and all(m.data == 0.0 for m in pwm[-10:])
+    assert page.is_visible('#safety-card.tripped')
+    page.screenshot(path=os.path.join(ARTIFACTS, 'console-tripped.png'))
+    assert not errors and not other_errors, errors + other_errors
+    assert math.isfinite(page.evaluate('window.__pend.latency.length'))
