@@ -5,7 +5,9 @@ Pass criteria (written before the run): the page loads and finds plant_sim and l
 from the page starts control; a set-point typed in % of the rail moves the cart there (the
 page's own plot data ends within 1 cm of it); NaN and out-of-range gains are refused with the
 node's reason shown next to the field, and a valid one is applied; a second browser sees the
-same live data, is read-only and its requests are refused; a pole knocked past the limit shows
+same live data, is read-only and its requests are refused; the model picked in the page has
+its k-step prediction drawn with a fit over 50 % for x (the plant is the model); a cart limit
+moved below the cart from the page shows
 TRIPPED with the reason and the motor at 0 % on the page (and 0 % on pwm_cmd). Screenshots go to
 test-artifacts/console/.
 """
@@ -14,8 +16,6 @@ import os
 import re
 
 import pytest
-from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
-from rcl_interfaces.srv import SetParameters
 from std_msgs.msg import Float64
 
 pytestmark = pytest.mark.ros
@@ -45,7 +45,7 @@ def start_console(launch):
     config = os.path.join(get_package_share_directory('pend_control'), 'config', 'lqr.yaml')
     launch('pend_plant', 'plant_sim', {'initial_state': [-1.0, 0.0, 0.0, 0.0], 'watchdog_timeout': 0.5})
     # state_timeout: a loaded 2-core machine stalls the nodes for tens of ms now and then
-    launch('pend_control', 'lqr', {'state_timeout': 0.5}, args=['--ros-args', '--params-file', config])
+    launch('pend_control', 'lqr', {'state_timeout': 1.0}, args=['--ros-args', '--params-file', config])
     console = launch('pend_console', 'console', {'port': 0})
     assert console.wait_for_output('console at http://', timeout=60), console.output()
     port = re.search(r'console at http://127\.0\.0\.1:(\d+)/', console.output()).group(1)
@@ -97,6 +97,9 @@ def test_console_drives_the_loop_refuses_bad_gains_shows_a_trip_and_locks_a_seco
     page.wait_for_function(follows, timeout=30000)
     other.wait_for_function(follows, timeout=10000)           # the other browser sees it too
     assert page.text_content('#sp-now') == 'now 60.0 %'
+    page.fill('#model', 'utfpr2022')                          # the model drawn over the plant
+    page.click('#model-set')
+    assert last_result(page, 'model')['ok']
 
     # gains: NaN and out of range refused with the node's reason; a good one applied
     for text, why in (('NaN', 'nan'), ('2e6', '1000000')):
@@ -113,21 +116,29 @@ def test_console_drives_the_loop_refuses_bad_gains_shows_a_trip_and_locks_a_seco
     page.wait_for_function('window.__pend.status.params.find(p => p.name === "q_x").value === 2',
                            timeout=10000)                     # read back from the node's events
     page.wait_for_function(follows, timeout=20000)            # still balancing at the set-point
+    # its k-step prediction arrives with the running fit per signal (compare's method)
+    page.wait_for_function('window.__pend.pred && window.__pend.status.overlay.fit_pct', timeout=60000)
+    fit = page.evaluate('window.__pend.status.overlay.fit_pct')
+    assert fit['x'] > 50 and 'theta' in fit, fit        # the true model (theta: None while at rest)
+    assert page.text_content('#fit-x').endswith(' %')
     page.screenshot(path=os.path.join(ARTIFACTS, 'console.png'))
     other.screenshot(path=os.path.join(ARTIFACTS, 'console-readonly.png'))
 
-    # knock the pole past the limit (plant_sim restarts tilted by 46 deg): trip, reason, 0 %
+    # a limit moved below the cart from the page (cart_max 0.45 m with the cart at 0.52 m): the
+    # supervisor trips at the next state; the page shows why, and the motor at 0 %
     pwm = probe.collect(Float64, 'pwm_cmd')
-    value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=[-1.0, 0.0, 0.8, 0.0])
-    res = probe.call(SetParameters, '/plant_sim/set_parameters',
-                     SetParameters.Request(parameters=[Parameter(name='initial_state', value=value)]))
-    assert res.results[0].successful, res.results[0].reason
+    page.fill('input[data-param="cart_max"]', '0.45')
+    page.press('input[data-param="cart_max"]', 'Enter')
+    page.wait_for_function('document.querySelector(\'[data-param-msg="cart_max"]\').textContent === "cart_max applied"',
+                           timeout=15000)
     page.wait_for_function('document.querySelector("#safety-state").textContent === "tripped"', timeout=15000)
     reason = page.text_content('#safety-reason')
-    assert 'beyond the' in reason and 'deg limit' in reason, reason
+    assert 'left the operating range' in reason and '0.4500' in reason, reason
     page.wait_for_function('document.querySelector("#u-now").textContent === "0.0 %"', timeout=10000)
+    probe.spin_for(0.1)
+    pwm.clear()                                               # what the controller sends now
     probe.spin_until(lambda: len(pwm) > 10, timeout=10)
-    assert pwm and all(m.data == 0.0 for m in pwm[-10:])
+    assert len(pwm) > 10 and all(m.data == 0.0 for m in pwm)
     assert page.is_visible('#safety-card.tripped')
     page.screenshot(path=os.path.join(ARTIFACTS, 'console-tripped.png'))
     assert not errors and not other_errors, errors + other_errors

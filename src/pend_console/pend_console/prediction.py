@@ -28,6 +28,9 @@ def live_prediction(t, u, x, theta, model, *, t0=0.0, horizon_s=HORIZON_S, weigh
     model = load_model(model)
     t = np.asarray(t, float)
     Ts = float(np.median(np.diff(t))) if len(t) > 1 else model.plant.sample_time
+    # stamps carried as float seconds since 1970 keep ~0.2 us: snap to the microsecond so the
+    # estimator's step divides the period
+    Ts = round(Ts, 6)
     run = Run('live', t, np.asarray(u, float), np.asarray(x, float), np.asarray(theta, float),
               None, Ts, 'console')
     session = Session([run], horizon_s=horizon_s, holdout=False)

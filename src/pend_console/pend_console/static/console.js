@@ -12,7 +12,8 @@
   let ws = null, nextId = 1, dirty = true, builtGains = '';
   const pending = new Map();
   const unit = () => $('unit').value;
-  const fmtX = (m) => (m == null ? '–' : (m * P.factors[unit()]).toFixed(unit() === 'm' ? 3 : 1) + ' ' + unit());
+  const fix = (v, d) => (Math.abs(v) < 0.5 * Math.pow(10, -d) ? 0 : v).toFixed(d);   // no "-0.0"
+  const fmtX = (m) => (m == null ? '–' : fix(m * P.factors[unit()], unit() === 'm' ? 3 : 1) + ' ' + unit());
 
   // ------------------------------------------------------------------------- connection
   function connect() {
@@ -255,12 +256,12 @@
     plot($('cx'), sx, { t1 });
     plot($('cth'), sth, { t1 });
     plot($('cu'), [{ t: b.t, y: b.u, color: '#0f766e' }], { t1, range: [-5, 5] });
-    $('u-now').textContent = b.u[n - 1].toFixed(1) + ' %';
+    $('u-now').textContent = fix(b.u[n - 1], 1) + ' %';
     $('x-now').textContent = fmtX(b.x[n - 1]);
-    $('th-now').textContent = b.th[n - 1].toFixed(3) + ' rad';
-    $('d-u').textContent = 'u ' + b.u[n - 1].toFixed(1) + ' %';
+    $('th-now').textContent = fix(b.th[n - 1], 3) + ' rad';
+    $('d-u').textContent = 'u ' + fix(b.u[n - 1], 1) + ' %';
     $('d-x').textContent = 'x ' + fmtX(b.x[n - 1]);
-    $('d-th').textContent = 'θ ' + b.th[n - 1].toFixed(3);
+    $('d-th').textContent = 'θ ' + fix(b.th[n - 1], 3);
     // the newest sample is on screen now: its age (ms) from its stamp (bench/console.py reads it)
     const seq = b.seq[n - 1];
     if (seq !== P.lastDrawnSeq) {
