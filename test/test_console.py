@@ -121,6 +121,7 @@ def test_console_drives_the_loop_refuses_bad_gains_shows_a_trip_and_locks_a_seco
     fit = page.evaluate('window.__pend.status.overlay.fit_pct')
     assert fit['x'] > 50 and 'theta' in fit, fit        # the true model (theta: None while at rest)
     assert page.text_content('#fit-x').endswith(' %')
+    page.evaluate('window.scrollTo(0, 0)')
     page.screenshot(path=os.path.join(ARTIFACTS, 'console.png'))
     other.screenshot(path=os.path.join(ARTIFACTS, 'console-readonly.png'))
 
@@ -140,6 +141,7 @@ def test_console_drives_the_loop_refuses_bad_gains_shows_a_trip_and_locks_a_seco
     probe.spin_until(lambda: len(pwm) > 10, timeout=10)
     assert len(pwm) > 10 and all(m.data == 0.0 for m in pwm)
     assert page.is_visible('#safety-card.tripped')
+    page.evaluate('window.scrollTo(0, 0)')
     page.screenshot(path=os.path.join(ARTIFACTS, 'console-tripped.png'))
     assert not errors and not other_errors, errors + other_errors
     assert math.isfinite(page.evaluate('window.__pend.latency.length'))

@@ -206,13 +206,14 @@
     }
     if (opts.range) { lo = Math.min(lo, opts.range[0]); hi = Math.max(hi, opts.range[1]); }
     if (!isFinite(lo)) { lo = -1; hi = 1; }
+    if (hi - lo < (opts.minSpan || 0)) { const c = (hi + lo) / 2; lo = c - opts.minSpan / 2; hi = c + opts.minSpan / 2; }
     const pad = (hi - lo) * 0.08 || Math.abs(hi) * 0.1 || 1; lo -= pad; hi += pad;
     const X = (t) => L + (t - t0) / P.window * pw, Y = (v) => T + (hi - v) / (hi - lo) * ph;
     g.font = '11px system-ui, sans-serif'; g.fillStyle = '#6b7585'; g.strokeStyle = '#e5e9f0'; g.lineWidth = 1;
-    const step = niceStep((hi - lo) / 5);
-    for (let v = Math.ceil(lo / step) * step; v <= hi; v += step) {
-      const y = Y(v); g.beginPath(); g.moveTo(L, y); g.lineTo(L + pw, y); g.stroke();
-      g.fillText(+v.toPrecision(3), 4, y + 4);
+    const step = niceStep((hi - lo) / 5), dec = Math.max(0, -Math.floor(Math.log10(step) + 1e-9));
+    for (let k = Math.ceil(lo / step); k * step <= hi; k++) {
+      const v = k * step, y = Y(v); g.beginPath(); g.moveTo(L, y); g.lineTo(L + pw, y); g.stroke();
+      g.fillText(fix(v, dec), 4, y + 4);
     }
     for (let s = 0; s <= P.window; s += 5) {
       const x = X(t1 - s); g.beginPath(); g.moveTo(x, T); g.lineTo(x, T + ph); g.stroke();
@@ -253,8 +254,8 @@
       sx.push({ t: P.pred.t, y: P.pred.x.map((v) => (v == null ? null : v * k)), color: '#ea580c', width: 2 });
       sth.push({ t: P.pred.t, y: P.pred.th, color: '#ea580c', width: 2 });
     }
-    plot($('cx'), sx, { t1 });
-    plot($('cth'), sth, { t1 });
+    plot($('cx'), sx, { t1, minSpan: 0.01 * k });        // at least 1 cm tall
+    plot($('cth'), sth, { t1, minSpan: 0.01 });
     plot($('cu'), [{ t: b.t, y: b.u, color: '#0f766e' }], { t1, range: [-5, 5] });
     $('u-now').textContent = fix(b.u[n - 1], 1) + ' %';
     $('x-now').textContent = fmtX(b.x[n - 1]);
