@@ -61,7 +61,8 @@ def main():
 
     exe = os.path.join(get_package_prefix('pend_console'), 'lib', 'pend_console', 'console')
     log = open('/tmp/pend-bench-console.log', 'w')
-    proc = subprocess.Popen([exe, '--ros-args', '-p', 'port:=0', '-p', f'model:={args.model}'],
+    argv = [exe, '--ros-args', '-p', 'port:=0'] + (['-p', f'model:={args.model}'] if args.model else [])
+    proc = subprocess.Popen(argv,
                             stdout=log, stderr=subprocess.STDOUT, env=dict(os.environ, PYTHONUNBUFFERED='1'))
     rclpy.init()
     node = rclpy.create_node('bench_console')

@@ -6,7 +6,6 @@ commanding page asks. Calls the services of the running plant, controller and id
 by name in the graph. The console commands nothing by itself: a page that disappears stops
 nothing, the controllers' and the bridge's watchdogs keep the motor safe.
 """
-import asyncio
 from concurrent.futures import ProcessPoolExecutor
 import multiprocessing
 import signal
@@ -21,10 +20,10 @@ from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
-from std_srvs.srv import SetBool, Trigger
 
 from .core import CommandError, State
-from .graph import Graph, _jsonable
+from .graph import Graph, _jsonable, act
+from .overlay import overlay_loop
 from .web import WebServer
 
 
@@ -64,12 +63,13 @@ class Console(Node):
         self.create_subscription(Float64, 'setpoint', self._on_setpoint, 10)
         self.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 50)
         self.create_subscription(ParameterEvent, '/parameter_events', self._on_param_event, 50)
-        self.web = WebServer(self.state, self.act, p['bind'], p['port'], p['rate_hz'])
+        self.web = WebServer(self.state, lambda client, op, a: act(self.state, self.graph, self._publish, op, a),
+                             p['bind'], p['port'], p['rate_hz'])
         port = self.web.start()
         self.create_timer(1.0, self._refresh)
         self._pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context('spawn'))
-        self._weights = {}
-        self.web.submit(self._overlay_loop())
+        self.web.submit(overlay_loop(self.state, self.web, self._pool, p['prediction_period'],
+                                     p['prediction_span']))
         self.get_logger().info(f'console at http://{p["bind"]}:{port}/')
 
     # --- topics --------------------------------------------------------------------------
@@ -104,6 +104,9 @@ class Console(Node):
                 if prm.name in params:
                     params[prm.name]['value'] = _jsonable(parameter_value_to_python(prm.value))
 
+    def _publish(self, topic, value):
+        (self._pub_sp if topic == 'setpoint' else self._pub_goto).publish(Float64(data=value))
+
     def _refresh(self):
         plant, controllers, identifier, new = self.graph.refresh()
         with self.state.lock:
@@ -122,96 +125,9 @@ class Console(Node):
         with self.state.lock:
             self.state.params[name] = params
 
-    # --- requests from the commanding page ------------------------------------------------
-    async def act(self, client, op, a):
-        s, g = self.state, self.graph
-        with s.lock:
-            ctrl, plant, ident = s.controller, s.graph['plant'], s.graph['identifier']
-            limits = s.params.get(ctrl, {})
-        if op == 'select_controller':
-            with s.lock:
-                s.chosen = a['node']
-            return True, f'controller {a["node"]} selected'
-        if op in ('enable', 'reset'):
-            req = SetBool.Request(data=a['on']) if op == 'enable' else Trigger.Request()
-            return await g.call(ctrl, op, req)
-        if op in ('setpoint', 'goto'):
-            lo, hi = (limits.get(k, {}).get('value') for k in ('cart_min', 'cart_max'))
-            if op == 'setpoint' and lo is not None and not lo <= a['x'] <= hi:
-                return False, f'refused setpoint {a["x"]:.4f} m: outside [{lo:.4f}, {hi:.4f}] m ({ctrl})'
-            if op == 'goto' and plant != 'serial_bridge':
-                return False, 'go-to is the firmware\'s POSX: it needs serial_bridge'
-            (self._pub_sp if op == 'setpoint' else self._pub_goto).publish(Float64(data=a['x']))
-            return True, f'{op} {a["x"]:.4f} m'
-        if op == 'param':
-            if a['node'] not in (ctrl, plant):
-                return False, f'{a["node"]} is not the running controller or plant'
-            return await g.set_param(a['node'], a['name'], a['value'])
-        if op == 'plant_reset':
-            return await g.call(plant, 'reset', Trigger.Request())
-        if op in ('reference', 'arm', 'onboard'):
-            leaf = {'arm': 'enable', 'onboard': 'onboard_control'}.get(op, op)
-            req = Trigger.Request() if op == 'reference' else SetBool.Request(data=a['on'])
-            return await g.call(plant if plant == 'serial_bridge' else None, leaf, req)
-        if op in ('fan', 'onboard_gains'):
-            name, value = ('fan_pct', a['pct']) if op == 'fan' else ('gains', a['gains'])
-            return await g.set_param(plant if plant == 'serial_bridge' else None, name, value)
-        if op.startswith('id_'):
-            ok, msg = await g.call(ident, op[3:], Trigger.Request(), 900.0 if op == 'id_diagnose' else 10.0)
-            with s.lock:
-                s.identifier['message'] = msg
-            return ok, msg
-        if op == 'model':
-            return await self._set_model(a['name'])
-        return False, f'unhandled request {op}'
-
-    async def _set_model(self, name):
-        if name:
-            try:
-                from pend_plant.model import load_model
-                load_model(name)
-            except Exception as err:
-                return False, f'model {name!r}: {err}'
-        with self.state.lock:
-            self.state.overlay = {'model': name, 'fit_pct': None,
-                                  'message': 'waiting for data' if name else 'no model selected'}
-        return True, f'model {name or "(none)"} drawn over the plant'
-
-    # --- the model overlay ----------------------------------------------------------------
-    async def _overlay_loop(self):
-        loop = asyncio.get_running_loop()
-        while True:
-            await asyncio.sleep(self.p['prediction_period'])
-            with self.state.lock:
-                model = self.state.overlay['model']
-                arrays = self.state.samples.run_arrays(self.p['prediction_span']) if model else None
-            if not arrays:
-                continue
-            t, u, x, th, t0 = arrays
-            try:
-                pred = await loop.run_in_executor(self._pool, _predict, t, u, x, th,
-                                                  model, t0, self._weights.get(model))
-            except Exception as err:
-                with self.state.lock:
-                    self.state.overlay['message'] = f'prediction failed: {err}'
-                continue
-            self._weights[model] = pred.pop('weights')
-            with self.state.lock:
-                if self.state.overlay['model'] != model:
-                    continue
-                self.state.overlay.update(fit_pct=pred['fit_pct'], message=(
-                    f'{pred["horizon_s"]:g} s prediction on the last {t[-1] - t[0]:.1f} s'))
-            self.web.publish_prediction(pred)
-
     def close(self):
         self.web.stop()
         self._pool.shutdown(wait=False, cancel_futures=True)
-
-
-def _predict(t, u, x, th, model, t0, weights):
-    # in the worker process: the estimation's CPU and GIL stay away from the node's threads
-    from .prediction import live_prediction
-    return live_prediction(t, u, x, th, model, t0=t0, weights=weights)
 
 
 def main(args=None):

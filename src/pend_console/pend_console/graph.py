@@ -14,6 +14,8 @@ from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
 from std_srvs.srv import SetBool, Trigger
 
+from pend_plant.model import load_model
+
 from .core import CommandError, pick_service
 
 SERVICES = {'enable': SetBool, 'reset': Trigger, 'reference': Trigger, 'onboard_control': SetBool,
@@ -109,6 +111,65 @@ class Graph:
         return bool(r.successful), r.reason or f'{name} = {value}'
 
 
+async def act(s, g, publish, op, a):
+    """Do the checked request ``op`` (args ``a``) of the commanding page in the graph: (ok, message).
+    ``s``: the State, ``g``: the Graph, ``publish(topic, value)`` for setpoint / cart_goto."""
+    with s.lock:
+        ctrl, plant, ident = s.controller, s.graph['plant'], s.graph['identifier']
+        limits = s.params.get(ctrl, {})
+    if op == 'select_controller':
+        with s.lock:
+            s.chosen = a['node']
+        return True, f'controller {a["node"]} selected'
+    if op in ('enable', 'reset'):
+        req = SetBool.Request(data=a['on']) if op == 'enable' else Trigger.Request()
+        return await g.call(ctrl, op, req)
+    if op in ('setpoint', 'goto'):
+        lo, hi = (limits.get(k, {}).get('value') for k in ('cart_min', 'cart_max'))
+        if op == 'setpoint' and lo is not None and not lo <= a['x'] <= hi:
+            return False, f'refused setpoint {a["x"]:.4f} m: outside [{lo:.4f}, {hi:.4f}] m ({ctrl})'
+        if op == 'goto' and plant != 'serial_bridge':
+            return False, 'go-to is the firmware\'s POSX: it needs serial_bridge'
+        publish('setpoint' if op == 'setpoint' else 'cart_goto', a['x'])
+        return True, f'{op} {a["x"]:.4f} m'
+    if op == 'param':
+        if a['node'] not in (ctrl, plant):
+            return False, f'{a["node"]} is not the running controller or plant'
+        return await g.set_param(a['node'], a['name'], a['value'])
+    if op == 'plant_reset':
+        return await g.call(plant, 'reset', Trigger.Request())
+    if op in ('reference', 'arm', 'onboard'):
+        leaf = {'arm': 'enable', 'onboard': 'onboard_control'}.get(op, op)
+        req = Trigger.Request() if op == 'reference' else SetBool.Request(data=a['on'])
+        return await g.call(plant if plant == 'serial_bridge' else None, leaf, req)
+    if op in ('fan', 'onboard_gains'):
+        name, value = ('fan_pct', a['pct']) if op == 'fan' else ('gains', a['gains'])
+        return await g.set_param(plant if plant == 'serial_bridge' else None, name, value)
+    if op.startswith('id_'):
+        ok, msg = await g.call(ident, op[3:], Trigger.Request(), 900.0 if op == 'id_diagnose' else 10.0)
+        with s.lock:
+            s.identifier['message'] = msg
+            if op == 'id_start' and ok and msg.startswith('recording to '):
+                s.identifier['bag'] = msg[len('recording to '):]
+        return ok, msg
+    if op == 'model':
+        return set_model(s, a['name'])
+    return False, f'unhandled request {op}'
+
+
+def set_model(state, name):
+    """Draw model ``name`` ("" none) over the plant, once it loads."""
+    if name:
+        try:
+            load_model(name)
+        except Exception as err:
+            return False, f'model {name!r}: {err}'
+    with state.lock:
+        state.overlay = {'model': name, 'fit_pct': None,
+                         'message': 'waiting for data' if name else 'no model selected'}
+    return True, f'model {name or "(none)"} drawn over the plant'
+
+
 def _jsonable(v):
     if isinstance(v, float) and not math.isfinite(v):
         return str(v)
@@ -117,4 +178,4 @@ def _jsonable(v):
     return v
 
 
-__all__ = ['Graph', 'SERVICES', 'wait']
+__all__ = ['Graph', 'SERVICES', 'act', 'set_model', 'wait']

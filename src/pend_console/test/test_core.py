@@ -2,6 +2,7 @@
 the web server with real WebSocket clients (no ROS)."""
 import json
 import math
+import time
 import urllib.error
 import urllib.request
 
@@ -193,8 +194,12 @@ def test_web_server_serves_the_page_and_arbitrates_browsers(server):
         a.send('not json')
         assert not _result(a, None)['ok']
         assert calls == [(ha['client'], 'setpoint', {'x': pytest.approx(0.433)})]
-    # both left: the command is free, nothing was sent to the graph by leaving
-    assert state.arbiter.commander is None and len(calls) == 1
+    # both left (the server sees the close a moment later): the command is free, and nothing was
+    # sent to the graph by leaving
+    deadline = time.monotonic() + 10
+    while state.arbiter.clients and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert state.arbiter.commander is None and not state.arbiter.clients and len(calls) == 1
 
 
 def _result(ws, rid):
