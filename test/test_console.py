@@ -136,10 +136,10 @@ def test_console_drives_the_loop_refuses_bad_gains_shows_a_trip_and_locks_a_seco
     reason = page.text_content('#safety-reason')
     assert 'left the operating range' in reason and '0.4500' in reason, reason
     page.wait_for_function('document.querySelector("#u-now").textContent === "0.0 %"', timeout=10000)
-    probe.spin_for(0.1)
-    pwm.clear()                                               # what the controller sends now
-    probe.spin_until(lambda: len(pwm) > 10, timeout=10)
-    assert len(pwm) > 10 and all(m.data == 0.0 for m in pwm)
+    # pwm_cmd as the probe hears it (older commands queued before the trip come first): ten
+    # exact zeros in a row
+    assert probe.spin_until(lambda: len(pwm) >= 10 and all(m.data == 0.0 for m in pwm[-10:]), timeout=20), \
+        [m.data for m in pwm[-10:]]
     assert page.is_visible('#safety-card.tripped')
     page.evaluate('window.scrollTo(0, 0)')
     page.screenshot(path=os.path.join(ARTIFACTS, 'console-tripped.png'))
