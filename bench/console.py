@@ -126,7 +126,12 @@ def main():
         publisher.join()
         spinner.join()
         proc.send_signal(2)
-        proc.wait(10)
+        try:
+            proc.wait(20)
+        except subprocess.TimeoutExpired:
+            print('console did not stop on SIGINT within 20 s: killed', file=sys.stderr)
+            proc.kill()
+            proc.wait()
         node.destroy_node()
         rclpy.try_shutdown()
     c50, c99, d50, d99 = pct(lat, 50), pct(lat, 99), pct(dds_lat, 50), pct(dds_lat, 99)
