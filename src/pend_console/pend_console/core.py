@@ -203,7 +203,11 @@ class Samples:
 
     def since(self, seq):
         """Columns of the rows after ``seq``: {'seq', 't', 'x', 'th', 'u'} (lists)."""
-        rows = [r for r in reversed(self.rows) if r[0] > seq] if self.rows and self.rows[-1][0] > seq else []
+        rows = []
+        for r in reversed(self.rows):          # newest first, stop at the first one already sent
+            if r[0] <= seq:
+                break
+            rows.append(r)
         rows.reverse()
         return {'seq': [r[0] for r in rows], 't': [r[1] for r in rows], 'x': [r[2] for r in rows],
                 'th': [r[3] for r in rows], 'u': [r[4] for r in rows]}

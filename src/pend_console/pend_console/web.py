@@ -5,7 +5,8 @@ its own, beside the rclpy executor.
 * ``GET /report``: the identifier's last diagnosis report (HTML), ``GET /report/NAME`` the files
   beside it (its figures) - nothing else from the disk is served;
 * ``/ws``: the WebSocket. To the page: ``hello`` (its id, the units' factors, the last 30 s),
-  then ``data`` at ``rate_hz`` (new samples and the status) and ``prediction`` when the model
+  then ``data`` at ``rate_hz`` (new samples; the status every 4th time and after each
+  request) and ``prediction`` when the model
   overlay is recomputed; from the page: requests ``{"op": ..., "id": n, ...}`` answered by
   ``result`` ``{"id", "op", "ok", "message"}`` (see :func:`pend_console.core.check_request`).
 """
@@ -50,6 +51,7 @@ class WebServer:
         self._ids = itertools.count(1)
         self._seq = 0
         self._prediction = None          # the last overlay message (JSON text)
+        self._answered = False
         self._loop = None
         self._stop = None
         self._thread = None
@@ -161,6 +163,7 @@ class WebServer:
             op, ok, message = msg.get('op') if isinstance(msg, dict) else None, False, str(err)
         except Exception as err:       # a failure in the graph must not close the page
             op, ok, message = msg.get('op'), False, f'{type(err).__name__}: {err}'
+        self._answered = True           # the next update carries the status the request changed
         await ws.send(json.dumps({'type': 'result', 'id': rid, 'op': op, 'ok': bool(ok),
                                   'message': message}))
 
@@ -177,7 +180,7 @@ class WebServer:
 
     async def _tick(self):
         """New samples and the status to every page, every ``period`` s."""
-        next_t = time.monotonic()
+        next_t, ticks = time.monotonic(), 0
         while True:
             next_t += self.period
             await asyncio.sleep(max(0.0, next_t - time.monotonic()))
@@ -185,12 +188,18 @@ class WebServer:
                 with self.state.lock:
                     self._seq = self.state.samples.seq
                 continue
+            ticks += 1
             with self.state.lock:
                 data = self.state.samples.since(self._seq)
                 if data['seq']:
                     self._seq = data['seq'][-1]
-                status = self.state.status()
-            text = json.dumps({'type': 'data', 'data': data, 'status': status})
+                # the status (graph, gains, diagnostics) changes slowly: every 4th update
+                status = self.state.status() if ticks % 4 == 0 or self._answered else None
+                self._answered = False
+            msg = {'type': 'data', 'data': data}
+            if status is not None:
+                msg['status'] = status
+            text = json.dumps(msg)
             broadcast(list(self.connections.values()), text)
 
 

@@ -185,7 +185,10 @@ def test_web_server_serves_the_page_and_arbitrates_browsers(server):
         msg = json.loads(a.recv())
         while msg['type'] != 'data' or not msg['data']['seq']:
             msg = json.loads(a.recv())
-        assert msg['data']['x'] == [0.43] and msg['status']['commander'] == ha['client']
+        assert msg['data']['x'] == [0.43]
+        while 'status' not in msg:                 # the status comes with every 4th update
+            msg = json.loads(a.recv())
+        assert msg['status']['commander'] == ha['client']
         b.send(json.dumps({'op': 'enable', 'on': True, 'id': 7}))
         r = _result(b, 7)
         assert not r['ok'] and 'read-only' in r['message']

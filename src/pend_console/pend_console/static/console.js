@@ -32,7 +32,7 @@
         $('models').innerHTML = '';
         for (const name of m.models) $('models').append(new Option(name, name));
         append(m.data); status(m.status);
-      } else if (m.type === 'data') { append(m.data); status(m.status); }
+      } else if (m.type === 'data') { append(m.data); if (m.status) status(m.status); }
       else if (m.type === 'prediction') { P.pred = m; dirty = true; }
       else if (m.type === 'result') {
         P.results.push(m);
