@@ -14,6 +14,7 @@ test-artifacts/console/.
 import math
 import os
 import re
+import time
 
 import pytest
 from std_msgs.msg import Float64
@@ -145,3 +146,55 @@ def test_console_drives_the_loop_refuses_bad_gains_shows_a_trip_and_locks_a_seco
     page.screenshot(path=os.path.join(ARTIFACTS, 'console-tripped.png'))
     assert not errors and not other_errors, errors + other_errors
     assert math.isfinite(page.evaluate('window.__pend.latency.length'))
+
+
+def test_console_starts_and_stops_an_identification_experiment_and_names_the_bag(launch, tmp_path):
+    """The identification controls through the console's WebSocket (what the page sends), against
+    real plant_sim and identifier nodes: start is answered with the bag's path, the status carries
+    it, stop ends the experiment and the bag is on disk; a read-only client is refused."""
+    import json
+    from websockets.sync.client import connect
+    launch('pend_plant', 'plant_sim', {'initial_state': [-1.0, 0.0, 0.0, 0.0]})
+    # a small push and a wide angle limit: the upright pole takes about a second to fall, the
+    # stop comes long before
+    launch('pend_id', 'identifier', {'bag_folder': str(tmp_path), 'duration': 30.0, 'amplitude': 1.0,
+                                     'limits.theta_max': 1.5, 'sensor_timeout': 1.0})
+    console = launch('pend_console', 'console', {'port': 0})
+    assert console.wait_for_output('console at http://', timeout=60), console.output()
+    port = re.search(r'console at http://127\.0\.0\.1:(\d+)/', console.output()).group(1)
+
+    def request(ws, op, rid, **fields):
+        ws.send(json.dumps(dict(op=op, id=rid, **fields)))
+        while True:
+            m = json.loads(ws.recv(timeout=30))
+            if m['type'] == 'result' and m['id'] == rid:
+                return m
+
+    def status_until(ws, cond, timeout=60):
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            m = json.loads(ws.recv(timeout=timeout))
+            if m.get('status') and cond(m['status']):
+                return m['status']
+        raise AssertionError('condition not met')
+
+    with connect(f'ws://127.0.0.1:{port}/ws', max_size=None) as ws, \
+            connect(f'ws://127.0.0.1:{port}/ws', max_size=None) as viewer:
+        json.loads(viewer.recv())
+        assert json.loads(ws.recv())['role'] == 'command'
+        status_until(ws, lambda s: s['graph']['identifier'] == 'identifier' and s['graph']['plant'] == 'plant_sim')
+        assert not request(viewer, 'id_start', 1)['ok']
+        deadline, rid = time.monotonic() + 30, 10
+        while True:        # until the identifier hears plant_sim (discovery on a loaded machine)
+            rid += 1
+            r = request(ws, 'id_start', rid)
+            if r['ok'] or 'no fresh joint_states' not in r['message'] or time.monotonic() > deadline:
+                break
+            time.sleep(0.2)
+        assert r['ok'] and r['message'].startswith('recording to ' + str(tmp_path)), r['message']
+        bag = r['message'][len('recording to '):]
+        r = request(ws, 'id_stop', 3)
+        assert r['ok'] and bag in r['message'], r
+        st = status_until(ws, lambda s: s['identifier']['bag'] == bag)
+        assert st['identifier']['message']
+    assert os.path.isdir(bag) and os.listdir(bag), console.output()

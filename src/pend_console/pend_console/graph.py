@@ -72,8 +72,14 @@ class Graph:
 
     async def call(self, node, leaf, request, timeout=10.0):
         """Call ``leaf`` (e.g. 'enable') of ``node``: (success, message)."""
-        service = pick_service(self.services.get(node, ()), leaf) if node else None
-        client = self.clients.get(service)
+        deadline = asyncio.get_running_loop().time() + 3.0
+        while True:    # a node just started: its services show up at the next graph refresh
+            service = pick_service(self.services.get(node, ()), leaf) if node else None
+            client = self.clients.get(service)
+            if not node or (client is not None and client.service_is_ready()) or \
+                    asyncio.get_running_loop().time() > deadline:
+                break
+            await asyncio.sleep(0.1)
         if client is None or not client.service_is_ready():
             raise CommandError(f'{node or "no node"} offers no {leaf} service (running nodes: '
                                f'{", ".join(self.services) or "none found"})')
