@@ -1,0 +1,200 @@
+"""The operator console in a real headless browser (Debian's chromium, driven by Playwright),
+against real nodes on DDS: plant_sim, the lqr controller and the console.
+
+Pass criteria (written before the run): the page loads and finds plant_sim and lqr; enabling
+from the page starts control; a set-point typed in % of the rail moves the cart there (the
+page's own plot data ends within 1 cm of it); NaN and out-of-range gains are refused with the
+node's reason shown next to the field, and a valid one is applied; a second browser sees the
+same live data, is read-only and its requests are refused; the model picked in the page has
+its k-step prediction drawn with a fit over 50 % for x (the plant is the model); a cart limit
+moved below the cart from the page shows
+TRIPPED with the reason and the motor at 0 % on the page (and 0 % on pwm_cmd). Screenshots go to
+test-artifacts/console/.
+"""
+import math
+import os
+import re
+import time
+
+import pytest
+from std_msgs.msg import Float64
+
+pytestmark = pytest.mark.ros
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+ARTIFACTS = os.path.join(ROOT, 'test-artifacts', 'console')
+CHROMIUM = '/usr/bin/chromium'
+CHROMIUM_ARGS = ['--headless', '--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run',
+                 '--disable-background-networking', '--disable-component-update', '--disable-sync']
+
+
+@pytest.fixture
+def browser():
+    """Debian's chromium through Playwright (never a browser build of Playwright's own)."""
+    from playwright.sync_api import sync_playwright
+    if not os.access(CHROMIUM, os.X_OK):
+        pytest.fail(f'{CHROMIUM} missing: run .ci/install-browser (make test does)')
+    with sync_playwright() as pw:
+        b = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        yield b
+        b.close()
+
+
+def start_console(launch):
+    """plant_sim + lqr + console on this test's DDS domain; the console's URL."""
+    from ament_index_python.packages import get_package_share_directory
+    config = os.path.join(get_package_share_directory('pend_control'), 'config', 'lqr.yaml')
+    launch('pend_plant', 'plant_sim', {'initial_state': [-1.0, 0.0, 0.0, 0.0], 'watchdog_timeout': 0.5})
+    # state_timeout: a loaded 2-core machine stalls the nodes for tens of ms now and then
+    launch('pend_control', 'lqr', {'state_timeout': 1.0}, args=['--ros-args', '--params-file', config])
+    console = launch('pend_console', 'console', {'port': 0})
+    assert console.wait_for_output('console at http://', timeout=60), console.output()
+    port = re.search(r'console at http://127\.0\.0\.1:(\d+)/', console.output()).group(1)
+    return f'http://127.0.0.1:{port}/', console
+
+
+def open_page(browser, url):
+    page = browser.new_context(viewport={'width': 1400, 'height': 1050}).new_page()
+    errors = []
+    page.on('pageerror', lambda e: errors.append(str(e)))
+    page.goto(url)
+    page.wait_for_function('window.__pend && window.__pend.status && window.__pend.status.controller === "lqr"'
+                           ' && window.__pend.buf.t.length > 20 && window.__pend.status.params.length > 0', timeout=60000)
+    return page, errors
+
+
+def last_result(page, op):
+    page.wait_for_function(f'window.__pend.results.some(r => r.op === "{op}")', timeout=20000)
+    return page.evaluate(f'window.__pend.results.filter(r => r.op === "{op}").pop()')
+
+
+def test_console_drives_the_loop_refuses_bad_gains_shows_a_trip_and_locks_a_second_browser(
+        launch, probe, browser):
+    os.makedirs(ARTIFACTS, exist_ok=True)
+    url, console = start_console(launch)
+    page, errors = open_page(browser, url)
+    assert page.text_content('#role') == 'you command'
+    assert page.text_content('#plant') == 'plant: plant_sim'
+    assert page.is_visible('input[data-param="q_x"]')
+
+    # a second browser: same live data, read-only, its requests refused by the node
+    other, other_errors = open_page(browser, url)
+    assert 'read-only' in other.text_content('#role')
+    assert other.is_visible('#readonly-note') and other.is_disabled('#enable')
+    assert other.is_disabled('input[data-param="q_x"]')
+    r = other.evaluate('window.__pend.send("enable", {on: true})')
+    assert not r['ok'] and 'read-only' in r['message']
+
+    # enable, then a set-point typed in % of the rail: the cart's plot follows
+    page.click('#enable')
+    assert last_result(page, 'enable')['ok'], console.output()
+    page.wait_for_function('document.querySelector("#safety-state").textContent === "running"', timeout=10000)
+    assert page.input_value('#unit') == '%'
+    page.fill('#setpoint', '60')
+    page.click('#setpoint-go')
+    assert last_result(page, 'setpoint')['ok']
+    target = 0.6 * 0.866
+    follows = f'(p => Math.abs(p.buf.x[p.buf.x.length - 1] - {target}) < 0.01)(window.__pend)'
+    page.wait_for_function(follows, timeout=30000)
+    other.wait_for_function(follows, timeout=10000)           # the other browser sees it too
+    assert page.text_content('#sp-now') == 'now 60.0 %'
+    page.fill('#model', 'utfpr2022')                          # the model drawn over the plant
+    page.click('#model-set')
+    assert last_result(page, 'model')['ok']
+
+    # gains: NaN and out of range refused with the node's reason; a good one applied
+    for text, why in (('NaN', 'nan'), ('2e6', '1000000')):
+        page.fill('input[data-param="q_x"]', text)
+        page.press('input[data-param="q_x"]', 'Enter')
+        page.wait_for_function('document.querySelector(\'[data-param-msg="q_x"]\').textContent.startsWith("refused")',
+                               timeout=15000)
+        msg = page.text_content('[data-param-msg="q_x"]')
+        assert 'refused by lqr' in msg and why in msg.lower(), msg
+    page.fill('input[data-param="q_x"]', '2')
+    page.press('input[data-param="q_x"]', 'Enter')
+    page.wait_for_function('document.querySelector(\'[data-param-msg="q_x"]\').textContent === "q_x applied"',
+                           timeout=15000)
+    page.wait_for_function('window.__pend.status.params.find(p => p.name === "q_x").value === 2',
+                           timeout=10000)                     # read back from the node's events
+    page.wait_for_function(follows, timeout=20000)            # still balancing at the set-point
+    # its k-step prediction arrives with the running fit per signal (compare's method)
+    page.wait_for_function('window.__pend.pred && window.__pend.status.overlay.fit_pct', timeout=60000)
+    fit = page.evaluate('window.__pend.status.overlay.fit_pct')
+    assert fit['x'] > 50 and 'theta' in fit, fit        # the true model (theta: None while at rest)
+    assert page.text_content('#fit-x').endswith(' %')
+    page.evaluate('window.scrollTo(0, 0)')
+    page.screenshot(path=os.path.join(ARTIFACTS, 'console.png'))
+    other.screenshot(path=os.path.join(ARTIFACTS, 'console-readonly.png'))
+
+    # a limit moved below the cart from the page (cart_max 0.45 m with the cart at 0.52 m): the
+    # supervisor trips at the next state; the page shows why, and the motor at 0 %
+    pwm = probe.collect(Float64, 'pwm_cmd')
+    page.fill('input[data-param="cart_max"]', '0.45')
+    page.press('input[data-param="cart_max"]', 'Enter')
+    page.wait_for_function('document.querySelector(\'[data-param-msg="cart_max"]\').textContent === "cart_max applied"',
+                           timeout=15000)
+    page.wait_for_function('document.querySelector("#safety-state").textContent === "tripped"', timeout=15000)
+    reason = page.text_content('#safety-reason')
+    assert 'left the operating range' in reason and '0.4500' in reason, reason
+    page.wait_for_function('document.querySelector("#u-now").textContent === "0.0 %"', timeout=10000)
+    # pwm_cmd as the probe hears it (older commands queued before the trip come first): ten
+    # exact zeros in a row
+    assert probe.spin_until(lambda: len(pwm) >= 10 and all(m.data == 0.0 for m in pwm[-10:]), timeout=20), \
+        [m.data for m in pwm[-10:]]
+    assert page.is_visible('#safety-card.tripped')
+    page.evaluate('window.scrollTo(0, 0)')
+    page.screenshot(path=os.path.join(ARTIFACTS, 'console-tripped.png'))
+    assert not errors and not other_errors, errors + other_errors
+    assert math.isfinite(page.evaluate('window.__pend.latency.length'))
+
+
+def test_console_starts_and_stops_an_identification_experiment_and_names_the_bag(launch, tmp_path):
+    """The identification controls through the console's WebSocket (what the page sends), against
+    real plant_sim and identifier nodes: start is answered with the bag's path, the status carries
+    it, stop ends the experiment and the bag is on disk; a read-only client is refused."""
+    import json
+    from websockets.sync.client import connect
+    launch('pend_plant', 'plant_sim', {'initial_state': [-1.0, 0.0, 0.0, 0.0]})
+    # a small push and a wide angle limit: the upright pole takes about a second to fall, the
+    # stop comes long before
+    launch('pend_id', 'identifier', {'bag_folder': str(tmp_path), 'duration': 30.0, 'amplitude': 1.0,
+                                     'limits.theta_max': 1.5, 'sensor_timeout': 1.0})
+    console = launch('pend_console', 'console', {'port': 0})
+    assert console.wait_for_output('console at http://', timeout=60), console.output()
+    port = re.search(r'console at http://127\.0\.0\.1:(\d+)/', console.output()).group(1)
+
+    def request(ws, op, rid, **fields):
+        ws.send(json.dumps(dict(op=op, id=rid, **fields)))
+        while True:
+            m = json.loads(ws.recv(timeout=30))
+            if m['type'] == 'result' and m['id'] == rid:
+                return m
+
+    def status_until(ws, cond, timeout=60):
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            m = json.loads(ws.recv(timeout=timeout))
+            if m.get('status') and cond(m['status']):
+                return m['status']
+        raise AssertionError('condition not met')
+
+    with connect(f'ws://127.0.0.1:{port}/ws', max_size=None) as ws, \
+            connect(f'ws://127.0.0.1:{port}/ws', max_size=None) as viewer:
+        json.loads(viewer.recv())
+        assert json.loads(ws.recv())['role'] == 'command'
+        status_until(ws, lambda s: s['graph']['identifier'] == 'identifier' and s['graph']['plant'] == 'plant_sim')
+        assert not request(viewer, 'id_start', 1)['ok']
+        deadline, rid = time.monotonic() + 30, 10
+        while True:        # until the identifier hears plant_sim (discovery on a loaded machine)
+            rid += 1
+            r = request(ws, 'id_start', rid)
+            if r['ok'] or 'no fresh joint_states' not in r['message'] or time.monotonic() > deadline:
+                break
+            time.sleep(0.2)
+        assert r['ok'] and r['message'].startswith('recording to ' + str(tmp_path)), r['message']
+        bag = r['message'][len('recording to '):]
+        r = request(ws, 'id_stop', 3)
+        assert r['ok'] and bag in r['message'], r
+        st = status_until(ws, lambda s: s['identifier']['bag'] == bag)
+        assert st['identifier']['message']
+    assert os.path.isdir(bag) and os.listdir(bag), console.output()
