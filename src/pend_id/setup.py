@@ -26,9 +26,9 @@ setup(
         'console_scripts': [
             'pend-id = pend_id.cli:main',
             'pend-demo = pend_id.demo:main',
-            'identifier = pend_id.identifier_node:main',
-            'recorder = pend_id.recorder_node:main',
-            'replay = pend_id.replay_node:main',
+            'identifier = pend_id.nodes.identifier_node:main',
+            'recorder = pend_id.nodes.recorder_node:main',
+            'replay = pend_id.nodes.replay_node:main',
         ],
     },
 )

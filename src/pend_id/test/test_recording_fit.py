@@ -1,4 +1,4 @@
-"""The identifier's fit on a recorded experiment (pend_id.nodes.recording_fit): simulate a conditioned
+"""The identifier's fit on a recorded experiment (pend_id.identifier.fit): simulate a conditioned
 PRMLS run of the utfpr2022 plant, record it as the identifier does, fit, check against the linear model."""
 import json
 
@@ -8,7 +8,7 @@ import pytest
 from pend_id.bagfile import BagRecorder, serialize, typestore
 from pend_id.cli import load_model
 from pend_id.excitation import Experiment, prmls
-from pend_id.nodes.recording_fit import fit_recording, summary, write_model
+from pend_id.identifier.fit import fit_recording, summary, write_model
 from pend_plant.limits import OperatingLimits
 from pend_plant.linearize import discrete_model
 from pend_plant.model import load_model as load_plant

@@ -1,1 +1,1 @@
-"""Small ROS helpers shared by the identification nodes (``identifier``, ``recorder``, ``replay``)."""
+"""The pend_id ROS 2 nodes (``identifier``, ``recorder``, ``replay``) and the ROS helpers they share."""

@@ -31,8 +31,8 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
-from .bagfile import BagError, bag_info, iter_raw
-from .nodes.common import describe, message_class, number_in, set_result, validate
+from ..bagfile import BagError, bag_info, iter_raw
+from .common import describe, message_class, number_in, set_result, validate
 
 LIVE_TOPICS = ('pwm_cmd', 'joint_states', 'pwm_applied', 'setpoint', 'cart_goto')
 """Topics that move or describe the real plant: replayed under ``replay/`` unless ``live_control``."""

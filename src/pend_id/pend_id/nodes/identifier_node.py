@@ -45,10 +45,10 @@ from std_srvs.srv import Trigger
 
 from pend_plant.limits import OperatingLimits
 
-from .bagfile import STORAGES, BagError, BagRecorder, typestore
-from .excitation import Experiment, prmls
-from .nodes.common import describe, number_in, one_of, set_result, status, validate
-from .nodes.recording_fit import fit_message, fit_recording, write_model
+from ..bagfile import STORAGES, BagError, BagRecorder, typestore
+from ..excitation import Experiment, prmls
+from .common import describe, number_in, one_of, set_result, status, validate
+from ..identifier.fit import fit_message, fit_recording, write_model
 from .recorder_node import new_bag_path
 
 FLOAT = 'std_msgs/msg/Float64'
@@ -495,7 +495,7 @@ class Identifier(Node):
 
     def _on_diagnose(self, request, response):
         def work(bag):
-            from .nodes.recording_diagnosis import diagnose_recording
+            from ..identifier.diagnose import diagnose_recording
             self.get_logger().info(f'diagnosing {bag} against model {self.p("diagnose.model")}')
             return diagnose_recording(bag, self.p('diagnose.model'))
         return self._job('diagnose', 'diagnosis', response, work)

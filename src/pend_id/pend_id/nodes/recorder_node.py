@@ -19,8 +19,8 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-from .bagfile import STORAGES, BagError, BagRecorder
-from .nodes.common import describe, message_class, number_in, one_of, validate
+from ..bagfile import STORAGES, BagError, BagRecorder
+from .common import describe, message_class, number_in, one_of, validate
 
 RULES = {'storage': one_of(*STORAGES), 'chunk_duration': number_in(0.05, 60.0, 's')}
 
