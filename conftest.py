@@ -93,11 +93,3 @@ def launch(ros_domain, tmp_path):
     for proc in reversed(started):
         proc.stop()
 
-
-def pytest_collection_modifyitems(config, items):
-    """Tests marked ``ros`` run real nodes in real time on a shared 2-core machine: one that fails
-    is run again, up to twice, before it counts as failed (pytest-rerunfailures; a failure that
-    repeats still fails the suite, and the rerun is reported)."""
-    for item in items:
-        if item.get_closest_marker('ros') is not None:
-            item.add_marker(pytest.mark.flaky(reruns=2, reruns_delay=1))

@@ -1,7 +1,9 @@
-"""plant_sim as a real node on real DDS: publishes joint_states, obeys pwm_cmd, watchdog, reset."""
+"""plant_sim as a real node on real DDS: publishes joint_states, obeys pwm_cmd, watchdog, ~/reset;
+lockstep, /clock and the stamped applied command."""
 import math
 
 import pytest
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
@@ -36,7 +38,7 @@ def test_plant_sim_publishes_obeys_commands_and_watchdog(launch, probe):
     assert states[-1].effort[0] == 0.0
     assert sim.output().count('command zeroed') == 2  # once at start-up, once for this outage
 
-    reply = probe.call(Trigger, 'reset', Trigger.Request())
+    reply = probe.call(Trigger, '/plant_sim/reset', Trigger.Request())
     assert reply.success
     n1 = len(states)
     probe.spin_until(lambda: len(states) > n1 + 3)
@@ -53,3 +55,32 @@ def test_plant_sim_with_effects_and_noise_parameters(launch, probe):
     for s in states:
         assert s.position[1] / q == pytest.approx(round(s.position[1] / q), abs=1e-6)
     assert abs(states[-1].position[1]) > 0.1  # the pole falls
+
+
+def test_lockstep_waits_for_each_answer_and_publishes_clock_and_stamped_commands(launch, probe):
+    # A stand-in controller in the probe answers each state with a command computed from it
+    # (u = 1000 * stamp index mod 7): in lockstep every state k is followed by exactly its answer,
+    # however late it comes, and pwm_applied_stamped carries it with state k's stamp.
+    launch('pend_plant', 'plant_sim', {'initial_state': [0.433, 0.0, 0.0, 0.0], 'lockstep': True,
+                                       'publish_clock': True, 'watchdog_timeout': 2.0})
+    states, applied = [], probe.collect(JointState, 'pwm_applied_stamped', 1000)
+    clock = probe.collect(Clock, '/clock', 1000)
+    pub = probe.node.create_publisher(Float64, 'pwm_cmd', 10)
+
+    def answer(msg):
+        states.append(msg)
+        if len(states) % 10 == 0:
+            probe.spin_for(0.05)            # a slow answer: longer than the 10 ms period
+        pub.publish(Float64(data=float(len(states) % 7)))
+    probe.node.create_subscription(JointState, 'joint_states', answer, 1000)
+    assert probe.spin_until(lambda: len(states) >= 60, 60)
+    stamp = {(s.header.stamp.sec, s.header.stamp.nanosec): k + 1 for k, s in enumerate(states)}
+    paired = [(stamp[(a.header.stamp.sec, a.header.stamp.nanosec)], a.effort[0]) for a in applied
+              if (a.header.stamp.sec, a.header.stamp.nanosec) in stamp]
+    assert len(paired) >= 50
+    # the command applied after state k is the answer to state k: no step ran without it
+    assert all(u == float(k % 7) for k, u in paired), paired
+    ns = [s.header.stamp.sec * 10 ** 9 + s.header.stamp.nanosec for s in states]
+    assert set(b - a for a, b in zip(ns, ns[1:])) == {10_000_000}   # uniform simulated time
+    clock_ns = {c.clock.sec * 10 ** 9 + c.clock.nanosec for c in clock}
+    assert set(ns) <= clock_ns | {ns[-1]}                          # /clock: the states' time

@@ -2,11 +2,22 @@
 
 Publishes ``joint_states`` (sensor_msgs/JointState: ``cart`` position m / velocity m/s / effort N,
 ``pole`` position rad / velocity rad/s) every ``1/rate_hz`` s of wall time, advancing the plant
-by the same simulated time, and before each step ``pwm_applied`` (std_msgs/Float64, %): the
-command in force over that step, as the real firmware reports it; subscribes ``pwm_cmd`` (std_msgs/Float64, % PWM). If no command
+by the same simulated time. Subscribes ``pwm_cmd`` (std_msgs/Float64, % PWM). If no command
 arrives for ``watchdog_timeout`` s the command is zeroed and a warning logged once per outage.
-Service ``reset`` (std_srvs/Trigger) puts the plant back to ``initial_state``. Message stamps are
-the simulated sample times (start time + n * period), so recordings have uniform samples. Parameter changes
+
+Stamped commands: before each step it publishes the command in force over that step twice, as
+``pwm_applied`` (std_msgs/Float64, %, as the real firmware reports it) and as
+``pwm_applied_stamped`` (sensor_msgs/JointState, joint ``cart``, effort = % PWM, header stamp = the
+stamp of the state the step starts from): a recording pairs it with its state by stamp, whatever
+the order the two topics arrive in.
+
+Message stamps are the simulated sample times (start time + n * period), so recordings have uniform
+samples. ``publish_clock``: the same simulated time on ``/clock`` (rosgraph_msgs/Clock), for nodes run
+with ``use_sim_time``. ``lockstep``: each step waits for the pwm_cmd that answers the state just
+published (at most ``watchdog_timeout`` s of wall time, then the step runs with 0 %): a closed loop
+then has exactly one period of delay however loaded the machine is, and runs the same every time.
+
+Service ``~/reset`` (std_srvs/Trigger) puts the plant back to ``initial_state``. Parameter changes
 to the model, effects, noise or initial state rebuild the simulator and reset it.
 
 The helicopter arm (``-p model:=cefetmg2024``, any model file with ``kind: arm``): one joint
@@ -17,96 +28,63 @@ entry (the cart default) meaning "at rest hanging"; ``noise_std[1]`` is the angl
 its sample time: ``-p rate_hz:=10.0 -p watchdog_timeout:=0.35``. See docs/helicopter.md.
 """
 import math
+import time
 
 import numpy as np
 import rclpy
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
 from .effect_spec import parse_effect
 from .model import load_model
+from .ros_params import Param, declare, set_result
 from .simulate import PlantSimulator, upright
 
-
-# Topics of each plant kind: (command, applied command).
-TOPICS = {'cartpole': ('pwm_cmd', 'pwm_applied'), 'arm': ('voltage_cmd', 'voltage_applied')}
-
-
-def _initial_state(model, values):
-    """The start state from the initial_state parameter; a negative first entry: the default."""
-    x0 = np.array(values, dtype=float)
-    if x0[0] < 0:
-        if model.kind == 'arm':
-            x0 = np.zeros(4)   # at rest, hanging, motor stopped
-        else:
-            x0[0] = upright(model)[0]   # mid-rail
-    return x0
-
-
-def _plant(model, x0, noise, seed):
-    """The simulator of the model's plant kind."""
-    if model.kind == 'arm':
-        from .arm import ArmSimulator
-        return ArmSimulator(model, x0, noise=noise[1], seed=seed)
-    return PlantSimulator(model, x0, noise=noise, seed=seed)
-
-
-def _joint_state(sim, y, msg):
-    """Fill a JointState with the measurement y of the simulator's plant."""
-    if sim.model.kind == 'arm':
-        p, w = sim.model.plant, sim.state[2]
-        msg.name = ['arm']
-        msg.position, msg.velocity = [float(y[0])], [float(y[1])]
-        msg.effort = [float(p.thrust_coefficient * p.arm_length * w * abs(w))]
-        return msg
-    msg.name = ['cart', 'pole']
-    msg.position = [float(y[0]), float(y[2])]
-    msg.velocity = [float(y[1]), float(y[3])]
-    msg.effort = [float(sim.force), 0.0]
-    return msg
-
-
-def _range(lo, hi):
-    return [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
+PARAMS = {
+    'model': Param('utfpr2022', 'shipped model name (utfpr2022, londrina2022:viscous, ...) or YAML path'),
+    'effects': Param([''], 'extra effects, "id" or "id:param=value,...", added to the model'),
+    'initial_state': Param([-1.0, 0.0, math.radians(2.0), 0.0],
+                           'x m (negative: mid-rail), xdot m/s, theta rad, thetadot rad/s'),
+    'noise_std': Param([0.0, 0.0], 'measurement noise std: cart m, pole rad'),
+    'seed': Param(0, 'noise seed'),
+    'rate_hz': Param(100.0, 'publish rate, Hz; each tick advances the plant 1/rate_hz s', lo=1.0, hi=1000.0),
+    'watchdog_timeout': Param(0.1, 's without pwm_cmd before the command is zeroed', lo=0.001, hi=10.0),
+    'lockstep': Param(False, 'each step waits for the pwm_cmd answering the last state '
+                             '(at most watchdog_timeout s): deterministic closed loops', read_only=True),
+    'publish_clock': Param(False, 'publish the simulated time on /clock (for use_sim_time nodes)',
+                           read_only=True),
+}
 
 
 class PlantSim(Node):
     def __init__(self):
         super().__init__('plant_sim')
-        self.declare_parameter('model', 'utfpr2022', ParameterDescriptor(
-            description='shipped model name (utfpr2022, londrina2022:viscous, ...) or YAML path'))
-        self.declare_parameter('effects', [''], ParameterDescriptor(
-            description='extra effects, "id" or "id:param=value,...", added to the model'))
-        self.declare_parameter('initial_state', [-1.0, 0.0, math.radians(2.0), 0.0], ParameterDescriptor(
-            description='x m (negative: mid-rail), xdot m/s, theta rad, thetadot rad/s'))
-        self.declare_parameter('noise_std', [0.0, 0.0], ParameterDescriptor(
-            description='measurement noise std: cart m, pole rad'))
-        self.declare_parameter('seed', 0, ParameterDescriptor(description='noise seed'))
-        self.declare_parameter('rate_hz', 100.0, ParameterDescriptor(
-            description='publish rate; each tick advances the plant 1/rate_hz s',
-            floating_point_range=_range(1.0, 1000.0)))
-        self.declare_parameter('watchdog_timeout', 0.1, ParameterDescriptor(
-            description='s without pwm_cmd before the command is zeroed',
-            floating_point_range=_range(0.001, 10.0)))
+        declare(self, PARAMS)
+        self._lockstep = self.get_parameter('lockstep').value
         self._sim = self._build()
         self._cmd = 0.0
         self._last_cmd_time = None
         self._starved = False
+        self._answered = True         # lockstep: a pwm_cmd came after the last state
+        self._waiting_since = None    # lockstep: wall time the wait for that command began
+        self._stamp = 0
         self._pub = self.create_publisher(JointState, 'joint_states', 100)  # slow readers catch up
-        self._kind = self._sim.model.kind
-        self._cmd_topic, applied = TOPICS[self._kind]
-        self._pub_applied = self.create_publisher(Float64, applied, 100)
-        self.create_subscription(Float64, self._cmd_topic, self._on_cmd, 10)
-        self.create_service(Trigger, 'reset', self._on_reset)
+        self._pub_applied = self.create_publisher(Float64, 'pwm_applied', 100)
+        self._pub_stamped = self.create_publisher(JointState, 'pwm_applied_stamped', 100)
+        self._pub_clock = (self.create_publisher(Clock, '/clock', 10)
+                           if self.get_parameter('publish_clock').value else None)
+        self.create_subscription(Float64, 'pwm_cmd', self._on_cmd, 10)
+        self.create_service(Trigger, '~/reset', self._on_reset)
         self.add_on_set_parameters_callback(self._on_params)
         self._restart_clock()
         self._timer = self.create_timer(1.0 / self.get_parameter('rate_hz').value, self._tick)
         self.get_logger().info(f'plant_sim running model {self._sim.model.name} '
-                               f'with effects {[e.id for e in self._sim.model.effects]}')
+                               f'with effects {[e.id for e in self._sim.model.effects]}'
+                               + (' in lockstep' if self._lockstep else ''))
 
     def _build(self, overrides=None):
         p = {name: self.get_parameter(name).value
@@ -133,19 +111,21 @@ class PlantSim(Node):
             try:
                 self._sim = self._build(overrides)
             except (ValueError, TypeError) as exc:
-                return SetParametersResult(successful=False, reason=str(exc))
+                return set_result(str(exc))
             self.get_logger().info(f'rebuilt simulator: {self._sim.model.name}, '
                                    f'effects {[e.id for e in self._sim.model.effects]}')
         if 'rate_hz' in overrides:
             self._timer.timer_period_ns = int(1e9 / overrides['rate_hz'])
             self._substeps = max(1, int(round(1.0 / overrides['rate_hz'] / self._sim.Ts)))
             self._restart_clock()
-        return SetParametersResult(successful=True)
+        return set_result(None)
 
     def _restart_clock(self):
         # Stamps are the simulated sample times, anchored to the clock at start or reset, so a
         # recording has exactly uniform samples whatever the timer's jitter on a loaded machine.
-        self._t0_ns = self.get_clock().now().nanoseconds
+        # They never go back: in lockstep the simulated time may lag the wall clock.
+        self._t0_ns = max(self.get_clock().now().nanoseconds, self._stamp + 1)
+        self._stamp = self._t0_ns     # the (unpublished) state the first step starts from
         self._ticks = 0
 
     def _on_cmd(self, msg):
@@ -153,7 +133,8 @@ class PlantSim(Node):
             self.get_logger().warn(f'ignored non-finite {self._cmd_topic} {msg.data}')
             return
         self._cmd = msg.data
-        self._last_cmd_time = self.get_clock().now()
+        self._last_cmd_time = time.monotonic()
+        self._answered = True
         if self._starved:
             self.get_logger().info(f'{self._cmd_topic} is back')
             self._starved = False
@@ -171,22 +152,35 @@ class PlantSim(Node):
                                                  self.get_parameter('initial_state').value)]
 
     def _tick(self):
-        now = self.get_clock().now()
+        now = time.monotonic()
         timeout = self.get_parameter('watchdog_timeout').value
-        if self._last_cmd_time is None or (now - self._last_cmd_time).nanoseconds * 1e-9 > timeout:
+        if self._lockstep and not self._answered and now - self._waiting_since <= timeout:
+            return                    # the answer to the last state is not in yet: wait for it
+        if self._last_cmd_time is None or now - self._last_cmd_time > timeout:
             if not self._starved:
                 self.get_logger().warn(f'no {self._cmd_topic} for {timeout} s: command zeroed')
                 self._starved = True
             self._cmd = 0.0
         # The command in force over the coming period, sent between the state before it and the
-        # state after it: what a recording pairs with each sample (commands may reach us late).
+        # state after it (pwm_applied), and stamped with the state it starts from
+        # (pwm_applied_stamped): what a recording pairs with each sample.
         self._pub_applied.publish(Float64(data=float(self._cmd)))
+        applied = JointState(name=['cart'], effort=[float(self._cmd)])
+        applied.header.stamp.sec, applied.header.stamp.nanosec = divmod(self._stamp, 1_000_000_000)
+        self._pub_stamped.publish(applied)
         for _ in range(self._substeps):
             y = self._sim.step(self._cmd)
         self._ticks += 1
-        stamp = self._t0_ns + int(round(self._ticks * self._sim.Ts * self._substeps * 1e9))
-        msg = _joint_state(self._sim, y, JointState())
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
+        self._stamp = self._t0_ns + int(round(self._ticks * self._sim.Ts * self._substeps * 1e9))
+        msg = JointState()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(self._stamp, 1_000_000_000)
+        msg.name = ['cart', 'pole']
+        msg.position = [float(y[0]), float(y[2])]
+        msg.velocity = [float(y[1]), float(y[3])]
+        msg.effort = [float(self._sim.force), 0.0]
+        if self._pub_clock is not None:
+            self._pub_clock.publish(Clock(clock=msg.header.stamp))
+        self._answered, self._waiting_since = False, time.monotonic()
         self._pub.publish(msg)
 
 
