@@ -1,23 +1,39 @@
-"""identifier, recorder and replay as real nodes on real DDS, with plant_sim and real rosbag2 bags."""
+"""identifier, recorder and replay as real nodes on real DDS, with plant_sim and real rosbag2 bags.
+
+Closed loops run plant_sim in ``lockstep`` (each step waits for the command answering the last
+state): the loop has one period of delay however loaded the machine is, so these tests do not
+depend on its speed; waits are on conditions (messages, statuses), never fixed sleeps for results.
+"""
+import json
 import math
 import signal
+import threading
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
+import rclpy
+import yaml
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.srv import SetParameters as SetParams
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
 from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
-from pend_id.bagfile import bag_info, read_messages
+from pend_id.bagfile import bag_info, read_messages, read_raw
 from pend_id.data import load_runs
+from pend_id.excitation import prmls
 
 pytestmark = pytest.mark.ros
 
 ROBUST = {'sensor_timeout': 2.0, 'command_timeout': 2.0}
 """The test machine is shared: a node may stall for half a second; the safety stops get their own test."""
+LOCKSTEP = {'sensor_timeout': 3.0, 'command_timeout': 3.0}
+"""With a lockstep plant (watchdog 1 s) nobody commands before the start: a state every second."""
 
 
 def statuses(diags, name):
@@ -25,12 +41,14 @@ def statuses(diags, name):
 
 
 def start(probe, timeout=15.0):
-    """Start the experiment, retried until the identifier has heard the plant (discovery takes a moment).
+    """Start the experiment, retried until the identifier has heard the plant (discovery takes a moment;
+    the time counts from the first answer, a node starting on a loaded machine may take longer).
     The plants start exactly upright at rest and nothing moves them before the start: no reset, whose
     states from before it may still be queued in the identifier when the start comes."""
-    end = time.monotonic() + timeout
+    end = None
     while True:
-        reply = probe.call(Trigger, 'start', Trigger.Request())
+        reply = probe.call(Trigger, '/identifier/start', Trigger.Request(), timeout=60.0)
+        end = end or time.monotonic() + timeout
         if reply.success or time.monotonic() > end:
             return reply
         probe.spin_for(0.2)
@@ -50,6 +68,203 @@ def only_bag(folder):
     return bags[0]
 
 
+def job_outcome(probe, jobs, what, timeout):
+    """The last status of job ``what`` on ~/job once it is done or failed, and all its statuses."""
+    def mine():
+        return [j for j in jobs if j.message.startswith(what)]
+
+    def over():
+        return [j for j in mine() if {v.key: v.value for v in j.values}.get('state') in ('done', 'failed')]
+    assert probe.spin_until(lambda: over(), timeout), [j.message for j in mine()]
+    return over()[-1], mine()
+
+
+def lqr_gain(model):
+    """Discrete LQR of the linearised ``model``, % PWM per (m, m/s, rad, rad/s)."""
+    from scipy.linalg import solve_discrete_are
+    from pend_plant.linearize import discrete_model
+    Ad, Bd, _ = discrete_model(model, 'pwm')
+    Q, R = np.diag([100.0, 1.0, 100.0, 1.0]), np.array([[10.0]])
+    P = solve_discrete_are(Ad, Bd, Q, R)
+    return np.linalg.solve(R + Bd.T @ P @ Bd, Bd.T @ P @ Ad).ravel()
+
+
+class StandIn:
+    """A state-feedback stand-in for the controller nodes (:func:`lqr_gain`), its output on pwm_ctrl as a
+    controller node's is remapped. It runs in a thread and DDS participant of its own, so it keeps
+    answering while the test waits, one command per state (what a lockstep plant waits for)."""
+
+    def __init__(self, x_ref, model):
+        self.x_ref, self.K, self.sent = x_ref, lqr_gain(model), []
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = Node('stand_in_controller', context=self.context)
+        self.pub = self.node.create_publisher(Float64, 'pwm_ctrl', 10)
+        self.node.create_subscription(JointState, 'joint_states', self._on_state, 10)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _on_state(self, msg):
+        s = np.array([msg.position[0] - self.x_ref, msg.velocity[0], msg.position[1], msg.velocity[1]])
+        u = float(np.clip(-self.K @ s, -70.0, 70.0))
+        self.sent.append(u)
+        self.pub.publish(Float64(data=u))
+
+    def _spin(self):
+        try:
+            while self.context.ok():
+                self.executor.spin_once(timeout_sec=0.05)
+        except (ExternalShutdownException, RuntimeError):
+            pass
+
+    def close(self):
+        rclpy.shutdown(context=self.context)
+        self.thread.join(5.0)
+        self.executor.shutdown()
+        self.node.destroy_node()
+
+
+@pytest.fixture
+def controller(ros_domain):
+    """``controller(x_ref, model)`` starts a :class:`StandIn` balancing at x_ref m; closed at teardown."""
+    made = []
+    yield lambda x_ref, model: made.append(StandIn(x_ref, model)) or made[-1]
+    for c in made:
+        c.close()
+
+
+def test_conditioned_prmls_experiment_is_recorded_fitted_and_diagnosed(launch, probe, tmp_path):
+    # exactly upright at rest; in lockstep the plant steps when the identifier's command for the last
+    # state is in (or after watchdog_timeout s without one, with 0 %: before the start)
+    sim = launch('pend_plant', 'plant_sim', {'initial_state': [-1.0, 0.0, 0.0, 0.0], 'lockstep': True,
+                                            'watchdog_timeout': 1.0, 'noise_std': [1e-4, 1e-3], 'seed': 3})
+    chunk, amplitude = 0.2, 10.0
+    idn = launch('pend_id', 'identifier', {'bag_folder': str(tmp_path), 'duration': 3.0, 'amplitude': amplitude,
+                                           'levels': 8, 'min_hold': 0.1, 'seed': 0, 'storage': 'mcap',
+                                           'chunk_duration': chunk, **LOCKSTEP})
+    diags = probe.collect(DiagnosticArray, '/diagnostics')
+    jobs = probe.collect(DiagnosticStatus, '/identifier/job')
+    reply = start(probe)
+    assert reply.success, reply.message + idn.output() + sim.output()
+    assert probe.call(Trigger, '/identifier/start', Trigger.Request()).success is False     # one at a time
+    last = ended(probe, diags, timeout=300.0)
+    assert 'duration of 3 s reached' in last.message or 'operating limits' in last.message, last.message
+    bag = Path(reply.message.split('recording to ')[1])
+    info = bag_info(bag)
+    assert info['storage'] == 'mcap' and info['custom_data']['identifier.excitation'] == 'conditioned'
+    # every command recomputed from the recorded states: the PRMLS level in force at the state's stamp
+    # (Ts = 0.01 s from the first state), magnitude only, with the sign of that state's angle
+    msgs = read_messages(bag, ['joint_states', 'pwm_cmd', 'pwm_applied_stamped'])
+    states = [(m.header.stamp.sec * 10 ** 9 + m.header.stamp.nanosec, m.position[0], m.position[1])
+              for topic, _, _, m in msgs if topic == '/joint_states']
+    cmds = [m.data for topic, _, _, m in msgs if topic == '/pwm_cmd']
+    seq = prmls(3.0, 0.01, 8, 0.1, amplitude, 0)
+    n = cmds.index(0.0)                   # the excitation, then 0 % from the stop on (the recorded tail)
+    assert n >= 50 and set(cmds[n:]) == {0.0}, (n, idn.output())
+    t0 = states[0][0]
+
+    def level(stamp):
+        return seq[int(min(max(round((stamp - t0) * 1e-9 / 0.01), 0), seq.size - 1))]
+
+    expected = [abs(level(t)) * np.sign(th) if th != 0.0 else level(t) for t, _, th in states[:n]]
+    assert cmds[:n] == expected
+    assert set(np.abs(cmds[:n])) <= set(np.abs(np.linspace(-amplitude, amplitude, 8)))
+    # stamped commands: the plant applied after each state the command computed from it, or 0 % where
+    # its watchdog (1 s of wall time without the answer: a stalled machine) zeroed the step
+    applied = {m.header.stamp.sec * 10 ** 9 + m.header.stamp.nanosec: m.effort[0]
+               for topic, _, _, m in msgs if topic == '/pwm_applied_stamped'}
+    got = [applied[t] for t, _, _ in states[:n]]
+    zeroed = [k for k, (a, e) in enumerate(zip(got, expected)) if a != e]
+    assert all(got[k] == 0.0 for k in zeroed) and len(zeroed) < sim.output().count('command zeroed'), zeroed
+    t_stop, x_stop, th_stop = states[n]   # the state that ended it
+    if 'duration' in last.message:
+        assert round((t_stop - t0) * 1e-9 / 0.01) >= seq.size
+    else:
+        assert not (0.05 * 0.866 <= x_stop <= 0.95 * 0.866 and abs(th_stop) <= math.radians(36.0))
+    # files of less than chunk_duration of record time each, as many as the record times need
+    meta = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    needed, first = 0, None
+    for t in sorted(t for _, _, t, _ in read_raw(bag)):
+        if first is None or t - first >= chunk * 1e9:
+            needed, first = needed + 1, t
+    assert len(info['files']) >= max(3, needed), (needed, info['files'])
+    assert all(f['duration']['nanoseconds'] < chunk * 1e9 for f in meta['files'])
+    assert sum(f['message_count'] for f in meta['files']) == info['message_count']
+    # the loader reads it (commands paired by stamp) and the run starts upright
+    (run,) = load_runs(bag)
+    assert run.Ts == pytest.approx(0.01, rel=0.05) and abs(run.theta[0]) < 0.05
+    assert list(run.u[:n]) == got
+    # fit: a job; the call returns at once, model.json next to the bag files, summary on /diagnostics
+    reply = probe.call(Trigger, '/identifier/fit', Trigger.Request())
+    assert reply.success and 'fit started' in reply.message, reply.message
+    outcome, _ = job_outcome(probe, jobs, 'fit', 300)
+    assert outcome.level == DiagnosticStatus.OK, outcome.message
+    model = json.loads((bag / 'model.json').read_text())
+    assert set(model['models']) == {'theta_u', 'x_theta'}
+    assert len(model['models']['theta_u']['model']['tf'][0]['poles']) == 3
+    assert probe.spin_until(lambda: statuses(diags, 'identifier: model'), 5)
+    keys = {v.key for v in statuses(diags, 'identifier: model')[-1].values}
+    assert {'theta_u.fit_1step_pct', 'theta_u.poles', 'x_theta.fit_sim_pct'} <= keys
+    # diagnose: a job too; while it runs the node refuses a second job and a start, and stays
+    # responsive; it reports progress, then the ladder's outcome and report
+    reply = probe.call(Trigger, '/identifier/diagnose', Trigger.Request())
+    assert reply.success and 'diagnose started' in reply.message, reply.message
+    busy = probe.call(Trigger, '/identifier/fit', Trigger.Request(), timeout=5.0)
+    assert not busy.success and 'diagnose is already running' in busy.message, busy.message
+    outcome, seen = job_outcome(probe, jobs, 'diagnose', 600)
+    assert outcome.level == DiagnosticStatus.OK, outcome.message
+    assert len(seen) >= 3                 # started, progress, done
+    diag = statuses(diags, 'identifier: diagnosis')[-1]
+    report = Path({v.key: v.value for v in diag.values}['report'])
+    assert report.exists() and report.is_relative_to(bag / 'diagnosis')
+
+
+def test_on_controller_adds_excitation_to_the_controller_output(launch, probe, controller, tmp_path):
+    from pend_plant.model import load_model
+    x_ref, model = 0.433, load_model('utfpr2022')
+    launch('pend_plant', 'plant_sim', {'initial_state': [x_ref, 0.0, 0.0, 0.0], 'lockstep': True,
+                                       'noise_std': [1e-4, 1e-3], 'watchdog_timeout': 1.0})
+    idn = launch('pend_id', 'identifier', {'bag_folder': str(tmp_path), 'mode': 'on_controller',
+                                           'excitation': 'prmls', 'duration': 1.5, 'amplitude': 3.0,
+                                           'levels': 3, 'min_hold': 0.05, **LOCKSTEP})
+    cmds = probe.collect(Float64, 'pwm_cmd', 1000)
+    excs = probe.collect(Float64, 'excitation', 1000)
+    diags = probe.collect(DiagnosticArray, '/diagnostics')
+    states = probe.collect(JointState, 'joint_states', 1000)
+    assert probe.spin_until(lambda: len(states) > 5, 60)
+    end, reply = time.monotonic() + 30, None
+    while time.monotonic() < end and (reply is None or 'joint_states' in reply.message):
+        reply = probe.call(Trigger, '/identifier/start', Trigger.Request())
+    assert not reply.success and 'pwm_ctrl' in reply.message, reply.message     # no controller yet
+    stand_in = controller(x_ref, model)
+    assert probe.call(Trigger, '/plant_sim/reset', Trigger.Request()).success
+    n = len(cmds)
+    assert probe.spin_until(lambda: len(cmds) > n + 50, 120), idn.output()
+    reply = probe.call(Trigger, '/identifier/start', Trigger.Request())
+    assert reply.success, reply.message
+    last = ended(probe, diags, timeout=300.0)
+    assert 'duration of 1.5 s reached' in last.message, last.message   # balanced through the excitation
+    m = len(cmds)
+    assert probe.spin_until(lambda: len(cmds) > m + 30, 120)
+    # every forward publishes pwm_cmd then excitation: the i-th of each go together
+    pairs = [(c.data, e.data) for c, e in zip(cmds, excs)]
+    sent = set(stand_in.sent)
+    on = [i for i, (_, e) in enumerate(pairs) if e != 0.0]
+    before, during, after = pairs[:on[0]], pairs[on[0]:on[-1] + 1], pairs[on[-1] + 1:]
+    assert len(before) > 50 and all(c in sent and e == 0.0 for c, e in before), [  # forwarded as it is
+        (i, c, e) for i, (c, e) in enumerate(before) if c not in sent or e != 0.0]
+    assert len(on) > 60                      # 100 of the 150 samples of the sequence are +-3 %
+    for c, e in during:
+        assert abs(e) in (0.0, 3.0) and min(abs(c - e - v) for v in sent) < 1e-9  # controller + excitation
+    assert len(after) > 20 and all(c in sent and e == 0.0 for c, e in after), [   # forwarding again
+        (i, c, e) for i, (c, e) in enumerate(after) if c not in sent or e != 0.0]
+    assert all(abs(s.position[1]) < 0.3 for s in states[-50:])
+    bag = only_bag(tmp_path)
+    assert {'/pwm_ctrl', '/pwm_cmd', '/joint_states', '/excitation'} <= set(bag_info(bag)['topics'])
+
+
 def test_unconditioned_prmls_stops_at_the_limits_with_zero_pwm(launch, probe, tmp_path):
     # exactly upright at rest until the excitation starts, however long reset -> start takes
     launch('pend_plant', 'plant_sim', {'initial_state': [-1.0, 0.0, 0.0, 0.0]})
@@ -59,7 +274,7 @@ def test_unconditioned_prmls_stops_at_the_limits_with_zero_pwm(launch, probe, tm
     diags = probe.collect(DiagnosticArray, '/diagnostics')
     cmds = probe.collect(Float64, 'pwm_cmd')
     for service in ('fit', 'diagnose', 'stop'):
-        reply = probe.call(Trigger, service, Trigger.Request())
+        reply = probe.call(Trigger, f'/identifier/{service}', Trigger.Request())
         assert not reply.success and ('no recording' in reply.message or 'no experiment' in reply.message)
     assert start(probe).success, idn.output()
     last = ended(probe, diags, timeout=12.0)

@@ -12,6 +12,7 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
+        (os.path.join('share', PACKAGE, 'launch'), glob(os.path.join('launch', '*.launch.py'))),
         (os.path.join('share', PACKAGE, 'config'), glob(os.path.join('config', '*'))),
     ],
     install_requires=['setuptools'],

@@ -12,6 +12,8 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
+        (os.path.join('share', PACKAGE, 'config'), glob(os.path.join('config', '*.yaml'))),
+        (os.path.join('share', PACKAGE, 'launch'), glob(os.path.join('launch', '*.launch.py'))),
         # the real runs of the thesis plant (repository data/, with their README and provenance)
         (os.path.join('share', PACKAGE, 'data', 'tcc_identification'),
          glob(os.path.join('..', '..', 'data', 'tcc_identification', '*'))),
@@ -26,6 +28,7 @@ setup(
         'console_scripts': [
             'pend-id = pend_id.cli:main',
             'pend-demo = pend_id.demo:main',
+            'pend-graph = pend_id.graph:main',
             'identifier = pend_id.nodes.identifier_node:main',
             'recorder = pend_id.nodes.recorder_node:main',
             'replay = pend_id.nodes.replay_node:main',

@@ -1,6 +1,6 @@
 # ros2 run pend_control cascade_pidf --ros-args --params-file cascade_armax.yaml
 # The thesis' ARMAX root-locus tuning (seed 000 Table 14), percent units; see docs/control.md.
-cascade_pidf:
+/**:   # any node name: a renamed controller (__node:=...) still matches
   ros__parameters:
     model: utfpr2022
     preset: armax_rootlocus

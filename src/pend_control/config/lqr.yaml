@@ -1,5 +1,5 @@
 # Discrete LQR on the utfpr2022 linearisation, Q = diag(q_x, q_xdot, q_theta, q_thetadot), R = r.
-lqr:
+/**:   # any node name: a renamed controller (__node:=...) still matches
   ros__parameters:
     model: utfpr2022
     q_x: 1.0

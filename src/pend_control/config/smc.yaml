@@ -1,6 +1,6 @@
 # Boundary-layer sliding mode with the outer cart loop (lambda1 = lambda2 = 1, phi = 0,
 # k_x = k_v = 0 is seed 003's law).
-smc:
+/**:   # any node name: a renamed controller (__node:=...) still matches
   ros__parameters:
     model: utfpr2022
     lambda1: 4.0

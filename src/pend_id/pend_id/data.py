@@ -21,12 +21,11 @@ Sources:
   per file, any uniform sample time; degrees converted with :mod:`pend_plant.units`;
 * rosbag2 (a bag directory with ``metadata.yaml``, MCAP or sqlite3 storage, or a single ``.mcap`` /
   ``.db3`` file), topics ``joint_states`` (``sensor_msgs/JointState``, joints ``cart`` [m] and ``pole``
-  [rad]), ``pwm_cmd`` (``std_msgs/Float64``, %) and optionally ``setpoint`` (``std_msgs/Float64``, m).
-  The run is sampled at the joint_states header stamps (receive stamps if the header is zero),
-  put onto a fitted uniform grid: stamps may jitter by up to ``JITTER_TOL`` (25 %) of Ts, the
-  plant's clock may drift from the host's (the fitted Ts absorbs it), up to ``MAX_FILL`` (2) lost
-  samples in a row are filled by linear interpolation and a longer gap splits the run into
-  segments ``name#1``, ``name#2``, ... (see :func:`_grid`);
+  [rad]), ``pwm_cmd`` (``std_msgs/Float64``, %) and optionally ``setpoint`` (``std_msgs/Float64``, m),
+  ``pwm_applied`` (``std_msgs/Float64``, %, what the plant applied) and ``pwm_applied_stamped``
+  (``sensor_msgs/JointState``, effort %, stamped with the state the command acted from: paired by
+  stamp, it takes precedence).
+  The run is sampled at the joint_states header stamps (receive stamps if the header is zero);
   pwm_cmd and setpoint are resampled by zero-order hold: ``u[k]`` is the latest command received
   before state ``k + 1`` arrived, i.e. the command in force over the interval [t_k, t_k+1). A command
   published in reply to state ``k`` is thus ``u[k]``, the convention of the thesis CSV files
@@ -296,9 +295,9 @@ def _load_bag(path):
             if not _topic(conns, topic):
                 have = ', '.join(sorted({c.topic for c in conns}))
                 raise DataError(f'{path}: missing topic {topic} (bag has: {have})')
-        states, pwm, sp, applied = [], [], [], []
-        wanted = (_topic(conns, 'joint_states') + _topic(conns, cmd) + _topic(conns, 'setpoint')
-                  + _topic(conns, applied_topic))
+        states, pwm, sp, applied, stamped = [], [], [], [], []
+        wanted = (_topic(conns, 'joint_states') + _topic(conns, 'pwm_cmd') + _topic(conns, 'setpoint')
+                  + _topic(conns, 'pwm_applied') + _topic(conns, 'pwm_applied_stamped'))
         for conn, stamp, raw in reader.messages(connections=wanted):
             msg = reader.deserialize(raw, conn.msgtype)
             topic = conn.topic.lstrip('/')
@@ -308,6 +307,8 @@ def _load_bag(path):
                 pwm.append((stamp, float(msg.data)))
             elif topic == applied_topic:
                 applied.append((stamp, float(msg.data)))
+            elif topic == 'pwm_applied_stamped':
+                stamped.append(_stamped_sample(msg))
             else:
                 sp.append((stamp, float(msg.data)))
     finally:
@@ -354,7 +355,9 @@ def _load_bag(path):
         ends[stop - 1] = recv_full[stop - 1] + Ts_ns
     u = _hold(path, cmd, pwm, ends)
     if applied:
-        u = _applied(u, recv_full, applied)
+        u = _applied(u, recv_ns, applied)
+    if stamped:
+        u = _by_stamp(u, t_ns, stamped)
     setpoint = _hold(path, 'setpoint', sp, ends) if sp else None
     name = path.stem if path.is_file() else path.name
     runs = []
@@ -397,6 +400,25 @@ def _applied(u, recv_ns, applied):
     val = np.array([s[1] for s in applied])
     k = np.searchsorted(recv_ns, st, side='right') - 1
     ok = (k >= 0) & np.isfinite(val)
+    out = u.copy()
+    out[k[ok]] = val[ok]
+    return out
+
+
+def _stamped_sample(msg):
+    stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+    return stamp, float(msg.effort[0]) if len(msg.effort) else math.nan
+
+
+def _by_stamp(u, t_ns, stamped):
+    """The stamped applied commands (``pwm_applied_stamped``: header stamp = the state the step
+    starts from) replace ``u[k]`` where the stamp is exactly that of state k: paired by stamp, not
+    by the order the topics arrived in. States without one keep what the other topics gave."""
+    st = np.array([s[0] for s in stamped], dtype=np.int64)
+    val = np.array([s[1] for s in stamped])
+    k = np.searchsorted(t_ns, st)
+    ok = (k < len(t_ns)) & np.isfinite(val)
+    ok[ok] &= t_ns[k[ok]] == st[ok]
     out = u.copy()
     out[k[ok]] = val[ok]
     return out

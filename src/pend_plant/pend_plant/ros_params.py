@@ -1,28 +1,12 @@
-"""Declaring and checking node parameters: the one helper every pend node uses (ROS, not the core).
+"""Declaring node parameters from a :mod:`pend_plant.params` table: the one helper every pend node uses.
 
-A node describes its parameters in a table ``{name: Param(default, text, check, lo, hi)}``:
-:func:`declare` declares them all with a descriptor (description, range, read-only) and
-:func:`refusal` returns the first reason a set of values is refused (``None`` if all are fine),
-which :func:`set_result` turns into the reply of an ``on_set_parameters`` callback. Checks are
-plain functions ``value -> reason or None`` (:func:`number_in`, :func:`one_of`, :func:`nonempty`).
+:func:`declare` declares a table's parameters with descriptors (description, range, read-only) and
+refuses start-up values its checks refuse; :func:`set_result` is the reply of an
+``on_set_parameters`` callback (refused with the reason, or accepted).
 """
-import math
-from dataclasses import dataclass
-from typing import Any, Callable, Optional
-
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 
-
-@dataclass(frozen=True)
-class Param:
-    """One parameter: default value, description (with its unit), check, optional range, read-only."""
-
-    default: Any
-    text: str
-    check: Optional[Callable[[Any], Optional[str]]] = None
-    lo: Optional[float] = None
-    hi: Optional[float] = None
-    read_only: bool = False
+from .params import Param, nonempty, number_in, one_of, refusal, validate  # noqa: F401 (one import for nodes)
 
 
 def describe(text, *, lo=None, hi=None, integer=False, read_only=False, choices=None):
@@ -52,44 +36,6 @@ def declare(node, table):
     if reason:
         raise ValueError(reason)
     return values
-
-
-def refusal(table, values):
-    """The first problem of ``values`` ({name: value}) against ``table``'s checks, or None."""
-    for name, value in values.items():
-        p = table.get(name)
-        check = getattr(p, 'check', p) if p is not None else None
-        reason = check(value) if callable(check) else None
-        if reason:
-            return f'parameter {name} {reason}'
-    return None
-
-
-validate = refusal
-"""The name the pend_id nodes used for :func:`refusal` (a table of plain checks works too)."""
-
-
-def number_in(lo, hi, unit='', *, open_low=False):
-    """A check: a finite number in [lo, hi] (or (lo, hi] with ``open_low``)."""
-    def check(v):
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            return f'must be a finite number, got {v!r}'
-        if (v <= lo if open_low else v < lo) or v > hi:
-            return f'must be in {"(" if open_low else "["}{lo:g}, {hi:g}] {unit}, got {v:g}'.rstrip()
-        return None
-    return check
-
-
-def one_of(*choices):
-    """A check: one of the given strings."""
-    def check(v):
-        return None if v in choices else f'must be one of {", ".join(choices)}, got {v!r}'
-    return check
-
-
-def nonempty(v):
-    """A check: a non-empty string."""
-    return None if isinstance(v, str) and v.strip() else 'must be a non-empty string'
 
 
 def set_result(reason):

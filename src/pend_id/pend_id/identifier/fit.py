@@ -39,6 +39,7 @@ def fit_recording(bag, orders_theta_u=(3, 3, 2, 1), orders_x_theta=(3, 3, 2, 0),
                   progress=None):
     """Fit the two ARMAX models on the bag (folder) ``bag``; returns the ``model.json`` dict.
 
+    ``progress``: optional ``callback(text)`` after each model.
     Raises :class:`pend_id.data.DataError` (unusable bag) or ``ValueError`` (no samples inside the
     angle limit, orders the data cannot support).
     """
@@ -55,7 +56,10 @@ def fit_recording(bag, orders_theta_u=(3, 3, 2, 1), orders_x_theta=(3, 3, 2, 0),
            'models': {}}
     for key, inp, outp in MODELS:
         na, nb, nc, nk = orders[key]
-        model = armax(sel, na, nb, nc, nk, input=inp, output=outp, progress=progress)
+        # no per-iteration callback: armax runs its compiled loop only without one
+        model = armax(sel, na, nb, nc, nk, input=inp, output=outp)
+        if progress is not None:
+            progress(f'{key} ARMAX [{na}, {nb}, {nc}, {nk}] fitted')
         out['models'][key] = {'orders': orders[key], 'input': inp, 'output': outp,
                               'model': model.to_dict(),
                               'compare': [compare(model, sel, h).to_dict() for h in (1, None)]}

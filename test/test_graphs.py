@@ -1,0 +1,127 @@
+"""The launch files and ``pend-graph`` start the same graphs: same executables, YAML files, remappings.
+
+The launch files are read as source (``ast``): ``launch`` is not installable here, so they are
+imported only where it exists. Every YAML file they name is installed, keyed ``/**:`` (renamed nodes
+still match), and holds only parameters the node declares. ``pend-graph balance`` really starts the
+graph from those files and the pole stays up.
+"""
+import ast
+import importlib.util
+import math
+import os
+
+import pytest
+import yaml
+from ament_index_python.packages import get_package_share_directory
+from sensor_msgs.msg import JointState
+from std_srvs.srv import SetBool
+
+from pend_id import graph as runner
+
+PACKAGES = ['pend_plant', 'pend_control', 'pend_bridge', 'pend_id']
+
+
+def _text(node):
+    """A string-valued launch expression as the runner writes it: names become ``{name}``."""
+    if isinstance(node, ast.Constant):
+        return node.value
+    if isinstance(node, ast.Name):
+        return '{%s}' % node.id
+    if isinstance(node, ast.Subscript) and isinstance(node.value, ast.Name) and node.value.id == 'CONTROLLER_FILES':
+        return '{controller_file}'
+    raise AssertionError(f'unexpected expression in a launch file: {ast.dump(node)}')
+
+
+def launch_nodes(path):
+    """[(package, executable, [(pkg, yaml)], [(from, to)])] and CONTROLLER_FILES of a launch file."""
+    tree = ast.parse(open(path).read())
+    nodes, files = [], None
+    for n in ast.walk(tree):
+        if isinstance(n, ast.Assign) and any(getattr(t, 'id', '') == 'CONTROLLER_FILES' for t in n.targets):
+            files = ast.literal_eval(n.value)
+        if isinstance(n, ast.Call) and getattr(n.func, 'id', '') == 'Node':
+            kw = {k.arg: k.value for k in n.keywords}
+            yamls = [(_text(p.args[0]), _text(p.args[1])) for p in kw['parameters'].elts
+                     if isinstance(p, ast.Call) and getattr(p.func, 'id', '') == 'share']
+            remap = [tuple(_text(x) for x in t.elts) for t in kw['remappings'].elts] if 'remappings' in kw else []
+            nodes.append((_text(kw['package']), _text(kw['executable']), yamls, remap))
+    return nodes, files
+
+
+@pytest.mark.parametrize('name', list(runner.GRAPHS))
+def test_launch_file_and_runner_name_the_same_graph(name):
+    (package, launch_file), specs = runner.GRAPHS[name]
+    path = os.path.join(get_package_share_directory(package), 'launch', launch_file)
+    assert os.path.isfile(path), f'{launch_file} is not installed in share/{package}/launch'
+    nodes, files = launch_nodes(path)
+    assert files == runner.CONTROLLER_FILES
+    assert nodes == [(s.package, s.executable, s.files, [tuple(r) for r in s.remap]) for s in specs]
+    if importlib.util.find_spec('launch') and importlib.util.find_spec('launch_ros'):
+        spec = importlib.util.spec_from_file_location('graph_launch', path)
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        assert module.generate_launch_description().entities
+
+
+def declared(package, executable):
+    """Parameter names a node declares, read from its --help-free source of truth: its table."""
+    if executable == 'plant_sim':
+        from pend_plant.sim_node import PARAMS
+        return set(PARAMS)
+    if executable == 'identifier':
+        from pend_id.identifier.core import PARAMS
+        return set(PARAMS)
+    return None
+
+
+def test_every_yaml_file_is_installed_keyed_for_any_node_name_and_known():
+    seen = 0
+    for pkg in PACKAGES:
+        folder = os.path.join(get_package_share_directory(pkg), 'config')
+        for name in sorted(os.listdir(folder)) if os.path.isdir(folder) else []:
+            if not name.endswith('.yaml'):
+                continue
+            data = yaml.safe_load(open(os.path.join(folder, name)))
+            assert list(data) == ['/**'] and list(data['/**']) == ['ros__parameters'], (pkg, name)
+            seen += 1
+    assert seen >= 9
+    for _, specs in runner.GRAPHS.values():
+        for s in specs:
+            for pkg, f in s.files:
+                for ctrl, cf in runner.CONTROLLER_FILES.items():
+                    path = runner.config_file(pkg, f.format(controller_file=cf))
+                    params = yaml.safe_load(open(path))['/**']['ros__parameters']
+                    known = declared(s.package, s.executable)
+                    if known is not None:
+                        assert set(params) <= known, (path, set(params) - known)
+
+
+@pytest.mark.ros
+def test_pend_graph_balance_starts_the_graph_and_the_pole_stays_up(probe, tmp_path):
+    extra = tmp_path / 'extra.yaml'
+    extra.write_text(yaml.safe_dump({'/**': {'ros__parameters': {
+        'initial_state': [0.433, 0.0, 0.02, 0.0], 'q_x': 10.0, 'q_theta': 100.0, 'u_max': 70.0}}}))
+    argvs = runner.resolve('balance', 'lqr', lockstep=True, params_files=[str(extra)])
+    assert [os.path.basename(a[0]) for a in argvs] == ['plant_sim', 'lqr']
+    graph = runner.Running(argvs, str(tmp_path))
+    try:
+        states = probe.collect(JointState, 'joint_states', 1000)
+        assert probe.spin_until(lambda: states, 60), open(tmp_path / 'plant_sim.log').read()
+        reply = probe.call(SetBool, '/lqr/enable', SetBool.Request(data=True), timeout=60)
+        assert reply.success, reply.message
+        n = len(states)
+        assert probe.spin_until(lambda: len(states) > n + 300, 120)     # 3 s of simulated time
+        assert graph.poll() is None
+        assert all(abs(s.position[1]) < math.radians(10) for s in states[-100:])
+        assert abs(states[-1].position[0] - 0.433) < 0.2
+    finally:
+        graph.stop()
+
+
+def test_pend_graph_dry_run_prints_the_command_lines(capsys):
+    assert runner.main(['identification', '--controller', 'smc', '--dry-run']) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == 3 and 'smc.yaml' in lines[1] and 'pwm_cmd:=pwm_ctrl' in lines[1]
+    assert 'identifier.yaml' in lines[2] and 'mode:=on_controller' in lines[2]
+    with pytest.raises(SystemExit):
+        runner.main(['real'])                    # needs --port
