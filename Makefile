@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 ACTIVATE := source env.sh
 PKG_SOURCES := $(shell find src -type f \( -name '*.py' -o -name '*.yaml' -o -name '*.xml' -o -name '*.cfg' \) -not -path '*/__pycache__/*' 2>/dev/null)
 
-.PHONY: demo test build venv clean bench
+.PHONY: demo test build venv clean bench lint
 
 venv: $(STAMP)
 $(STAMP): requirements.txt constraints.txt
@@ -27,6 +27,9 @@ demo: build
 
 test: build
 	$(ACTIVATE) && python -m pytest
+
+lint: $(STAMP)
+	$(VENV)/bin/python -m pyflakes src test bench
 
 bench: build
 	$(ACTIVATE) && for b in bench/*.py; do python $$b || exit 1; done

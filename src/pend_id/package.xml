@@ -12,13 +12,18 @@
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
-  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>pend_plant</exec_depend>
   <exec_depend>pend_control</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <exec_depend>rosbags</exec_depend>
+  <exec_depend>python3-numba</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-ruamel.yaml</exec_depend>
+  <!-- rosbags (MCAP/sqlite3 rosbag2 reading and writing) has no rosdep key: it is installed from
+       PyPI with the pinned requirements.txt (make venv). -->
 
   <test_depend>python3-pytest</test_depend>
 

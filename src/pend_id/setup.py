@@ -14,9 +14,10 @@ setup(
         ('share/' + PACKAGE, ['package.xml']),
         (os.path.join('share', PACKAGE, 'config'), glob(os.path.join('config', '*.yaml'))),
         (os.path.join('share', PACKAGE, 'launch'), glob(os.path.join('launch', '*.launch.py'))),
-        # the real runs of the thesis plant (repository data/, with their README and provenance)
+        # the real runs of the thesis plant, with their README and provenance (the repository's
+        # data/ is a link to this package's data/)
         (os.path.join('share', PACKAGE, 'data', 'tcc_identification'),
-         glob(os.path.join('..', '..', 'data', 'tcc_identification', '*'))),
+         glob(os.path.join('data', 'tcc_identification', '*'))),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

@@ -25,3 +25,5 @@
     fit.orders_x_theta: [3, 3, 2, 0]
     fit.angle_limit_pct: 18.64
     diagnose.model: utfpr2022
+    diagnose.max_steps: 4
+    diagnose.include: ['']      # effect ids the ladder may add; empty: the whole catalog

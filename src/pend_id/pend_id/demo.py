@@ -13,8 +13,6 @@ Everything is written into ``--out``: PNG plots, the bag, JSON results and HTML 
 import argparse
 import math
 import os
-import signal
-import subprocess
 import sys
 import time
 
@@ -95,137 +93,150 @@ def control_section(out, quick):
     _say('control', f'plot: {path}')
 
 
-class _Graph:
-    """Executables started the way `ros2 run` starts them, on a DDS domain of their own."""
-
-    def __init__(self, out):
-        self.out = out
-        self.procs = []
-        os.environ.setdefault('ROS_DOMAIN_ID', str(100 + os.getpid() % 100))
-        os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-
-    def run(self, package, name, params, remap=()):
-        from ament_index_python.packages import get_package_prefix
-        exe = os.path.join(get_package_prefix(package), 'lib', package, name)
-        argv = [exe, '--ros-args']
-        for key, value in params.items():
-            if isinstance(value, bool):
-                value = str(value).lower()
-            elif isinstance(value, (list, tuple)):
-                value = '[' + ','.join(repr(v) if isinstance(v, str) else str(v) for v in value) + ']'
-            argv += ['-p', f'{key}:={value}']
-        for a, b in remap:
-            argv += ['-r', f'{a}:={b}']
-        log = open(os.path.join(self.out, f'{name}.log'), 'w')
-        self.procs.append((subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT), log))
-
-    def stop(self):
-        for proc, log in reversed(self.procs):
-            if proc.poll() is None:
-                proc.send_signal(signal.SIGINT)
-                try:
-                    proc.wait(15)
-                except subprocess.TimeoutExpired:
-                    proc.kill()
-            log.close()
+def _wait(executor, cond, timeout):
+    end = time.monotonic() + timeout
+    while not cond() and time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.05)
+    return cond()
 
 
 def _call(node, executor, srv_type, name, request, timeout):
     client = node.create_client(srv_type, name)
-    if not client.wait_for_service(timeout_sec=30):
+    if not client.wait_for_service(timeout_sec=60):
         raise RuntimeError(f'service {name} not available')
     future = client.call_async(request)
-    end = time.monotonic() + timeout
-    while not future.done() and time.monotonic() < end:
-        executor.spin_once(timeout_sec=0.05)
-    if not future.done():
+    if not _wait(executor, future.done, timeout):
         raise RuntimeError(f'service {name} did not answer in {timeout} s')
     return future.result()
 
 
 HIDDEN = ['cart_coulomb:b_c=0.8', 'encoder_quantization']
 
+LIVE_PARAMS = {
+    # the experiment of pend_id.diagnosis.synthetic, on real nodes: LQR on the nominal model, PRMLS
+    # on top of it, the cart set-point stepping between two positions. Every node runs on the
+    # plant's simulated time (/clock) and the plant in lockstep: a loaded machine slows the
+    # experiment down but cannot change it. (On wall time a stall of the plant longer than the
+    # LQR's 0.1 s state_timeout tripped it, and the pole fell: the early ends of the experiment.)
+    'plant_sim': {'effects': HIDDEN, 'noise_std': [5e-5, 5e-4], 'seed': 1, 'watchdog_timeout': 5.0,
+                  'publish_clock': True},
+    'lqr': {'q_x': 200.0, 'q_xdot': 1.0, 'q_theta': 100.0, 'q_thetadot': 1.0, 'r': 0.05 / 0.262 ** 2,
+            'discrete': 0.0, 'u_max': 70.0, 'use_sim_time': True},
+    'identifier': {'excitation': 'prmls', 'amplitude': 12.0, 'min_hold': 0.08, 'levels': 7, 'seed': 0,
+                   'sensor_timeout': 1.0, 'command_timeout': 1.0, 'use_sim_time': True},
+}
+SETPOINTS, STEP_PERIOD = (0.33, 0.53), 5.0
+"""Cart set-points, m, switched every STEP_PERIOD s of simulated time from the experiment's start."""
+
+
+def _table(rows):
+    widths = [max(len(str(r[i])) for r in rows) for i in range(len(rows[0]))]
+    return '\n'.join('    ' + '  '.join(str(c).ljust(w) for c, w in zip(r, widths)) for r in rows)
+
 
 def live_section(out, quick):
     import rclpy
-    from diagnostic_msgs.msg import DiagnosticArray
+    import yaml
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64
     from std_srvs.srv import SetBool, Trigger
+
+    from .graph import Running, resolve
     duration = 10.0 if quick else 15.0
-    setpoints, step_period = (0.33, 0.53), 5.0
-    graph = _Graph(out)
-    graph.run('pend_plant', 'plant_sim', {'initial_state': [setpoints[0], 0.0, 0.0, 0.0],
-                                           'effects': HIDDEN, 'noise_std': [5e-5, 5e-4],
-                                           'watchdog_timeout': 0.5})
-    # the experiment of pend_id.diagnosis.synthetic, on real nodes: LQR on the nominal model,
-    # PRMLS on top of it, the cart set-point stepping between two positions
-    graph.run('pend_control', 'lqr', {'q_x': 200.0, 'q_xdot': 1.0, 'q_theta': 100.0, 'q_thetadot': 1.0,
-                                      'r': 0.05 / 0.262 ** 2, 'discrete': 0.0, 'u_max': 70.0},
-              remap=[('pwm_cmd', 'pwm_ctrl')])
-    graph.run('pend_id', 'identifier', {'mode': 'on_controller', 'excitation': 'prmls',
-                                          'bag_folder': out, 'duration': duration, 'amplitude': 12.0,
-                                          'min_hold': 0.08, 'levels': 7, 'sensor_timeout': 1.0,
-                                          'command_timeout': 1.0})
-    _say('live', f'plant_sim (hidden effects: {", ".join(HIDDEN)}), lqr and identifier started; '
-                 f'logs in {out}')
+    params = {k: dict(v) for k, v in LIVE_PARAMS.items()}
+    params['plant_sim']['initial_state'] = [SETPOINTS[0], 0.0, 0.0, 0.0]
+    params['identifier'].update(bag_folder=out, duration=duration)
+    overlay = os.path.join(out, 'demo_params.yaml')
+    with open(overlay, 'w') as f:
+        yaml.safe_dump({name: {'ros__parameters': p} for name, p in params.items()}, f)
+    os.environ.setdefault('ROS_DOMAIN_ID', str(100 + os.getpid() % 100))
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    argvs = resolve('identification', 'lqr', lockstep=True, params_files=[overlay])
+    graph = Running(argvs, out)
+    _say('live', f'pend-graph identification --controller lqr --lockstep --params-file {overlay} '
+                 f'(plant_sim with hidden effects {", ".join(HIDDEN)}, lqr, identifier); logs in {out}')
     rclpy.init()
     node = rclpy.create_node('pend_demo')
     executor = rclpy.executors.SingleThreadedExecutor()
     executor.add_node(node)
-    states, status = [], {}
-    node.create_subscription(JointState, 'joint_states', states.append, 50)
+    states, status, jobs = [], {}, []
 
     def on_diag(msg):
         for s in msg.status:
-            status[s.name] = s.message
+            status[s.name] = s
     node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, 50)
+    node.create_subscription(DiagnosticStatus, '/identifier/job', jobs.append, 50)
     setpoint_pub = node.create_publisher(Float64, 'setpoint', 10)
     t_exp = [None]
 
-    def publish_setpoint():
-        t = 0.0 if t_exp[0] is None else time.monotonic() - t_exp[0]
-        setpoint_pub.publish(Float64(data=setpoints[int(t // step_period) % len(setpoints)]))
-    node.create_timer(0.05, publish_setpoint)
-    try:
-        ctrl_out = []
-        node.create_subscription(Float64, 'pwm_ctrl', ctrl_out.append, 50)
-        end = time.monotonic() + 60   # until the controller hears the plant (it answers each state)
-        while (len(states) < 10 or len(ctrl_out) < 20) and time.monotonic() < end:
+    def on_state(msg):
+        states.append(msg)
+        # the set-point follows the plant's simulated time (its stamps), not the wall clock
+        t_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        t = 0.0 if t_exp[0] is None else (t_ns - t_exp[0]) * 1e-9
+        setpoint_pub.publish(Float64(data=SETPOINTS[int(max(t, 0.0) // STEP_PERIOD) % len(SETPOINTS)]))
+    node.create_subscription(JointState, 'joint_states', on_state, 1000)
+
+    def sim_seconds():
+        s = states[-1].header.stamp
+        return s.sec + s.nanosec * 1e-9
+
+    def job(what, timeout):
+        def mine(j):
+            return {v.key: v.value for v in j.values}.get('job') == what
+
+        def over():
+            return [j for j in jobs if mine(j) and {v.key: v.value for v in j.values}.get('state') in
+                    ('done', 'failed')]
+        shown = 0
+        end = time.monotonic() + timeout
+        while not over() and time.monotonic() < end:
             executor.spin_once(timeout_sec=0.1)
-        # Balance first: the controller must hear the plant (and the identifier forward its
-        # commands) before the experiment starts; a pole that fell meanwhile is put back and the
-        # controller re-armed.
-        for attempt in range(10):
-            _call(node, executor, Trigger, '/reset', Trigger.Request(), 30)
-            t_start = time.monotonic()
-            while time.monotonic() - t_start < 0.1:   # the upright state reaches the controller
-                executor.spin_once(timeout_sec=0.01)
-            _call(node, executor, Trigger, '/lqr/reset', Trigger.Request(), 30)
-            reply = _call(node, executor, SetBool, '/lqr/enable', SetBool.Request(data=True), 30)
-            t_start = time.monotonic()
-            while time.monotonic() - t_start < 2.0:
-                executor.spin_once(timeout_sec=0.05)
-            if not (reply.success and abs(states[-1].position[1]) < math.radians(5.0)):
-                continue
-            reply = _call(node, executor, Trigger, '/start', Trigger.Request(), 30)
-            if reply.success:
-                break
-        _say('live', f'lqr: balancing (pole at {math.degrees(states[-1].position[1]):.1f} deg); '
+            for j in jobs[shown:]:
+                if mine(j) and not over():
+                    _say('live', f'  {j.message}')
+            shown = len(jobs)
+        return over()[-1] if over() else None
+    try:
+        if not _wait(executor, lambda: len(states) > 10, 120):
+            raise RuntimeError('no joint_states from plant_sim')
+        _call(node, executor, Trigger, '/plant_sim/reset', Trigger.Request(), 30)
+        _call(node, executor, Trigger, '/lqr/reset', Trigger.Request(), 30)
+        reply = _call(node, executor, SetBool, '/lqr/enable', SetBool.Request(data=True), 30)
+        t_on = sim_seconds()
+        _wait(executor, lambda: sim_seconds() - t_on >= 2.0, 120)     # 2 s of balancing first
+        reply = _call(node, executor, Trigger, '/identifier/start', Trigger.Request(), 30)
+        _say('live', f'lqr balancing (pole at {math.degrees(states[-1].position[1]):.1f} deg); '
                      f'identifier start: {reply.message}')
         if not reply.success:
             _say('live', 'no experiment could be started: skipping the fit and the diagnosis')
             return
-        t_exp[0] = time.monotonic()
-        end = time.monotonic() + duration + 30
-        while 'ended' not in status.get('identifier: experiment', '') and time.monotonic() < end:
+        s = states[-1].header.stamp
+        t_exp[0] = s.sec * 1_000_000_000 + s.nanosec
+        t_start, last = sim_seconds(), -1
+        while 'ended' not in getattr(status.get('identifier: experiment'), 'message', ''):
             executor.spin_once(timeout_sec=0.1)
-        _say('live', status.get('identifier: experiment', 'no end of experiment seen'))
-        reply = _call(node, executor, Trigger, '/fit', Trigger.Request(), 120)
-        _say('live', f'fit: {reply.message}')
-        _say('live', 'diagnose (the ladder on the recording, against the nominal utfpr2022 model)...')
-        reply = _call(node, executor, Trigger, '/diagnose', Trigger.Request(), 900)
-        _say('live', f'diagnose: {reply.message}')
+            done = int(sim_seconds() - t_start)
+            if done != last and done % 5 == 0:
+                _say('live', f'  experiment: {done} of {duration:g} s (simulated)')
+                last = done
+        _say('live', status['identifier: experiment'].message)
+        _call(node, executor, Trigger, '/identifier/fit', Trigger.Request(), 30)
+        outcome = job('fit', 300)
+        _say('live', f'fit: {outcome.message if outcome else "no result"}')
+        _say('live', 'diagnose (the ladder on the recording, against the nominal utfpr2022 model) ...')
+        _call(node, executor, Trigger, '/identifier/diagnose', Trigger.Request(), 30)
+        outcome = job('diagnose', 900)
+        diag = status.get('identifier: diagnosis')
+        if outcome is None or diag is None:
+            _say('live', 'diagnose: no result')
+            return
+        values = {v.key: v.value for v in diag.values}
+        rows = [('step', 'model', 'held-out fit (x, theta)'), ('0', 'utfpr2022', values.get('fit_start', ''))]
+        rows += [(k.split()[1], *values[k].split(': held-out fit ')) for k in sorted(values) if k.startswith('step ')]
+        _say('live', 'the error falling as the ladder adds effects:\n' + _table(rows))
+        _say('live', f'report: {values.get("report")}')
     finally:
         executor.shutdown()
         node.destroy_node()

@@ -6,7 +6,9 @@ refuses start-up values its checks refuse; :func:`set_result` is the reply of an
 """
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 
-from .params import Param, nonempty, number_in, one_of, refusal, validate  # noqa: F401 (one import for nodes)
+from .params import Param, nonempty, number_in, one_of, refusal, validate
+
+__all__ = ['Param', 'declare', 'describe', 'nonempty', 'number_in', 'one_of', 'refusal', 'set_result', 'validate']
 
 
 def describe(text, *, lo=None, hi=None, integer=False, read_only=False, choices=None):

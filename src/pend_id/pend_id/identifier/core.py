@@ -44,6 +44,12 @@ def _orders(v):
     return None
 
 
+def _effect_ids(v):
+    from pend_plant.effects import CATALOG
+    bad = [e for e in v if e.strip() and e not in CATALOG]
+    return f'names unknown effects {bad}; known: {", ".join(CATALOG)}' if bad else None
+
+
 def _n(default, text, lo, hi, unit='', open_low=False):
     return Param(default, text, number_in(lo, hi, unit, open_low=open_low), lo, hi)
 
@@ -78,6 +84,8 @@ PARAMS = {
     'fit.angle_limit_pct': _n(18.64, 'fit data selection: cut each run at |theta| > this % of 180 deg',
                               0.0, 100.0, '%', True),
     'diagnose.model': Param('utfpr2022', 'plant model the diagnosis starts from (name or YAML path)', nonempty),
+    'diagnose.max_steps': _n(4, 'most effects the diagnosis ladder adds', 1, 10),
+    'diagnose.include': Param([''], 'effects the ladder may add (ids of the catalog); empty: all', _effect_ids),
 }
 
 

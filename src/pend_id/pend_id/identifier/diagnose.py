@@ -16,14 +16,16 @@ def _fit(step):
     return ', '.join(f'{k} {v[k]:.1f} %' for k in ('x', 'theta') if k in v) or 'n/a'
 
 
-def diagnose_recording(bag, model='utfpr2022', progress=None):
-    """Run the ladder on ``bag`` from ``model``; returns ``(text, {key: str})``."""
+def diagnose_recording(bag, model='utfpr2022', progress=None, max_steps=4, include=None):
+    """Run the ladder on ``bag`` from ``model`` (at most ``max_steps`` effects added, chosen among
+    ``include``, effect ids; None: the whole catalog); returns ``(text, {key: str})``."""
     from ..diagnosis import run_ladder
 
     runs = select(load_runs(bag))
     out_dir = Path(bag) / 'diagnosis'
     out_dir.mkdir(exist_ok=True)
-    result = run_ladder(runs, model, out_dir, progress=progress)
+    include = [e for e in include or () if e.strip()] or None
+    result = run_ladder(runs, model, out_dir, progress=progress, max_steps=max_steps, include=include)
     steps = result['steps']
     values = {'bag': str(bag), 'model': str(model), 'report': str(result['report']),
               'added_effects': ', '.join(result.get('added', [])) or 'none',

@@ -6,6 +6,9 @@ from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from pend_plant.ros_params import (Param, declare, describe, nonempty, number_in, one_of,  # noqa: F401
                                    refusal, set_result, validate)
 
+__all__ = ['Param', 'declare', 'describe', 'nonempty', 'number_in', 'one_of', 'refusal', 'set_result',
+           'validate', 'message_class', 'status']
+
 LEVELS = {'ok': DiagnosticStatus.OK, 'warn': DiagnosticStatus.WARN, 'error': DiagnosticStatus.ERROR}
 
 

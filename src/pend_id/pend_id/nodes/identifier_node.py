@@ -135,6 +135,7 @@ class Identifier(Node):
             self._topic_cmd) if (i.node_name, i.node_namespace) != me]
 
     def _report(self, what, level, text, values, log=True):
+        log = log and not (what == 'job' and (values or {}).get('state') in ('done', 'failed'))  # logged once
         # one call site per severity: rclpy refuses to change the severity of a call site
         if log and level == 'error':
             self.get_logger().error(text)
@@ -163,7 +164,8 @@ class Identifier(Node):
         return fit_message(result, write_model(result, bag))
 
     def _diagnose(self, bag, progress):
-        return diagnose_recording(bag, self.p('diagnose.model'), progress=progress)
+        return diagnose_recording(bag, self.p('diagnose.model'), progress=progress,
+                                  max_steps=self.p('diagnose.max_steps'), include=self.p('diagnose.include'))
 
 
 def main(args=None):
