@@ -57,6 +57,18 @@ def _yaml():
     return y
 
 
+def qos_dict(history='keep_last', depth=10, reliability='reliable', durability='volatile'):
+    """A QoS description for :class:`BagRecorder` (names as in ``ros2 topic info -v``, lower case)."""
+    return {'history': history, 'depth': int(depth), 'reliability': reliability, 'durability': durability}
+
+
+def _qos(d):
+    from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+    zero = QosTime(0, 0)
+    return Qos(QosHistory[d['history'].upper()], int(d['depth']), QosReliability[d['reliability'].upper()],
+               QosDurability[d['durability'].upper()], zero, zero, QosLiveliness.AUTOMATIC, zero, False)
+
+
 class BagRecorder:
     """Write serialized messages to a crash-safe multi-file rosbag2 bag (see the module docstring).
 
@@ -67,12 +79,17 @@ class BagRecorder:
     chunk_duration : record time per file, s (> 0); bounds what a SIGKILL can lose.
     custom_data : optional ``{str: str}`` stored in ``metadata.yaml`` (e.g. the experiment's parameters).
     types : optional typestore (default: ROS 2 Jazzy).
+    qos : optional ``callable(topic) -> dict or None``: the QoS the topic's publisher offers, as
+        ``{'history': 'keep_last' | 'keep_all', 'depth': int, 'reliability': 'reliable' | 'best_effort',
+        'durability': 'volatile' | 'transient_local'}`` (:func:`qos_dict`); stored as the topic's
+        ``offered_qos_profiles`` so ``ros2 bag play`` republishes with the recorder's QoS.
     threaded : write from a thread of its own: :meth:`write`, :meth:`tick` only queue the work (the
         caller never waits for the disk, and may call from any thread: sqlite3 objects must stay in
         the thread that made them). Errors of the writer thread are raised by the next call.
     """
 
-    def __init__(self, path, storage='mcap', chunk_duration=0.5, custom_data=None, types=None, threaded=False):
+    def __init__(self, path, storage='mcap', chunk_duration=0.5, custom_data=None, types=None, threaded=False,
+                 qos=None):
         if storage not in STORAGES:
             raise BagError(f'storage must be one of {sorted(STORAGES)}, got {storage!r}')
         if not (isinstance(chunk_duration, (int, float)) and math.isfinite(chunk_duration)
@@ -85,6 +102,8 @@ class BagRecorder:
         self.chunk_ns = int(chunk_duration * 1e9)
         self.custom_data = {str(k): str(v) for k, v in (custom_data or {}).items()}
         self.types = types or typestore()
+        self._qos_of = qos
+        self._qos = {}            # topic -> [Qos] offered (asked once, at the topic's first message)
         self._files = []          # metadata 'files' entries of the closed chunks
         self._topics = {}         # (topic, msgtype) -> merged topic entry of the closed chunks
         self._writer = None
@@ -159,7 +178,11 @@ class BagRecorder:
         conn = self._conns.get(key)
         if conn is None:
             try:
-                conn = self._writer.add_connection(topic, msgtype, typestore=self.types)
+                if topic not in self._qos:
+                    offered = self._qos_of(topic) if self._qos_of else None
+                    self._qos[topic] = [_qos(offered)] if offered else []
+                conn = self._writer.add_connection(topic, msgtype, typestore=self.types,
+                                                   offered_qos_profiles=self._qos[topic])
             except (KeyError, TypesysError):
                 raise BagError(f'{self.path}: unknown message type {msgtype!r} on {topic}; '
                                'register it with register_type(msgtype, msgdef)') from None

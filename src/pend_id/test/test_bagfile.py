@@ -177,3 +177,21 @@ def test_threaded_writer_reports_errors_on_the_next_call(tmp_path):
     bag.write('/y', 'my_msgs/msg/Nope', b'\x00\x01\x00\x00', 1)
     with pytest.raises(BagError, match='unknown message type'):
         bag.close()
+
+
+def test_offered_qos_profiles_are_stored_for_bag_play(tmp_path):
+    from pend_id.bagfile import qos_dict
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import Float64
+    offered = {'/pwm_cmd': qos_dict(depth=1, reliability='best_effort'), '/setpoint': None}
+    rec = BagRecorder(tmp_path / 'q', 'mcap', 0.5, qos=offered.get)
+    for k in range(3):
+        for topic in offered:
+            rec.write(topic, 'std_msgs/msg/Float64', serialize_message(Float64(data=float(k))), k * 10 ** 8)
+    rec.close()
+    import yaml
+    topics = {t['topic_metadata']['name']: t['topic_metadata'] for t in yaml.safe_load(
+        (tmp_path / 'q' / 'metadata.yaml').read_text())['rosbag2_bagfile_information']['topics_with_message_count']}
+    (q,) = topics['/pwm_cmd']['offered_qos_profiles']
+    assert (q['history'], q['depth'], q['reliability'], q['durability']) == ('keep_last', 1, 'best_effort', 'volatile')
+    assert topics['/setpoint']['offered_qos_profiles'] in ('', [])       # no publisher known: none claimed

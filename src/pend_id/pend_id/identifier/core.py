@@ -99,11 +99,13 @@ def check_params(values):
 
 class IdentifierCore:
     """See the module docstring. ``params()`` returns the current parameter values (a dict),
-    ``new_bag(folder)`` the path of a new bag folder, ``clock()`` the time in ns."""
+    ``new_bag(folder)`` the path of a new bag folder, ``clock()`` the time in ns, ``qos(topic)`` the
+    QoS the topic's publisher offers (recorded in the bag)."""
 
-    def __init__(self, params, publish, report, new_bag, clock, watch_period):
+    def __init__(self, params, publish, report, new_bag, clock, watch_period, qos=None):
         self.params, self._publish_cb, self._report, self._new_bag = params, publish, report, new_bag
         self._clock = clock          # () -> ns, the node's clock (wall or simulated time)
+        self._qos = qos              # topic -> offered QoS dict or None (recorded in the bag)
         self.watch_period = watch_period
         self.lock = threading.RLock()
         self.state = 'idle'          # idle | running | tail | closing (the bag closes in a thread)
@@ -239,7 +241,8 @@ class IdentifierCore:
         path = self._new_bag(p['bag_folder'])
         path.parent.mkdir(parents=True, exist_ok=True)
         self.bag = BagRecorder(path, p['storage'], p['chunk_duration'],
-                               custom_data={'identifier.' + k: p[k] for k in RECORDED_KEYS}, threaded=True)
+                               custom_data={'identifier.' + k: p[k] for k in RECORDED_KEYS}, threaded=True,
+                               qos=self._qos)
         self.last_bag = path
         self._t0, self._stop, self.state = None, None, 'running'
         text = (f'experiment started: {p["excitation"]} PRMLS, {p["levels"]} levels, +-{p["amplitude"]:g} %, '

@@ -7,9 +7,18 @@ from pend_plant.ros_params import (Param, declare, describe, nonempty, number_in
                                    refusal, set_result, validate)
 
 __all__ = ['Param', 'declare', 'describe', 'nonempty', 'number_in', 'one_of', 'refusal', 'set_result',
-           'validate', 'message_class', 'status']
+           'validate', 'message_class', 'offered_qos', 'status']
 
 LEVELS = {'ok': DiagnosticStatus.OK, 'warn': DiagnosticStatus.WARN, 'error': DiagnosticStatus.ERROR}
+
+
+def offered_qos(node, topic):
+    """The QoS the first publisher of ``topic`` offers, as :func:`pend_id.bagfile.qos_dict`, or None."""
+    from ..bagfile import qos_dict
+    for info in node.get_publishers_info_by_topic(topic):
+        q = info.qos_profile
+        return qos_dict(q.history.name.lower(), q.depth, q.reliability.name.lower(), q.durability.name.lower())
+    return None
 
 
 def message_class(type_name):

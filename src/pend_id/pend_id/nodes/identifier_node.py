@@ -44,7 +44,7 @@ from ..bagfile import typestore
 from ..identifier.core import PARAMS, IdentifierCore, check_params
 from ..identifier.diagnose import diagnose_recording
 from ..identifier.fit import fit_message, fit_recording, write_model
-from .common import declare, refusal, set_result, status
+from .common import declare, offered_qos, refusal, set_result, status
 from .recorder_node import new_bag_path
 
 FLOAT, JOINTS, NAME = 'std_msgs/msg/Float64', 'sensor_msgs/msg/JointState', 'identifier'
@@ -66,7 +66,7 @@ class Identifier(Node):
         self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._pub_job = self.create_publisher(DiagnosticStatus, '~/job', 10)
         self.core = IdentifierCore(self.params, self._publish, self._report, lambda f: new_bag_path(f, 'id'),
-                                   self._now, WATCH)
+                                   self._now, WATCH, qos=lambda topic: offered_qos(self, topic))
         self.create_subscription(JointState, 'joint_states', self._on_joints, DEPTH, raw=True)
         self.create_subscription(Float64, 'pwm_ctrl', self._on_ctrl, DEPTH, raw=True)
         self._topic_cmd = self.resolve_topic_name('pwm_cmd')

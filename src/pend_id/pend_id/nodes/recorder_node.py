@@ -20,7 +20,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from ..bagfile import STORAGES, BagError, BagRecorder
-from .common import describe, message_class, number_in, one_of, validate
+from .common import describe, message_class, number_in, offered_qos, one_of, validate
 
 RULES = {'storage': one_of(*STORAGES), 'chunk_duration': number_in(0.05, 60.0, 's')}
 
@@ -71,7 +71,7 @@ class Recorder(Node):
         path.parent.mkdir(parents=True, exist_ok=True)
         self.bag = BagRecorder(path, p['storage'], p['chunk_duration'],
                                custom_data={'recorder': 'pend_id recorder', 'topics': ','.join(self._wanted)},
-                               threaded=True)
+                               threaded=True, qos=lambda topic: offered_qos(self, topic))
         self.get_logger().info(f'bag opened: {path}')
 
     def _discover(self):
