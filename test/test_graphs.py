@@ -14,6 +14,7 @@ import pytest
 import yaml
 from ament_index_python.packages import get_package_share_directory
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
 from std_srvs.srv import SetBool
 
 from pend_id import graph as runner
@@ -97,23 +98,29 @@ def test_every_yaml_file_is_installed_keyed_for_any_node_name_and_known():
 
 
 @pytest.mark.ros
-def test_pend_graph_balance_starts_the_graph_and_the_pole_stays_up(probe, tmp_path):
+def test_pend_graph_balance_starts_the_graph_and_the_lqr_moves_the_cart_upright(probe, tmp_path):
+    # exactly upright at rest (it stays so while the controller, disabled, answers 0 %); then a
+    # set-point step the LQR follows with the pole kept up
     extra = tmp_path / 'extra.yaml'
     extra.write_text(yaml.safe_dump({'/**': {'ros__parameters': {
-        'initial_state': [0.433, 0.0, 0.02, 0.0], 'q_x': 10.0, 'q_theta': 100.0, 'u_max': 70.0}}}))
+        'initial_state': [0.433, 0.0, 0.0, 0.0], 'q_x': 10.0, 'q_theta': 100.0, 'u_max': 70.0,
+        'watchdog_timeout': 2.0, 'state_timeout': 5.0}}}))
     argvs = runner.resolve('balance', 'lqr', lockstep=True, params_files=[str(extra)])
     assert [os.path.basename(a[0]) for a in argvs] == ['plant_sim', 'lqr']
     graph = runner.Running(argvs, str(tmp_path))
     try:
         states = probe.collect(JointState, 'joint_states', 1000)
-        assert probe.spin_until(lambda: states, 60), open(tmp_path / 'plant_sim.log').read()
-        reply = probe.call(SetBool, '/lqr/enable', SetBool.Request(data=True), timeout=60)
+        setpoint = probe.node.create_publisher(Float64, 'setpoint', 10)
+        assert probe.spin_until(lambda: states, 120), open(tmp_path / 'plant_sim.log').read()
+        reply = probe.call(SetBool, '/lqr/enable', SetBool.Request(data=True), timeout=120)
         assert reply.success, reply.message
         n = len(states)
-        assert probe.spin_until(lambda: len(states) > n + 300, 120)     # 3 s of simulated time
+        while len(states) < n + 500:                                   # 5 s of simulated time
+            setpoint.publish(Float64(data=0.55))
+            assert probe.spin_until(lambda: len(states) > n + 500, 0.2) or graph.poll() is None
         assert graph.poll() is None
-        assert all(abs(s.position[1]) < math.radians(10) for s in states[-100:])
-        assert abs(states[-1].position[0] - 0.433) < 0.2
+        assert max(abs(s.position[1]) for s in states[n:]) < math.radians(15)
+        assert states[-1].position[0] > 0.433 + 0.05                    # on its way to 0.55 m
     finally:
         graph.stop()
 

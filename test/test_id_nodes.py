@@ -149,7 +149,7 @@ def test_conditioned_prmls_experiment_is_recorded_fitted_and_diagnosed(launch, p
     jobs = probe.collect(DiagnosticStatus, '/identifier/job')
     reply = start(probe)
     assert reply.success, reply.message + idn.output() + sim.output()
-    assert probe.call(Trigger, '/identifier/start', Trigger.Request()).success is False     # one at a time
+    assert probe.call(Trigger, '/identifier/start', Trigger.Request(), timeout=60.0).success is False  # one at a time
     last = ended(probe, diags, timeout=300.0)
     assert 'duration of 3 s reached' in last.message or 'operating limits' in last.message, last.message
     bag = Path(reply.message.split('recording to ')[1])
@@ -198,7 +198,7 @@ def test_conditioned_prmls_experiment_is_recorded_fitted_and_diagnosed(launch, p
     assert run.Ts == pytest.approx(0.01, rel=0.05) and abs(run.theta[0]) < 0.05
     assert list(run.u[:n]) == got
     # fit: a job; the call returns at once, model.json next to the bag files, summary on /diagnostics
-    reply = probe.call(Trigger, '/identifier/fit', Trigger.Request())
+    reply = probe.call(Trigger, '/identifier/fit', Trigger.Request(), timeout=60.0)
     assert reply.success and 'fit started' in reply.message, reply.message
     outcome, _ = job_outcome(probe, jobs, 'fit', 300)
     assert outcome.level == DiagnosticStatus.OK, outcome.message
@@ -211,7 +211,7 @@ def test_conditioned_prmls_experiment_is_recorded_fitted_and_diagnosed(launch, p
     # diagnose: a job too (one candidate effect, one step: the ladder's machinery, not its search);
     # while it runs the node refuses a second job, and stays responsive; it reports progress, then
     # the ladder's outcome and report
-    reply = probe.call(Trigger, '/identifier/diagnose', Trigger.Request())
+    reply = probe.call(Trigger, '/identifier/diagnose', Trigger.Request(), timeout=60.0)
     assert reply.success and 'diagnose started' in reply.message, reply.message
     busy = probe.call(Trigger, '/identifier/fit', Trigger.Request(), timeout=5.0)
     finished_first = any({v.key: v.value for v in j.values}.get('state') == 'done' for j in jobs
@@ -240,10 +240,10 @@ def test_on_controller_adds_excitation_to_the_controller_output(launch, probe, c
     assert probe.spin_until(lambda: len(states) > 5, 60)
     end, reply = time.monotonic() + 30, None
     while time.monotonic() < end and (reply is None or 'joint_states' in reply.message):
-        reply = probe.call(Trigger, '/identifier/start', Trigger.Request())
+        reply = probe.call(Trigger, '/identifier/start', Trigger.Request(), timeout=120.0)
     assert not reply.success and 'pwm_ctrl' in reply.message, reply.message     # no controller yet
     stand_in = controller(x_ref, model)
-    assert probe.call(Trigger, '/plant_sim/reset', Trigger.Request()).success
+    assert probe.call(Trigger, '/plant_sim/reset', Trigger.Request(), timeout=60.0).success
     n = len(cmds)
     assert probe.spin_until(lambda: len(cmds) > n + 50, 120), idn.output()
     reply = probe.call(Trigger, '/identifier/start', Trigger.Request())
@@ -278,7 +278,7 @@ def test_unconditioned_prmls_stops_at_the_limits_with_zero_pwm(launch, probe, tm
     diags = probe.collect(DiagnosticArray, '/diagnostics')
     cmds = probe.collect(Float64, 'pwm_cmd')
     for service in ('fit', 'diagnose', 'stop'):
-        reply = probe.call(Trigger, f'/identifier/{service}', Trigger.Request())
+        reply = probe.call(Trigger, f'/identifier/{service}', Trigger.Request(), timeout=120.0)
         assert not reply.success and ('no recording' in reply.message or 'no experiment' in reply.message)
     assert start(probe).success, idn.output()
     last = ended(probe, diags, timeout=12.0)

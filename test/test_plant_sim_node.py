@@ -84,3 +84,10 @@ def test_lockstep_waits_for_each_answer_and_publishes_clock_and_stamped_commands
     assert set(b - a for a, b in zip(ns, ns[1:])) == {10_000_000}   # uniform simulated time
     clock_ns = {c.clock.sec * 10 ** 9 + c.clock.nanosec for c in clock}
     assert set(ns) <= clock_ns | {ns[-1]}                          # /clock: the states' time
+    # a reset puts the plant back, and the simulated time goes on without a jump (use_sim_time
+    # nodes would see a jump as a long silence and trip)
+    assert probe.call(Trigger, '/plant_sim/reset', Trigger.Request(), timeout=60.0).success
+    n = len(states)
+    assert probe.spin_until(lambda: len(states) > n + 5, 60)
+    ns = [s.header.stamp.sec * 10 ** 9 + s.header.stamp.nanosec for s in states]
+    assert set(b - a for a, b in zip(ns, ns[1:])) == {10_000_000}

@@ -123,8 +123,12 @@ class PlantSim(Node):
     def _restart_clock(self):
         # Stamps are the simulated sample times, anchored to the clock at start or reset, so a
         # recording has exactly uniform samples whatever the timer's jitter on a loaded machine.
-        # They never go back: in lockstep the simulated time may lag the wall clock.
-        self._t0_ns = max(self.get_clock().now().nanoseconds, self._stamp + 1)
+        # They never go back: in lockstep the simulated time may lag the wall clock. On /clock the
+        # time goes on from the last state (a jump would trip every use_sim_time timeout at once).
+        if self._pub_clock is not None and self._stamp:
+            self._t0_ns = self._stamp
+        else:
+            self._t0_ns = max(self.get_clock().now().nanoseconds, self._stamp + 1)
         self._stamp = self._t0_ns     # the (unpublished) state the first step starts from
         self._ticks = 0
 
