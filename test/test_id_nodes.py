@@ -47,7 +47,7 @@ def start(probe, timeout=15.0):
     states from before it may still be queued in the identifier when the start comes."""
     end = None
     while True:
-        reply = probe.call(Trigger, '/identifier/start', Trigger.Request(), timeout=60.0)
+        reply = probe.call(Trigger, '/identifier/start', Trigger.Request(), timeout=180.0)
         end = end or time.monotonic() + timeout
         if reply.success or time.monotonic() > end:
             return reply

@@ -222,6 +222,9 @@ def live_section(out, quick):
                 _say('live', f'  experiment: {done} of {duration:g} s (simulated)')
                 last = done
         _say('live', status['identifier: experiment'].message)
+        # The experiment is recorded: the loop is stopped (in lockstep it would run flat out and
+        # starve the identifier's fit and diagnosis threads of the interpreter).
+        graph.stop(only={'plant_sim', 'lqr'})
         _call(node, executor, Trigger, '/identifier/fit', Trigger.Request(), 30)
         outcome = job('fit', 300)
         _say('live', f'fit: {outcome.message if outcome else "no result"}')

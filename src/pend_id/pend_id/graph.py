@@ -131,8 +131,11 @@ class Running:
                 return proc.returncode
         return None
 
-    def stop(self, timeout=15.0):
+    def stop(self, timeout=15.0, only=None):
+        """SIGINT to every node (``only``: those of these executable names), in reverse order."""
         for proc, log in reversed(self.procs):
+            if only is not None and os.path.basename(proc.args[0]) not in only:
+                continue
             if proc.poll() is None:
                 proc.send_signal(signal.SIGINT)
                 try:
