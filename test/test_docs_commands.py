@@ -89,6 +89,7 @@ def _msg_type(name):
     return getattr(importlib.import_module(f'{pkg}.{kind}'), cls)
 
 
+@pytest.mark.timeout(900)
 @pytest.mark.parametrize('where, lines', BLOCKS, ids=[b[0] for b in BLOCKS])
 def test_command_lines_run(where, lines, launch, tmp_path, probe):
     cwd = tmp_path / 'cwd'

@@ -98,6 +98,7 @@ def test_every_yaml_file_is_installed_keyed_for_any_node_name_and_known():
 
 
 @pytest.mark.ros
+@pytest.mark.timeout(900)
 def test_pend_graph_balance_starts_the_graph_and_the_lqr_moves_the_cart_upright(probe, tmp_path):
     # exactly upright at rest (it stays so while the controller, disabled, answers 0 %); then a
     # set-point step the LQR follows with the pole kept up

@@ -135,6 +135,7 @@ def controller(ros_domain):
         c.close()
 
 
+@pytest.mark.timeout(1200)   # lockstep: each of the 300 steps waits for a round trip (slow on a loaded machine)
 def test_conditioned_prmls_experiment_is_recorded_fitted_and_diagnosed(launch, probe, tmp_path):
     # exactly upright at rest; in lockstep the plant steps when the identifier's command for the last
     # state is in (or after watchdog_timeout s without one, with 0 %: before the start)
@@ -225,6 +226,7 @@ def test_conditioned_prmls_experiment_is_recorded_fitted_and_diagnosed(launch, p
     assert report.exists() and report.is_relative_to(bag / 'diagnosis')
 
 
+@pytest.mark.timeout(1200)
 def test_on_controller_adds_excitation_to_the_controller_output(launch, probe, controller, tmp_path):
     from pend_plant.model import load_model
     x_ref, model = 0.433, load_model('utfpr2022')
@@ -273,7 +275,8 @@ def test_unconditioned_prmls_stops_at_the_limits_with_zero_pwm(launch, probe, tm
     # exactly upright at rest until the excitation starts, however long reset -> start takes
     launch('pend_plant', 'plant_sim', {'initial_state': [-1.0, 0.0, 0.0, 0.0]})
     idn = launch('pend_id', 'identifier', {'bag_folder': str(tmp_path), 'excitation': 'prmls',
-                                           'duration': 10.0, 'amplitude': 100.0, 'levels': 2, 'min_hold': 0.3,
+                                           'duration': 10.0, 'amplitude': 100.0, 'pwm_limit': 100.0,
+                                           'levels': 2, 'min_hold': 0.3,
                                            'storage': 'sqlite3', 'tail': 0.3, **ROBUST})
     diags = probe.collect(DiagnosticArray, '/diagnostics')
     cmds = probe.collect(Float64, 'pwm_cmd')

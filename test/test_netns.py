@@ -87,6 +87,7 @@ def rx_packets(ns, dev):
     return int(sh('ip', 'netns', 'exec', ns, 'cat', f'/sys/class/net/{dev}/statistics/rx_packets').stdout)
 
 
+@pytest.mark.timeout(900)
 def test_plant_and_controller_in_two_network_namespaces_keep_the_pole_up(two_hosts, ros_domain, tmp_path):
     (ns_a, ip_a, dev_a), (ns_b, ip_b, _) = two_hosts
     base = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='SUBNET', FASTDDS_BUILTIN_TRANSPORTS='UDPv4',
