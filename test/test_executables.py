@@ -36,10 +36,15 @@ def test_executable_starts(ros_domain, tmp_path, pkg, name):
         assert out.returncode == 0, out.stderr
         assert 'usage' in out.stdout.lower()
         return
-    # nodes: start, stay up for a moment, stop cleanly on Ctrl-C
+    # nodes: start (their first log line: imports done, node up, on a loaded machine that may take
+    # long), stay up for a moment, stop cleanly on Ctrl-C
     log = open(tmp_path / 'log.txt', 'w')
-    proc = subprocess.Popen([path], stdout=log, stderr=subprocess.STDOUT)
-    time.sleep(3.0)
+    proc = subprocess.Popen([path], stdout=log, stderr=subprocess.STDOUT,
+                            env=dict(os.environ, PYTHONUNBUFFERED='1', RCUTILS_LOGGING_BUFFERED_STREAM='0'))
+    end = time.monotonic() + 120
+    while '[' not in (tmp_path / 'log.txt').read_text() and proc.poll() is None and time.monotonic() < end:
+        time.sleep(0.05)
+    time.sleep(0.5)
     assert proc.poll() is None, (tmp_path / 'log.txt').read_text()
     proc.send_signal(subprocess.signal.SIGINT)
     assert proc.wait(timeout=15) == 0, (tmp_path / 'log.txt').read_text()

@@ -174,12 +174,16 @@ def test_conditioned_prmls_experiment_is_recorded_fitted_and_diagnosed(launch, p
     assert cmds[:n] == expected
     assert set(np.abs(cmds[:n])) <= set(np.abs(np.linspace(-amplitude, amplitude, 8)))
     # stamped commands: the plant applied after each state the command computed from it, or 0 % where
-    # its watchdog (1 s of wall time without the answer: a stalled machine) zeroed the step
+    # its watchdog (1 s of wall time without the answer: a stalled machine) zeroed the step; the late
+    # answer then acts over the next step (pwm_cmd carries no stamp: the plant cannot tell it is late)
     applied = {m.header.stamp.sec * 10 ** 9 + m.header.stamp.nanosec: m.effort[0]
                for topic, _, _, m in msgs if topic == '/pwm_applied_stamped'}
     got = [applied[t] for t, _, _ in states[:n]]
-    zeroed = [k for k, (a, e) in enumerate(zip(got, expected)) if a != e]
-    assert all(got[k] == 0.0 for k in zeroed) and len(zeroed) < sim.output().count('command zeroed'), zeroed
+    off = [k for k, (a, e) in enumerate(zip(got, expected)) if a != e]
+    zeroed = [k for k in off if got[k] == 0.0]
+    late = [k for k in off if got[k] != 0.0]
+    assert all(k - 1 in zeroed and got[k] == expected[k - 1] for k in late), (off, got, expected)
+    assert len(zeroed) < sim.output().count('command zeroed'), zeroed
     t_stop, x_stop, th_stop = states[n]   # the state that ended it
     if 'duration' in last.message:
         assert round((t_stop - t0) * 1e-9 / 0.01) >= seq.size

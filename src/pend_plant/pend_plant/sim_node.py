@@ -15,7 +15,8 @@ Message stamps are the simulated sample times (start time + n * period), so reco
 samples. ``publish_clock``: the same simulated time on ``/clock`` (rosgraph_msgs/Clock), for nodes run
 with ``use_sim_time``. ``lockstep``: each step waits for the pwm_cmd that answers the state just
 published (at most ``watchdog_timeout`` s of wall time, then the step runs with 0 %): a closed loop
-then has exactly one period of delay however loaded the machine is, and runs the same every time.
+then has exactly one period of delay however loaded the machine is, and runs the same every time
+(unless a wait times out: the late answer then acts over the next step, pwm_cmd carrying no stamp).
 
 Service ``~/reset`` (std_srvs/Trigger) puts the plant back to ``initial_state``. Parameter changes
 to the model, effects, noise or initial state rebuild the simulator and reset it.
