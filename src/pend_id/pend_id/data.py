@@ -25,7 +25,11 @@ Sources:
   ``pwm_applied`` (``std_msgs/Float64``, %, what the plant applied) and ``pwm_applied_stamped``
   (``sensor_msgs/JointState``, effort %, stamped with the state the command acted from: paired by
   stamp, it takes precedence).
-  The run is sampled at the joint_states header stamps (receive stamps if the header is zero);
+  The run is sampled at the joint_states header stamps (receive stamps if the header is zero),
+  put onto a fitted uniform grid: stamps may jitter by up to ``JITTER_TOL`` (25 %) of Ts, the
+  plant's clock may drift from the host's (the fitted Ts absorbs it), up to ``MAX_FILL`` (2) lost
+  samples in a row are filled by linear interpolation and a longer gap splits the run into
+  segments ``name#1``, ``name#2``, ... (see :func:`_grid`);
   pwm_cmd and setpoint are resampled by zero-order hold: ``u[k]`` is the latest command received
   before state ``k + 1`` arrived, i.e. the command in force over the interval [t_k, t_k+1). A command
   published in reply to state ``k`` is thus ``u[k]``, the convention of the thesis CSV files
@@ -296,8 +300,8 @@ def _load_bag(path):
                 have = ', '.join(sorted({c.topic for c in conns}))
                 raise DataError(f'{path}: missing topic {topic} (bag has: {have})')
         states, pwm, sp, applied, stamped = [], [], [], [], []
-        wanted = (_topic(conns, 'joint_states') + _topic(conns, 'pwm_cmd') + _topic(conns, 'setpoint')
-                  + _topic(conns, 'pwm_applied') + _topic(conns, 'pwm_applied_stamped'))
+        wanted = (_topic(conns, 'joint_states') + _topic(conns, cmd) + _topic(conns, 'setpoint')
+                  + _topic(conns, applied_topic) + _topic(conns, applied_topic + '_stamped'))
         for conn, stamp, raw in reader.messages(connections=wanted):
             msg = reader.deserialize(raw, conn.msgtype)
             topic = conn.topic.lstrip('/')
@@ -307,7 +311,7 @@ def _load_bag(path):
                 pwm.append((stamp, float(msg.data)))
             elif topic == applied_topic:
                 applied.append((stamp, float(msg.data)))
-            elif topic == 'pwm_applied_stamped':
+            elif topic == applied_topic + '_stamped':
                 stamped.append(_stamped_sample(msg))
             else:
                 sp.append((stamp, float(msg.data)))
@@ -355,9 +359,12 @@ def _load_bag(path):
         ends[stop - 1] = recv_full[stop - 1] + Ts_ns
     u = _hold(path, cmd, pwm, ends)
     if applied:
-        u = _applied(u, recv_ns, applied)
+        u = _applied(u, recv_full, applied)
     if stamped:
-        u = _by_stamp(u, t_ns, stamped)
+        # the grid's stamps, exact where a state was received: a stamped command pairs by stamp
+        t_full = t_ns[0] + np.rint(grid_s * 1e9).astype(np.int64)
+        t_full[slots] = t_ns
+        u = _by_stamp(u, t_full, stamped)
     setpoint = _hold(path, 'setpoint', sp, ends) if sp else None
     name = path.stem if path.is_file() else path.name
     runs = []

@@ -45,6 +45,45 @@ from .model import load_model
 from .ros_params import Param, declare, set_result
 from .simulate import PlantSimulator, upright
 
+
+# Topics of each plant kind: (command, applied command).
+TOPICS = {'cartpole': ('pwm_cmd', 'pwm_applied'), 'arm': ('voltage_cmd', 'voltage_applied')}
+
+
+def _initial_state(model, values):
+    """The start state from the initial_state parameter; a negative first entry: the default."""
+    x0 = np.array(values, dtype=float)
+    if x0[0] < 0:
+        if model.kind == 'arm':
+            x0 = np.zeros(4)   # at rest, hanging, motor stopped
+        else:
+            x0[0] = upright(model)[0]   # mid-rail
+    return x0
+
+
+def _plant(model, x0, noise, seed):
+    """The simulator of the model's plant kind."""
+    if model.kind == 'arm':
+        from .arm import ArmSimulator
+        return ArmSimulator(model, x0, noise=noise[1], seed=seed)
+    return PlantSimulator(model, x0, noise=noise, seed=seed)
+
+
+def _joint_state(sim, y, msg):
+    """Fill a JointState with the measurement y of the simulator's plant."""
+    if sim.model.kind == 'arm':
+        p, w = sim.model.plant, sim.state[2]
+        msg.name = ['arm']
+        msg.position, msg.velocity = [float(y[0])], [float(y[1])]
+        msg.effort = [float(p.thrust_coefficient * p.arm_length * w * abs(w))]
+        return msg
+    msg.name = ['cart', 'pole']
+    msg.position = [float(y[0]), float(y[2])]
+    msg.velocity = [float(y[1]), float(y[3])]
+    msg.effort = [float(sim.force), 0.0]
+    return msg
+
+
 PARAMS = {
     'model': Param('utfpr2022', 'shipped model name (utfpr2022, londrina2022:viscous, ...) or YAML path'),
     'effects': Param([''], 'extra effects, "id" or "id:param=value,...", added to the model'),
@@ -74,11 +113,13 @@ class PlantSim(Node):
         self._waiting_since = None    # lockstep: wall time the wait for that command began
         self._stamp = 0
         self._pub = self.create_publisher(JointState, 'joint_states', 100)  # slow readers catch up
-        self._pub_applied = self.create_publisher(Float64, 'pwm_applied', 100)
-        self._pub_stamped = self.create_publisher(JointState, 'pwm_applied_stamped', 100)
+        self._kind = self._sim.model.kind
+        self._cmd_topic, applied = TOPICS[self._kind]
+        self._pub_applied = self.create_publisher(Float64, applied, 100)
+        self._pub_stamped = self.create_publisher(JointState, applied + '_stamped', 100)
         self._pub_clock = (self.create_publisher(Clock, '/clock', 10)
                            if self.get_parameter('publish_clock').value else None)
-        self.create_subscription(Float64, 'pwm_cmd', self._on_cmd, 10)
+        self.create_subscription(Float64, self._cmd_topic, self._on_cmd, 10)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self.add_on_set_parameters_callback(self._on_params)
         self._restart_clock()
@@ -170,19 +211,15 @@ class PlantSim(Node):
         # state after it (pwm_applied), and stamped with the state it starts from
         # (pwm_applied_stamped): what a recording pairs with each sample.
         self._pub_applied.publish(Float64(data=float(self._cmd)))
-        applied = JointState(name=['cart'], effort=[float(self._cmd)])
+        applied = JointState(name=['arm' if self._kind == 'arm' else 'cart'], effort=[float(self._cmd)])
         applied.header.stamp.sec, applied.header.stamp.nanosec = divmod(self._stamp, 1_000_000_000)
         self._pub_stamped.publish(applied)
         for _ in range(self._substeps):
             y = self._sim.step(self._cmd)
         self._ticks += 1
         self._stamp = self._t0_ns + int(round(self._ticks * self._sim.Ts * self._substeps * 1e9))
-        msg = JointState()
+        msg = _joint_state(self._sim, y, JointState())
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(self._stamp, 1_000_000_000)
-        msg.name = ['cart', 'pole']
-        msg.position = [float(y[0]), float(y[2])]
-        msg.velocity = [float(y[1]), float(y[3])]
-        msg.effort = [float(self._sim.force), 0.0]
         if self._pub_clock is not None:
             self._pub_clock.publish(Clock(clock=msg.header.stamp))
         self._answered, self._waiting_since = False, time.monotonic()
