@@ -21,7 +21,10 @@ Sources:
   per file, any uniform sample time; degrees converted with :mod:`pend_plant.units`;
 * rosbag2 (a bag directory with ``metadata.yaml``, MCAP or sqlite3 storage, or a single ``.mcap`` /
   ``.db3`` file), topics ``joint_states`` (``sensor_msgs/JointState``, joints ``cart`` [m] and ``pole``
-  [rad]), ``pwm_cmd`` (``std_msgs/Float64``, %) and optionally ``setpoint`` (``std_msgs/Float64``, m).
+  [rad]), ``pwm_cmd`` (``std_msgs/Float64``, %) and optionally ``setpoint`` (``std_msgs/Float64``, m),
+  ``pwm_applied`` (``std_msgs/Float64``, %, what the plant applied) and ``pwm_applied_stamped``
+  (``sensor_msgs/JointState``, effort %, stamped with the state the command acted from: paired by
+  stamp, it takes precedence).
   The run is sampled at the joint_states header stamps (receive stamps if the header is zero),
   put onto a fitted uniform grid: stamps may jitter by up to ``JITTER_TOL`` (25 %) of Ts, the
   plant's clock may drift from the host's (the fitted Ts absorbs it), up to ``MAX_FILL`` (2) lost
@@ -296,9 +299,9 @@ def _load_bag(path):
             if not _topic(conns, topic):
                 have = ', '.join(sorted({c.topic for c in conns}))
                 raise DataError(f'{path}: missing topic {topic} (bag has: {have})')
-        states, pwm, sp, applied = [], [], [], []
+        states, pwm, sp, applied, stamped = [], [], [], [], []
         wanted = (_topic(conns, 'joint_states') + _topic(conns, cmd) + _topic(conns, 'setpoint')
-                  + _topic(conns, applied_topic))
+                  + _topic(conns, applied_topic) + _topic(conns, applied_topic + '_stamped'))
         for conn, stamp, raw in reader.messages(connections=wanted):
             msg = reader.deserialize(raw, conn.msgtype)
             topic = conn.topic.lstrip('/')
@@ -308,6 +311,8 @@ def _load_bag(path):
                 pwm.append((stamp, float(msg.data)))
             elif topic == applied_topic:
                 applied.append((stamp, float(msg.data)))
+            elif topic == applied_topic + '_stamped':
+                stamped.append(_stamped_sample(msg))
             else:
                 sp.append((stamp, float(msg.data)))
     finally:
@@ -355,6 +360,11 @@ def _load_bag(path):
     u = _hold(path, cmd, pwm, ends)
     if applied:
         u = _applied(u, recv_full, applied)
+    if stamped:
+        # the grid's stamps, exact where a state was received: a stamped command pairs by stamp
+        t_full = t_ns[0] + np.rint(grid_s * 1e9).astype(np.int64)
+        t_full[slots] = t_ns
+        u = _by_stamp(u, t_full, stamped)
     setpoint = _hold(path, 'setpoint', sp, ends) if sp else None
     name = path.stem if path.is_file() else path.name
     runs = []
@@ -397,6 +407,25 @@ def _applied(u, recv_ns, applied):
     val = np.array([s[1] for s in applied])
     k = np.searchsorted(recv_ns, st, side='right') - 1
     ok = (k >= 0) & np.isfinite(val)
+    out = u.copy()
+    out[k[ok]] = val[ok]
+    return out
+
+
+def _stamped_sample(msg):
+    stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+    return stamp, float(msg.effort[0]) if len(msg.effort) else math.nan
+
+
+def _by_stamp(u, t_ns, stamped):
+    """The stamped applied commands (``pwm_applied_stamped``: header stamp = the state the step
+    starts from) replace ``u[k]`` where the stamp is exactly that of state k: paired by stamp, not
+    by the order the topics arrived in. States without one keep what the other topics gave."""
+    st = np.array([s[0] for s in stamped], dtype=np.int64)
+    val = np.array([s[1] for s in stamped])
+    k = np.searchsorted(t_ns, st)
+    ok = (k < len(t_ns)) & np.isfinite(val)
+    ok[ok] &= t_ns[k[ok]] == st[ok]
     out = u.copy()
     out[k[ok]] = val[ok]
     return out

@@ -1,0 +1,197 @@
+"""``identifier``: run an identification experiment on the plant, record it, fit ARMAX, diagnose.
+
+Excitation: a PRMLS or conditioned PRMLS (:mod:`pend_id.excitation`, SPEC §3) generated at ``start``.
+
+* ``mode: open_loop``: on every ``joint_states`` the node publishes ``pwm_cmd`` = the excitation
+  (nothing else may publish ``pwm_cmd``).
+* ``mode: on_controller``: the controller runs with its output remapped to ``pwm_ctrl``
+  (``--ros-args -r pwm_cmd:=pwm_ctrl``); the node forwards every ``pwm_ctrl`` to ``pwm_cmd``, adding the
+  excitation while an experiment runs (clipped to ``+-pwm_limit``). Outside the operating limits or without
+  fresh joint_states it publishes 0 % instead of forwarding.
+
+The experiment, its stops and the recording's tail: :class:`pend_id.identifier.core.IdentifierCore`
+(no ROS), which this node maps onto topics, parameters and services.
+
+Recorded (raw CDR, receive time stamps, :class:`pend_id.bagfile.BagRecorder`): joint_states, pwm_cmd, pwm_applied,
+pwm_applied_stamped, setpoint, excitation, pwm_ctrl, in ``<bag_folder>/id_<UTC time>/``.
+
+Services (std_srvs/Trigger), under the node's name: ``~/start``, ``~/stop``, ``~/fit`` (ARMAX theta/u and
+x/theta on the last recording -> ``<bag>/model.json``, summary on /diagnostics), ``~/diagnose`` (the
+diagnosis ladder on the last recording -> report in ``<bag>/diagnosis/``, summary on /diagnostics).
+``fit`` and ``diagnose`` are long jobs: the call returns at once ("fit started on <bag>"); progress and
+the outcome are published on ``~/job`` (diagnostic_msgs/DiagnosticStatus, value ``state`` = running |
+done | failed) and /diagnostics (``identifier: job``, then ``identifier: model`` / ``identifier: diagnosis``).
+
+Ctrl-C / SIGTERM: 0 % PWM is published, the bag closed, then the node exits.
+"""
+import math
+import signal
+import threading
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.serialization import deserialize_message
+from rclpy.signals import SignalHandlerOptions
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+from std_srvs.srv import Trigger
+
+from ..bagfile import typestore
+from ..identifier.core import PARAMS, IdentifierCore, check_params
+from ..identifier.diagnose import diagnose_recording
+from ..identifier.fit import fit_message, fit_recording, write_model
+from .common import declare, offered_qos, refusal, set_result, status
+from .recorder_node import new_bag_path
+
+FLOAT, JOINTS, NAME = 'std_msgs/msg/Float64', 'sensor_msgs/msg/JointState', 'identifier'
+DEPTH = 100
+"""Subscription queue depth: a stalled node catches up instead of losing samples of the recording."""
+WATCH = 0.05
+"""Period of the timeout watch, s."""
+
+
+class Identifier(Node):
+    def __init__(self):
+        super().__init__(NAME)
+        reason = check_params(declare(self, PARAMS))
+        if reason:
+            raise ValueError(reason)
+        typestore()                   # built once now, not in the first start (a stall of the loop)
+        self._pub = self.create_publisher(Float64, 'pwm_cmd', 10)
+        self._pub_exc = self.create_publisher(Float64, 'excitation', 10)
+        self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._pub_job = self.create_publisher(DiagnosticStatus, '~/job', 10)
+        self.core = IdentifierCore(self.params, self._publish, self._report, lambda f: new_bag_path(f, 'id'),
+                                   self._now, WATCH, qos=lambda topic: offered_qos(self, topic))
+        self.create_subscription(JointState, 'joint_states', self._on_joints, DEPTH, raw=True)
+        self.create_subscription(Float64, 'pwm_ctrl', self._on_ctrl, DEPTH, raw=True)
+        self._topic_cmd = self.resolve_topic_name('pwm_cmd')
+        self._topic_joints = self.resolve_topic_name('joint_states')
+        self._topic_ctrl = self.resolve_topic_name('pwm_ctrl')
+        for topic, kind in (('pwm_cmd', FLOAT), ('pwm_applied', FLOAT), ('setpoint', FLOAT),
+                            ('excitation', FLOAT), ('pwm_applied_stamped', JOINTS)):
+            name, msg = self.resolve_topic_name(topic), JointState if kind == JOINTS else Float64
+            self.create_subscription(msg, topic, lambda d, n=name, k=kind: self.core.record(n, k, d, self._now()),
+                                     DEPTH, raw=True)
+        self.create_service(Trigger, '~/start', lambda q, r: self._reply(r, *self.core.start(
+            self._now(), self._other_cmd_publishers())))
+        self.create_service(Trigger, '~/stop', lambda q, r: self._reply(r, *self.core.stop()))
+        self.create_service(Trigger, '~/fit', lambda q, r: self._reply(r, *self.core.job('fit', 'model', self._fit)))
+        self.create_service(Trigger, '~/diagnose', lambda q, r: self._reply(r, *self.core.job(
+            'diagnose', 'diagnosis', self._diagnose)))
+        self.add_on_set_parameters_callback(self._on_params)
+        self.create_timer(WATCH, lambda: self.core.watch(self._now()), callback_group=MutuallyExclusiveCallbackGroup())
+        self.create_timer(1.0, self._heartbeat)
+        self.get_logger().info(f'identifier ready ({self.p("mode")}, {self.p("excitation")}); '
+                               'call ~/start to run an experiment')
+
+    def p(self, name):
+        return self.get_parameter(name).value
+
+    def params(self):
+        return {name: self.p(name) for name in PARAMS}
+
+    def _on_params(self, params):
+        if self.core.state != 'idle':
+            return set_result('an experiment is running: change parameters after it ends')
+        values = {q.name: q.value for q in params}
+        return set_result(refusal(PARAMS, values) or check_params(dict(self.params(), **values)))
+
+    def _now(self):
+        return self.get_clock().now().nanoseconds
+
+    @staticmethod
+    def _reply(response, ok, message):
+        response.success, response.message = ok, message
+        return response
+
+    def _on_joints(self, data):
+        now, msg = self._now(), deserialize_message(data, JointState)
+        self.core.record(self._topic_joints, JOINTS, data, now)
+        names = list(msg.name)
+        if 'cart' not in names or 'pole' not in names or len(msg.position) < len(names):
+            return self.core.warn_once('joints', f'joint_states without positions of cart and pole ({names})')
+        x, theta = msg.position[names.index('cart')], msg.position[names.index('pole')]
+        if not (math.isfinite(x) and math.isfinite(theta)):
+            return self.core.warn_once('nan', 'joint_states with NaN/inf positions ignored')
+        self.core.on_joints(now, msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec or now, x, theta)
+
+    def _on_ctrl(self, data):
+        now = self._now()
+        self.core.record(self._topic_ctrl, FLOAT, data, now)
+        self.core.on_ctrl(now, deserialize_message(data, Float64).data)
+
+    def _publish(self, u, e):
+        self._pub.publish(Float64(data=u))
+        self._pub_exc.publish(Float64(data=e))
+
+    def _other_cmd_publishers(self):
+        me = (self.get_name(), self.get_namespace())
+        return [f'{i.node_namespace.rstrip("/")}/{i.node_name}' for i in self.get_publishers_info_by_topic(
+            self._topic_cmd) if (i.node_name, i.node_namespace) != me]
+
+    def _report(self, what, level, text, values, log=True):
+        log = log and not (what == 'job' and (values or {}).get('state') in ('done', 'failed'))  # logged once
+        # one call site per severity: rclpy refuses to change the severity of a call site
+        if log and level == 'error':
+            self.get_logger().error(text)
+        elif log and level == 'warn':
+            self.get_logger().warn(text)
+        elif log:
+            self.get_logger().info(text)
+        if what == 'log':
+            return
+        msg = DiagnosticArray(status=[status(f'{NAME}: {what}', level, text, values)])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        if what == 'job':
+            self._pub_job.publish(msg.status[0])
+        self._pub_diag.publish(msg)
+
+    def _heartbeat(self):
+        t, bag = self.core.progress(), self.core.last_bag
+        if t is not None:
+            self._report('experiment', 'ok', f'running: {t:.1f} of {self.core.exp.duration:g} s', {'bag': bag}, False)
+        elif self.core.state == 'idle':
+            self._report('experiment', 'ok', 'idle', {'last_bag': bag or ''}, False)
+
+    def _fit(self, bag, progress):
+        result = fit_recording(bag, self.p('fit.orders_theta_u'), self.p('fit.orders_x_theta'),
+                               self.p('fit.angle_limit_pct'), progress=progress)
+        return fit_message(result, write_model(result, bag))
+
+    def _diagnose(self, bag, progress):
+        return diagnose_recording(bag, self.p('diagnose.model'), progress=progress,
+                                  max_steps=self.p('diagnose.max_steps'), include=self.p('diagnose.include'))
+
+
+def main(args=None):
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    try:
+        node = Identifier()
+    except (ValueError, ParameterException) as err:
+        rclpy.logging.get_logger(NAME).fatal(str(err))
+        rclpy.try_shutdown()
+        raise SystemExit(2)
+    executor = MultiThreadedExecutor(num_threads=3)
+    executor.add_node(node)
+    try:
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.core.shutdown()
+        executor.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()
