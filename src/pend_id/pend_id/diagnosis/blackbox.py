@@ -39,11 +39,12 @@ from ..armax import armax
 from ..metrics import fit_pct
 from ..predict import predict
 from .prediction import make_windows
+from .session import LOOKBACK_S
 
 ORDERS = {'x': (4, 4, 2, 1), 'theta': (3, 3, 2, 1)}
 """ARMAX orders (na, nb, nc, nk) per output, input u: theta the thesis', x the white-box order."""
-WINDOWS = {'lookback_s': 0.0, 'smoothed': True}
-"""How ``Session`` cuts its prediction windows by default (states='smoothed'): keep in step."""
+WINDOWS = {'lookback_s': LOOKBACK_S, 'smoothed': True}
+"""How ``Session`` cuts its prediction windows by default (states='smoothed'): the same."""
 
 
 def fit_blackbox(est_runs, orders=None):

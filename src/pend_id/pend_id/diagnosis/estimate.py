@@ -115,6 +115,16 @@ fits' residuals understate the error of a rate read off quantised, correlated sa
 prior that is too tight leaves the errors-in-variables bias (damping looks needed)."""
 
 
+def _stuck_free(S, s0):
+    """No correction of a rate that starts at exactly zero (the data stood still over the
+    smoothing span: the body starts stuck): a perturbed rate would break it loose, a discontinuous
+    sensitivity that no linear step can use."""
+    S = S.copy()
+    for c in (1, 3):
+        S[s0[:, c] == 0.0, :, c] = 0.0
+    return S
+
+
 def _fit_samples(prob, n1):
     k = prob.project_samples
     return (np.arange(n1) <= (n1 if k is None else k)).repeat(2)
@@ -140,10 +150,28 @@ def _project(prob, r0, S, idx, others=()):
     A = np.einsum('nmi,nmj->nij', Sf, Sf) + P[:, :, None] * np.eye(4)
     Ainv = np.linalg.inv(A)
 
+    def step(r):
+        return -np.einsum('nij,nj->ni', Ainv, np.einsum('nmi,nm->ni', Sf, r[:, fit]))
+
     def apply(r):
-        d = -np.einsum('nij,nj->ni', Ainv, np.einsum('nmi,nm->ni', Sf, r[:, fit]))
+        d = step(r)
         return np.concatenate([r + np.einsum('nmi,ni->nm', S, d), d * np.sqrt(P)], axis=1)
-    return apply(r0), [apply(r) for r in others]
+    return apply(r0), [apply(r) for r in others], step(r0), np.sqrt(P), fit
+
+
+def _checked(prob, p, s0, sub, r0, r_lin, d, sqP, fit):
+    """The correction is a linear step: where the model is strongly nonlinear over it (a pole
+    that sticks or falls within the window) it can make the prediction worse. Each window keeps
+    it only if the simulated cost at the corrected state (with the prior's terms) is lower than
+    without it. Returns (residuals, accepted mask)."""
+    yhat, _ = prob.pred.predict(prob.W, s0 + d, prob.full(np.repeat(p[None, :], len(sub), 0)), idx=sub)
+    rc = prob.residual(yhat, sub)
+    pen = d * sqP
+    c_new = np.sum(rc[:, fit] ** 2, axis=1) + np.sum(pen ** 2, axis=1)
+    c_old = np.sum(r0[:, fit] ** 2, axis=1)
+    ok = np.isfinite(c_new) & (c_new < c_old)
+    plain = np.concatenate([r0, np.zeros_like(pen)], axis=1)
+    return np.where(ok[:, None], np.concatenate([rc, pen], axis=1), plain), ok
 
 
 def _initial_s0(W, nuisance):
@@ -180,11 +208,15 @@ def _jacobians(prob, p, s0, with_params=True, sub=None):
     r0 = R[0]
     A = np.stack([(R[1 + i] - r0) / STATE_STEP for i in range(nst)], axis=-1) if nst else None
     if prob.project:
-        S = A / STATE_SCALE            # per physical unit of state
-        r0, Rp = _project(prob, r0, S, sub, [R[1 + nst + j] for j in range(npar)])
-        B = (np.stack([(Rp[j] - r0) / (hp[j] / prob.scale[j]) for j in range(npar)], axis=-1)
-             if npar else None)
-        return r0, None, B
+        S = _stuck_free(A / STATE_SCALE, s0)   # per physical unit of state
+        Rj = [R[1 + nst + j] for j in range(npar)]
+        r_lin, Rp, d, sqP, fit = _project(prob, r0, S, sub, Rj)
+        r_fin, ok = _checked(prob, p, s0, sub, r0, r_lin, d, sqP, fit)
+        zeros = np.zeros((N, 4))
+        B = (np.stack([np.where(ok[:, None], Rp[j] - r_lin,
+                                np.concatenate([Rj[j] - r0, zeros], axis=1)) / (hp[j] / prob.scale[j])
+                       for j in range(npar)], axis=-1) if npar else None)
+        return r_fin, None, B
     B = (np.stack([(R[1 + nst + j] - r0) / (hp[j] / prob.scale[j]) for j in range(npar)], axis=-1)
          if npar else None)
     return r0, A, B
@@ -202,13 +234,14 @@ def corrected_states(prob, p, s0):
     idx = np.tile(np.arange(N), 5)
     yhat, _ = prob.pred.predict(W, np.concatenate(blocks), prob.full(np.repeat(p[None, :], 5 * N, 0)), idx=idx)
     R = prob.residual(yhat, idx).reshape(5, N, -1)
-    S = np.stack([(R[1 + i] - R[0]) / hs[i] for i in range(4)], axis=-1)
+    S = _stuck_free(np.stack([(R[1 + i] - R[0]) / hs[i] for i in range(4)], axis=-1), s0)
     fit = _fit_samples(prob, R.shape[2] // 2)
     P = 1.0 / np.maximum(PRIOR_INFLATION * W.s0_std, 1e-12) ** 2
     Sf = S[:, fit, :]
     A = np.einsum('nmi,nmj->nij', Sf, Sf) + P[:, :, None] * np.eye(4)
     d = -np.linalg.solve(A, np.einsum('nmi,nm->ni', Sf, R[0][:, fit])[..., None])[..., 0]
-    return s0 + d
+    _, ok = _checked(prob, p, s0, np.arange(N), R[0], None, d, np.sqrt(P), fit)
+    return s0 + np.where(ok[:, None], d, 0.0)
 
 
 def _window_costs(r):
