@@ -69,11 +69,11 @@ def grid(effect_id, s, dt):
     g = {
         'cart_viscous': {'b_v': [M * k for k in (0.5, 2.0, 8.0)]},
         'motor_back_emf': {'k_e': [M * k for k in (0.5, 2.0, 8.0)]},
-        'cart_coulomb': {'b_c': [F * k for k in (0.05, 0.15, 0.4, 1.0)]},
+        'cart_coulomb': {'b_c': [F * k for k in (0.03, 0.07, 0.15, 0.3, 0.6, 1.0)]},
         'cart_stribeck': {'b_s': [F * k for k in (0.05, 0.3)], 'eta_s': [v * k for k in (0.2, 1.0)]},
         'pole_viscous': {'b_v': [J * k for k in (0.1, 0.5, 2.0)]},
-        'pole_coulomb': {'b_c': [mgl * k for k in (0.005, 0.02, 0.06)]},
-        'pole_stribeck': {'b_s': [mgl * k for k in (0.01, 0.05)], 'eta_s': [w * k for k in (0.2, 1.0)]},
+        'pole_coulomb': {'b_c': [mgl * k for k in (0.005, 0.012, 0.025, 0.05, 0.1, 0.2)]},
+        'pole_stribeck': {'b_s': [mgl * k for k in (0.01, 0.03, 0.1)], 'eta_s': [w * k for k in (0.2, 1.0)]},
         'pole_air_drag': {'c_d': [J * k / max(w, 1e-3) for k in (0.1, 0.5, 2.0)]},
         'cart_bias_force': {'f_b': [F * k for k in (-0.05, 0.05)]},
         'pwm_deadband': {'width': [s['u_rms'] * k for k in (0.03, 0.1, 0.3)]},
@@ -268,7 +268,8 @@ def rank(session, base_fit, effect_ids, scales, base_val=None):
         if screen is not session and eid in top:
             session.progress(f'refining {eid}')
             m = f.model
-            f = session.fit(m, names=f.names, bounds=bounds(eid, scales), s0=base_fit.s0)
+            f = session.fit(m, names=f.names, bounds=bounds(eid, scales), s0=base_fit.s0,
+                            polish=[n for n in NONSMOOTH if n in f.names])
             out.append(_evidence(session, base_fit, f, eid, base_val, True))
         else:
             c = _evidence(session, base_fit if screen is session else base_s, f, eid, base_val,
