@@ -168,7 +168,7 @@ def summarise(records):
             s['size_within_25_of_hits'] = (sum(1 for r in hits if r['size_err'] is not None and r['size_err'] <= 0.25)
                                            / len(hits)) if hits else None
             s['heldout_gain_median'] = _q([r.get('heldout_gain') for r in rs], 50)
-            s['named_instead'] = sorted({str(r['best']) for r in rs if not r['top1']})
+            s['named_instead'] = sorted({r['best'] or 'nothing' for r in rs if not r['top1']})
         out[eff] = s
     return out
 
