@@ -9,15 +9,17 @@ nothing, the controllers' and the bridge's watchdogs keep the motor safe.
 from concurrent.futures import ProcessPoolExecutor
 import multiprocessing
 import signal
+import threading
 import time
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterEvent)
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
+from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
@@ -130,16 +132,33 @@ class Console(Node):
         self._pool.shutdown(wait=False, cancel_futures=True)
 
 
-def main(args=None):
-    rclpy.init(args=args)
-    node = Console()
-    signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
+def _executor():
+    # rclpy's events executor (C++) costs a fraction of the Python one per message; the console
+    # hears joint_states, pwm_applied and pwm_cmd at 100 Hz each (bench/console.py)
     try:
-        rclpy.spin(node)
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor()
+    except ImportError:
+        return SingleThreadedExecutor()
+
+
+def main(args=None):
+    # our own signal handling: the events executor does not return on rclpy's SIGINT handler
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    node = Console()
+    executor = _executor()
+    executor.add_node(node)
+    try:
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         node.close()
+        executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
 
