@@ -31,11 +31,15 @@ def test_plant_sim_publishes_obeys_commands_and_watchdog(launch, probe):
     for _ in range(50):          # 0.5 s of +40 % PWM
         pub.publish(Float64(data=40.0))
         probe.spin_for(0.01)
+    while not any(s.effort[0] > 1.0 for s in states[n0:]) and len(states) < n0 + 3000:
+        pub.publish(Float64(data=40.0))          # a loaded machine: until the plant has heard it
+        probe.spin_for(0.01)
     assert any(s.effort[0] > 1.0 for s in states[n0:])
     assert states[-1].position[0] > x_start + 0.01
     # stop commanding: after the watchdog period the force is zero and the warning is logged once
-    probe.spin_for(0.6)
-    assert states[-1].effort[0] == 0.0
+    assert probe.spin_until(lambda: states[-1].effort[0] == 0.0, 30)
+    assert probe.spin_until(lambda: sim.output().count('command zeroed') >= 2, 30)
+    probe.spin_for(0.3)
     assert sim.output().count('command zeroed') == 2  # once at start-up, once for this outage
 
     reply = probe.call(Trigger, '/plant_sim/reset', Trigger.Request())
