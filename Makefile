@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 ACTIVATE := source env.sh
 PKG_SOURCES := $(shell find src -type f \( -name '*.py' -o -name '*.yaml' -o -name '*.xml' -o -name '*.cfg' -o -name '*.html' -o -name '*.js' -o -name '*.css' \) -not -path '*/__pycache__/*' 2>/dev/null)
 
-.PHONY: demo test build venv clean bench lint
+.PHONY: demo test test-campaign build venv clean bench lint
 
 venv: $(STAMP)
 $(STAMP): requirements.txt constraints.txt
@@ -28,6 +28,9 @@ demo: build
 test: build
 	.ci/install-browser
 	$(ACTIVATE) && python -m pytest
+
+test-campaign: build
+	$(ACTIVATE) && python -m pytest -m campaign test/test_diagnosis_campaign.py
 
 lint: $(STAMP)
 	$(VENV)/bin/python -m pyflakes src test bench

@@ -108,7 +108,7 @@ def evaluate(folder, truth, *, do_fit=True, progress=None):
         rec['size_from'] = 'diagnose'
         if do_fit and rec['top1']:
             named = res['best']
-            f = api.fit(runs, MODEL, [named], progress=progress)
+            f = api.fit(runs, MODEL, [named], progress=progress, session=res['_session'])
             fe = {k: v for k, v in f['params'].items() if k.startswith(named + '.')}
             if named != hidden:     # the one-law twin: its coefficient is the hidden one's
                 fe = {size_param(hidden): next(iter(fe.values()))}

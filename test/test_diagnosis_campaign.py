@@ -22,12 +22,15 @@ import pytest
 
 from labsim import campaign, realise
 
-pytestmark = pytest.mark.campaign
-
 SIZE_TOL = 0.25
 HELDOUT_DROP = 0.20
 SEEDS = (8000, 8001)
 CASES = [(eff, gen, s) for eff in campaign.CASES for gen in realise.GENERATORS for s in SEEDS]
+QUICK = [(eff, 'hybrid', 8000) for eff in ('none', 'cart_coulomb', 'pole_coulomb', 'cart_viscous')]
+"""The cases ``make test`` runs (fixed before their first run): the dry-friction effects of issue 8,
+their viscous look-alike and "none", first seed, hybrid engine. The whole slice (CASES: 60
+realisations, one to several minutes each on two cores) is marked ``campaign`` and run by
+``make test-campaign``: it does not fit the suite's ten minutes."""
 
 
 def _heldout_error(fit_pct):
@@ -39,8 +42,13 @@ def cache():
     return os.environ.get('LABSIM_CACHE', str(campaign.DEFAULT_CACHE))
 
 
+def _marked(case):
+    return case if case in QUICK else pytest.param(*case, marks=pytest.mark.campaign)
+
+
 @pytest.mark.timeout(3600)      # one diagnose + fit of 60 s of data: minutes on a loaded 2-core machine
-@pytest.mark.parametrize('effect, generator, seed', CASES, ids=[f'{e}-{g}-{s}' for e, g, s in CASES])
+@pytest.mark.parametrize('effect, generator, seed', [_marked(c) for c in CASES],
+                         ids=[f'{e}-{g}-{s}' for e, g, s in CASES])
 def test_campaign_slice(effect, generator, seed, cache):
     folder = campaign.folder_of(cache, effect, seed, generator)
     truth = realise.realise(effect, seed, folder, generator)

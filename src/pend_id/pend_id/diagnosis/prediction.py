@@ -194,6 +194,25 @@ class Predictor:
         if abs(self.model.plant.sample_time - Ts) > 1e-9:
             self.model = self.model.with_params({'plant.sample_time': Ts})
 
+    def _lag_force(self, W, idx, values):
+        """Actuator-lag force at each window's start: the lag run over the KPRE commands before
+        it (the window's state does not carry it, and a lag starting from zero force would look
+        like a longer lag). None without an actuator lag."""
+        def value(name, default):
+            if name in self.names:
+                return values[:, self.names.index(name)]
+            return np.full(values.shape[0], default)
+        if not (self.model.has('actuator_lag') or 'actuator_lag.tau' in self.names):
+            return None
+        tau = value('actuator_lag.tau', self.model.effect('actuator_lag')['tau'] if self.model.has('actuator_lag') else 0.0)
+        gain = value('actuator.gain', self.model.actuator.gain)
+        sat = self.model.actuator.saturation
+        a = np.exp(-W.Ts / np.maximum(tau, 1e-9))
+        f = np.zeros(len(idx))
+        for k in range(KPRE):
+            f = a * f + (1.0 - a) * gain * np.clip(W.u[idx, k], -sat, sat)
+        return f
+
     def predict(self, W, s0, values, idx=None):
         """Predicted (x, theta) (M, n+1, 2) for windows ``idx`` (default all) from states s0 (M, 4)
         with parameter rows ``values`` (M, len(names)); also the true states (M, n+1, 4)."""
@@ -205,7 +224,7 @@ class Predictor:
             values = np.broadcast_to(values, (M, values.shape[1]))
         X, _ = simulate_batch(self.model, s0, W.u[idx], names=self.dyn_names,
                               values=values[:, self.dyn_cols] if self.dyn_names else None,
-                              dt=self.dt, k0=KPRE)
+                              dt=self.dt, k0=KPRE, fa0=self._lag_force(W, idx, values))
         self.n_sim += M
         yhat = X[:, :, [0, 2]].copy()
         gap = None
