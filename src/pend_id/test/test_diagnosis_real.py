@@ -1,9 +1,13 @@
-"""The ladder on the real plant's 28 identification runs, from the thesis' white-box model.
+"""The ladder on the real plant's identification runs, from the thesis' white-box model.
 
-Pins the result reported in the README and docs/diagnosis.md: the real plant needs viscous
-resistance on the cart (viscous rail friction or, indistinguishably on these runs, motor back-EMF),
-the actuator gain falls well below the nominal 0.262 N/%, and the held-out 0.25 s prediction fit
-rises by the amounts below. Runs cut at the thesis' 18.64 % of 180 degrees.
+Pins the result reported in the README and docs/diagnosis.md (``pend-id ladder
+data/tcc_identification --model utfpr2022 --exclude-inconsistent``): the consistency check leaves
+out the nine runs whose cart motion the recorded command does not explain (exp02, 03, 04, 05, 06,
+14, 16, 17, 18); on the other 19 the real plant needs viscous resistance on the cart (viscous rail
+friction or, indistinguishably on these runs, motor back-EMF), the actuator gain falls well below
+the nominal 0.262 N/%, and the held-out 0.25 s prediction fit rises by the amounts below. Runs cut
+at the thesis' 18.64 % of 180 degrees. Tolerances: b_v 15 %, gain 10 %, fits 5 points (x) and 15
+points (theta).
 """
 from pathlib import Path
 
@@ -13,12 +17,19 @@ from pend_id.data import load_runs, select
 from pend_id.diagnosis import api
 
 DATA = Path(__file__).resolve().parents[3] / 'data' / 'tcc_identification'
+ODD = {'exp02_Planilha2', 'exp03_Planilha3', 'exp04_Planilha4', 'exp05_Planilha5', 'exp06_Planilha6',
+       'exp14_Planilha14', 'exp16_Planilha16', 'exp17_Planilha17', 'exp18_Planilha18'}
 
 
 @pytest.fixture(scope='module')
 def ladder():
     runs = select(load_runs(DATA))
-    return api.ladder(runs, 'utfpr2022')
+    return api.ladder(runs, 'utfpr2022', exclude_inconsistent=True)
+
+
+def test_runs_the_command_does_not_explain_are_left_out(ladder):
+    assert set(ladder['consistency']['excluded']) == ODD
+    assert not ODD & set(ladder['split']['estimation'] + ladder['split']['heldout'])
 
 
 def test_real_plant_needs_viscous_cart_resistance(ladder):
@@ -26,14 +37,19 @@ def test_real_plant_needs_viscous_cart_resistance(ladder):
     step = ladder['steps'][1]
     assert {a['effect'] for a in step['alike']} & {'cart_viscous', 'motor_back_emf'}
     b = [v for k, v in ladder['final_params'].items() if k in ('cart_viscous.b_v', 'motor_back_emf.k_e')][0]
-    assert b == pytest.approx(4.3, rel=0.15)
-    assert ladder['final_params']['actuator.gain'] == pytest.approx(0.155, rel=0.1)
+    assert b == pytest.approx(5.74, rel=0.15)
+    assert ladder['final_params']['actuator.gain'] == pytest.approx(0.177, rel=0.1)
 
 
 def test_real_plant_held_out_fit_rises(ladder):
     start, end = ladder['steps'][0]['fit_pct'], ladder['steps'][-1]['fit_pct']
-    assert start['x'] == pytest.approx(20.7, abs=4)
-    assert start['theta'] == pytest.approx(-68, abs=10)
-    assert end['x'] == pytest.approx(46.3, abs=4)
-    assert end['theta'] == pytest.approx(16.2, abs=8)
-    assert end['x'] - start['x'] > 20 and end['theta'] - start['theta'] > 60
+    assert start['x'] == pytest.approx(10.4, abs=5)
+    assert start['theta'] == pytest.approx(-294, abs=15)
+    assert end['x'] == pytest.approx(64.9, abs=5)
+    assert end['theta'] == pytest.approx(-62.9, abs=15)
+    assert end['x'] - start['x'] > 40 and end['theta'] - start['theta'] > 150
+
+
+def test_the_black_box_is_reported_beside(ladder):
+    bb = ladder['blackbox']
+    assert set(bb['physical_fit_pct']) == {'x', 'theta'} and set(bb['blackbox_fit_pct']) == {'x', 'theta'}

@@ -112,9 +112,19 @@ DISCRETE = {'input_delay.delay'}
 """Parameters with a piecewise-constant effect on the prediction (resolved on the grid only)."""
 
 
+LEVELS = {'cart_coulomb': 'b_c', 'cart_stribeck': 'b_s', 'pole_coulomb': 'b_c', 'pole_stribeck': 'b_s',
+          'pwm_deadband': 'width', 'belt_backlash': 'gap'}
+"""The level of each non-smooth effect: its grid also starts from nearly off (a tenth of the
+smallest grid value), so a candidate's fit can never end worse than the model without it just
+because every grid point sat in a worse stick-slip valley."""
+
+
 def starts(effect_id, s, dt):
     """Grid points as (values of the effect's params) dicts."""
-    g = grid(effect_id, s, dt)
+    g = dict(grid(effect_id, s, dt))
+    if effect_id in LEVELS:
+        k = LEVELS[effect_id]
+        g[k] = [0.1 * min(g[k])] + list(g[k])
     names = list(g)
     pts = [{}]
     for n in names:
