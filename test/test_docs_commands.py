@@ -99,6 +99,8 @@ def test_command_lines_run(where, lines, launch, tmp_path, probe):
     nodes, graph_checks = [], []
     for line in lines:
         argv = shlex.split(os.path.expandvars(line.replace('$PWD', str(cwd))))
+        if argv[-1] == '&':           # a node put in the background: every `ros2 run` keeps running here
+            argv = argv[:-1]
         if argv[0] == 'make':
             targets = re.findall(r'^([a-z][\w-]*):', (REPO / 'Makefile').read_text(), re.M)
             assert all(t in targets for t in argv[1:]), f'{line}: no such make target'
