@@ -16,6 +16,8 @@ import pytest
 from pend_id.data import load_runs, select
 from pend_id.diagnosis import api
 
+pytestmark = pytest.mark.timeout(1200)   # the ladder on 19 runs: minutes on a loaded 2-core machine
+
 DATA = Path(__file__).resolve().parents[3] / 'data' / 'tcc_identification'
 ODD = {'exp02_Planilha2', 'exp03_Planilha3', 'exp04_Planilha4', 'exp05_Planilha5', 'exp06_Planilha6',
        'exp14_Planilha14', 'exp16_Planilha16', 'exp17_Planilha17', 'exp18_Planilha18'}
