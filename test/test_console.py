@@ -59,7 +59,9 @@ def open_page(browser, url):
     page.on('pageerror', lambda e: errors.append(str(e)))
     page.goto(url)
     page.wait_for_function('window.__pend && window.__pend.status && window.__pend.status.controller === "lqr"'
-                           ' && window.__pend.buf.t.length > 20 && window.__pend.status.params.length > 0', timeout=60000)
+                           ' && window.__pend.buf.t.length > 20 && window.__pend.status.params.length > 0'
+                           # DDS discovery may find the controller before the plant: wait for both
+                           ' && window.__pend.status.graph.plant !== null', timeout=60000)
     return page, errors
 
 

@@ -68,11 +68,6 @@ def test_every_dynamic_effect_of_the_catalog_is_tested():
 
 KNOWN_FAILING = {
     'belt_backlash': 'named first, held-out gain 71 %, but the gap comes out 1.47 mm for 2 mm (26 %, tolerance 25 %)',
-    'cart_stribeck': 'the Stribeck fit on these 2 x 12 s runs ends worse than the baseline (dBIC +1573): '
-                     'the estimator does not reach its minimum; nothing is named',
-    'pole_coulomb': 'pole_viscous is named; the pole_coulomb fit ends worse than the baseline (dBIC +3993, '
-                    'held-out -275 %): the screening fit does not reach the minimum on 2 x 12 s runs',
-    'pole_stribeck': 'pole_viscous is named; the pole_stribeck fit ends worse than the baseline (dBIC +2926)',
 }
 """Cases that fail with the smoothed-origin estimator (criteria unchanged; docs/diagnosis.md lists
 them). Strict: a case that starts passing must be moved out of this list."""

@@ -19,8 +19,9 @@ stick-slip, a Karnopp-type method resolved at the start of every step:
   friction magnitudes at zero rate); a stuck body keeps rate 0 for the whole step;
 * otherwise it slides, and the direction of dry friction is frozen for the step (the sign of the
   rate, or of the drive when breaking loose), so the law is smooth within each step;
-* a sliding rate that crosses zero inside a step is ended at exactly zero, where the next step's
-  stick test decides.
+* a sliding rate that crosses zero inside a step is an event: the step is integrated to the
+  reversal (located by interpolating the rate), the rate set to exactly zero, and the rest of the
+  step starts from a new stick test there (see :func:`_step`).
 
 No sign function is ever evaluated at zero, so there is no chattering and a cart pushed below its
 breakaway force does not creep.
@@ -122,8 +123,9 @@ def _sign(a):
 
 
 @njit(cache=True)
-def _step(pl, codes, P, s, F, h):
-    """One RK4 step of length h from state s (modified in place) under constant force F."""
+def _modes(pl, codes, P, s, F):
+    """Stick test at state s: (cart stuck, pole stuck, cart friction sign, pole friction sign,
+    cart breakaway N, pole breakaway N*m)."""
     x, v, th, om = s[0], s[1], s[2], s[3]
     bx, bt = _dry(codes, P, 0.0, 0.0)
     cs = v == 0.0 and bx > 0.0
@@ -143,6 +145,15 @@ def _step(pl, codes, P, s, F, h):
             changed = True
         if not changed:
             break
+    return cs, ps, sx, st, bx, bt
+
+
+@njit(cache=True)
+def _rk4(pl, codes, P, s, F, h, cs, ps, sx, st, out):
+    """One classical RK4 step of length h from s into out, the stick modes and friction signs
+    frozen."""
+    x, v, th, om = s[0], s[1], s[2], s[3]
+    a, al, _, _ = _accel(pl, codes, P, x, v, th, om, F, cs, ps, sx, st)
     k1x, k1v, k1t, k1o = v, a, om, al
     a, al, _, _ = _accel(pl, codes, P, x + 0.5 * h * k1x, v + 0.5 * h * k1v,
                          th + 0.5 * h * k1t, om + 0.5 * h * k1o, F, cs, ps, sx, st)
@@ -153,26 +164,65 @@ def _step(pl, codes, P, s, F, h):
     a, al, _, _ = _accel(pl, codes, P, x + h * k3x, v + h * k3v,
                          th + h * k3t, om + h * k3o, F, cs, ps, sx, st)
     k4x, k4v, k4t, k4o = v + h * k3v, a, om + h * k3o, al
-    x += h / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x)
-    v += h / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
-    th += h / 6.0 * (k1t + 2.0 * k2t + 2.0 * k3t + k4t)
-    om += h / 6.0 * (k1o + 2.0 * k2o + 2.0 * k3o + k4o)
-    if bx > 0.0 and not cs and v * sx < 0.0:
-        v = 0.0  # the slide ended inside this step
-    if bt > 0.0 and not ps and om * st < 0.0:
-        om = 0.0
+    out[0] = x + h / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x)
+    out[1] = v + h / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
+    out[2] = th + h / 6.0 * (k1t + 2.0 * k2t + 2.0 * k3t + k4t)
+    out[3] = om + h / 6.0 * (k1o + 2.0 * k2o + 2.0 * k3o + k4o)
+
+
+MAX_EVENTS = 3
+"""Rate reversals located inside one step (more are ended at the step's end)."""
+
+
+@njit(cache=True)
+def _step(pl, codes, P, s, F, h, out):
+    """One step of length h from state s (modified in place) under constant force F.
+
+    A sliding rate that crosses zero inside the step is an event: it is located (linear
+    interpolation of the rate over the step), the step is integrated to it, the rate set to exactly
+    zero, and the rest of the step starts with a fresh stick test there. Ending the slide at the
+    step's end instead would lose up to one step of motion at every reversal, and with it the
+    sensitivity of the trajectory to its initial rate (a perturbed rate reverses a bit earlier or
+    later, and that time shift is what the truncation throws away): the estimator's Jacobians
+    would see dry friction, even a vanishing one, as a loss of memory. ``out``: a work array of 4."""
+    rest = h
+    for ev in range(MAX_EVENTS + 1):
+        cs, ps, sx, st, bx, bt = _modes(pl, codes, P, s, F)
+        _rk4(pl, codes, P, s, F, rest, cs, ps, sx, st, out)
+        fx = 2.0
+        ft = 2.0
+        if bx > 0.0 and not cs and out[1] * sx < 0.0 and s[1] * sx > 0.0:
+            fx = s[1] / (s[1] - out[1])
+        if bt > 0.0 and not ps and out[3] * st < 0.0 and s[3] * st > 0.0:
+            ft = s[3] / (s[3] - out[3])
+        f = min(fx, ft)
+        if f > 1.0 or ev == MAX_EVENTS:
+            if bx > 0.0 and not cs and out[1] * sx < 0.0:
+                out[1] = 0.0  # the slide ended inside this step
+            if bt > 0.0 and not ps and out[3] * st < 0.0:
+                out[3] = 0.0
+            for i in range(4):
+                s[i] = out[i]
+            break
+        hc = f * rest
+        _rk4(pl, codes, P, s, F, hc, cs, ps, sx, st, out)
+        for i in range(4):
+            s[i] = out[i]
+        if fx <= ft or (bx > 0.0 and s[1] * sx < 0.0):
+            s[1] = 0.0
+        if ft <= fx or (bt > 0.0 and s[3] * st < 0.0):
+            s[3] = 0.0
+        rest -= hc
+        if rest <= 1e-9 * h:
+            break
     rail = pl[5]
     if rail > 0.0:  # inelastic end stops
-        if x < 0.0:
-            x = 0.0
-            v = 0.0
-        elif x > rail:
-            x = rail
-            v = 0.0
-    s[0] = x
-    s[1] = v
-    s[2] = th
-    s[3] = om
+        if s[0] < 0.0:
+            s[0] = 0.0
+            s[1] = 0.0
+        elif s[0] > rail:
+            s[0] = rail
+            s[1] = 0.0
 
 
 @njit(cache=True)
@@ -201,6 +251,7 @@ def run(pl, codes, P, s0, fa0, u, k0, Ts, h, X, Fout):
     width, tau, delay = _input_params(codes, P)
     n_sub = int(round(Ts / h))
     s = s0.copy()
+    work = np.empty(4)
     fa = fa0
     K = u.shape[0] - k0
     decay = math.exp(-h / tau) if tau > 0.0 else 0.0
@@ -228,7 +279,7 @@ def run(pl, codes, P, s0, fa0, u, k0, Ts, h, X, Fout):
             else:
                 f = fc
                 fa = fc
-            _step(pl, codes, P, s, f, h)
+            _step(pl, codes, P, s, f, h, work)
             fsum += f
         Fout[k] = fsum / n_sub
         for i in range(4):
