@@ -114,3 +114,27 @@ def test_closed_loop_with_state_feedback_balances():
 
     r = closed_loop(model, Feedback(), 5.0, [0.433, 0, math.radians(5), 0])
     assert abs(r.states[-1, 2]) < math.radians(0.5) and len(r.u) == 500
+
+
+def test_a_reversal_inside_a_step_is_located_so_vanishing_dry_friction_changes_nothing():
+    """Pass criteria (written before the run): a pole swinging through many reversals with pivot
+    and rail Coulomb friction of 1e-9 (N m, N) follows the frictionless swing at a coarse 5 ms step
+    within 1e-6 rad, and its sensitivity to the initial pole rate (forward difference) stays within
+    1 % of the frictionless one. Ending each slide at the end of its step (the old method) loses up
+    to one step of motion per reversal: about 1e-2 rad here, and the sensitivity with it."""
+    from pend_plant.effects import PoleCoulombFriction
+    base = load_model('utfpr2022').with_params({'plant.rail_length': 0.0})
+    tiny = base.with_effects(PoleCoulombFriction(b_c=1e-9), CartCoulombFriction(b_c=1e-9))
+    x0 = np.array([0.4, 0.05, math.pi - 0.3, 0.0])
+    u = 3.0 * np.sin(np.arange(1000) * 0.07)     # 10 s
+    dw = 1e-5
+
+    def run(m, s):
+        return forced_response(m, u, s, dt=5e-3).states
+    ref, got = run(base, x0), run(tiny, x0)
+    assert np.sum(np.diff(np.sign(ref[:, 3])) != 0) > 10        # many pole reversals
+    assert np.max(np.abs(got[:, 2] - ref[:, 2])) < 1e-6
+    bump = x0 + [0, 0, 0, dw]
+    s_ref = (run(base, bump)[:, 2] - ref[:, 2]) / dw
+    s_got = (run(tiny, bump)[:, 2] - got[:, 2]) / dw
+    assert np.max(np.abs(s_got - s_ref)) < 0.01 * np.max(np.abs(s_ref))
