@@ -13,7 +13,8 @@ Q are the pivot torques of the composed effects (viscous, Coulomb, Stribeck, air
 by the cart-pole kernel's own law functions (:func:`pend_plant.kernel._smooth` and ``_dry``), so
 each law has one implementation. Dry friction runs as stick-slip exactly as in
 :mod:`pend_plant.kernel`: stuck at zero rate while the drive stays within the breakaway torque,
-direction frozen over each step while sliding, a rate crossing zero inside a step ends at zero.
+direction frozen over each step while sliding, a reversal inside a step located and the step
+continued from a stick test there.
 
 Integration: RK4 with a fixed step h (0.1 ms by default: the motor's mechanical pole is near
 -7100 rad/s, so RK4 needs h < 0.39 ms) and the voltage held over each period Ts. End stops at
@@ -26,7 +27,7 @@ import math
 from numba import njit
 import numpy as np
 
-from .kernel import ACTUATOR_LAG, INPUT_DELAY, _dry, _sign, _smooth
+from .kernel import ACTUATOR_LAG, INPUT_DELAY, MAX_EVENTS, _dry, _sign, _smooth
 
 PLANT_COLUMNS = ('plant.arm_mass', 'plant.arm_length', 'plant.arm_inertia', 'plant.gravity',
                  'plant.arm_damping', 'plant.motor_inertia', 'plant.motor_damping',
@@ -59,17 +60,9 @@ def _deriv(pl, codes, P, th, om, w, cur, v, stuck, st):
 
 
 @njit(cache=True)
-def _step(pl, codes, P, s, v, h):
-    """One RK4 step of length h from s (modified in place) under constant voltage v."""
+def _rk4(pl, codes, P, s, v, h, stuck, st, out):
+    """One RK4 step of length h from s into out, the stick mode and friction sign frozen."""
     th, om, w, cur = s[0], s[1], s[2], s[3]
-    _, bt = _dry(codes, P, 0.0, 0.0)
-    stuck = om == 0.0 and bt > 0.0
-    st = _sign(om)
-    if stuck:
-        tau, _, _ = _drive(pl, codes, P, th, om, w, cur)
-        if abs(tau) > bt:
-            stuck = False
-            st = _sign(tau)
     a1, b1, c1, d1 = _deriv(pl, codes, P, th, om, w, cur, v, stuck, st)
     a2, b2, c2, d2 = _deriv(pl, codes, P, th + 0.5 * h * a1, om + 0.5 * h * b1, w + 0.5 * h * c1,
                             cur + 0.5 * h * d1, v, stuck, st)
@@ -77,24 +70,51 @@ def _step(pl, codes, P, s, v, h):
                             cur + 0.5 * h * d2, v, stuck, st)
     a4, b4, c4, d4 = _deriv(pl, codes, P, th + h * a3, om + h * b3, w + h * c3, cur + h * d3, v,
                             stuck, st)
-    th += h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-    om += h / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
-    w += h / 6.0 * (c1 + 2.0 * c2 + 2.0 * c3 + c4)
-    cur += h / 6.0 * (d1 + 2.0 * d2 + 2.0 * d3 + d4)
-    if bt > 0.0 and not stuck and om * st < 0.0:
-        om = 0.0  # the slide ended inside this step
+    out[0] = th + h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+    out[1] = om + h / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+    out[2] = w + h / 6.0 * (c1 + 2.0 * c2 + 2.0 * c3 + c4)
+    out[3] = cur + h / 6.0 * (d1 + 2.0 * d2 + 2.0 * d3 + d4)
+
+
+@njit(cache=True)
+def _step(pl, codes, P, s, v, h, out):
+    """One step of length h from s (modified in place) under constant voltage v; a reversal of a
+    sliding arm inside the step is located and the rest of the step starts from a stick test
+    there, as in :func:`pend_plant.kernel._step`. ``out``: a work array of 4."""
+    rest = h
+    for ev in range(MAX_EVENTS + 1):
+        _, bt = _dry(codes, P, 0.0, 0.0)
+        stuck = s[1] == 0.0 and bt > 0.0
+        st = _sign(s[1])
+        if stuck:
+            tau, _, _ = _drive(pl, codes, P, s[0], s[1], s[2], s[3])
+            if abs(tau) > bt:
+                stuck = False
+                st = _sign(tau)
+        _rk4(pl, codes, P, s, v, rest, stuck, st, out)
+        crossed = bt > 0.0 and not stuck and out[1] * st < 0.0
+        if not crossed or s[1] * st <= 0.0 or ev == MAX_EVENTS:
+            if crossed:
+                out[1] = 0.0  # the slide ended inside this step
+            for i in range(4):
+                s[i] = out[i]
+            break
+        hc = rest * s[1] / (s[1] - out[1])
+        _rk4(pl, codes, P, s, v, hc, stuck, st, out)
+        for i in range(4):
+            s[i] = out[i]
+        s[1] = 0.0
+        rest -= hc
+        if rest <= 1e-9 * h:
+            break
     lim = pl[13]
     if lim > 0.0:  # inelastic end stops of the arm
-        if th > lim:
-            th = lim
-            om = min(om, 0.0)
-        elif th < -lim:
-            th = -lim
-            om = max(om, 0.0)
-    s[0] = th
-    s[1] = om
-    s[2] = w
-    s[3] = cur
+        if s[0] > lim:
+            s[0] = lim
+            s[1] = min(s[1], 0.0)
+        elif s[0] < -lim:
+            s[0] = -lim
+            s[1] = max(s[1], 0.0)
 
 
 @njit(cache=True)
@@ -124,6 +144,7 @@ def run(pl, codes, P, s0, va0, u, k0, Ts, h, X, Vout):
     width, tau, delay = _input_params(codes, P)
     n_sub = int(round(Ts / h))
     s = s0.copy()
+    work = np.empty(4)
     va = va0
     K = u.shape[0] - k0
     decay = math.exp(-h / tau) if tau > 0.0 else 0.0
@@ -146,7 +167,7 @@ def run(pl, codes, P, s0, va0, u, k0, Ts, h, X, Vout):
             else:
                 v = cmd
                 va = cmd
-            _step(pl, codes, P, s, v, h)
+            _step(pl, codes, P, s, v, h, work)
             vsum += v
         Vout[k] = vsum / n_sub
         for i in range(4):
