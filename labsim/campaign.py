@@ -17,7 +17,14 @@ one-law twin) ``api.fit`` with it gives the sizes. Scored per realisation:
 * ``gain_err``: relative error of the fitted actuator gain;
 * ``heldout_gain``: fraction of the held-out prediction error (weighted SSE of the H-step
   predictions on the runs diagnose holds out) the hidden effect's candidate removes;
-* on "none": a false alarm is diagnose saying ``needed``.
+* on "none": a false alarm is diagnose saying ``needed``;
+* ``oracle_gain`` (:func:`visibility`): how visible the hidden effect is in this realisation, whatever
+  the estimator does: the fraction of the held-out prediction error that the *true* effect at its
+  true size removes from ``utfpr2022`` at the true actuator gain (same windows, weights and
+  origins as diagnose). A realisation is ``visible`` when that exceeds the diagnosis' own margin
+  (20 %); the summary gives top-1 over all realisations (the criterion) and over the visible
+  ones (for reading the misses: a hidden effect below the margin is one that even its exact law
+  would not be worth adding for).
 """
 import argparse
 import json
@@ -61,6 +68,28 @@ def folder_of(cache, effect, rseed, generator):
 
 def _rel(est, true):
     return abs(est - true) / abs(true) if true else float('nan')
+
+
+VISIBLE = 0.2
+"""The diagnosis' own held-out margin (``pend_id.diagnosis.candidates.HELDOUT_MARGIN``)."""
+
+
+def visibility(runs, truth):
+    """Fraction of the held-out H-step prediction error of ``utfpr2022`` at the true actuator gain
+    that adding the hidden effect at its true parameters removes (None for "none" and the encoder,
+    which is not a dynamic effect). Uses diagnose's session settings."""
+    from pend_plant.effects import make_effect
+    from pend_plant.model import load_model
+    from pend_id.diagnosis.session import Session
+    eff = truth['effect']
+    if eff in ('none', 'encoder_quantization'):
+        return None
+    base = load_model(MODEL).with_params({'actuator.gain': truth['gain']})
+    true = base.with_effects(make_effect(eff, **{k.split('.', 1)[1]: v for k, v in truth['params'].items()}))
+    s = Session(runs)
+    s.set_weights_from(base)
+    a, b = s.prediction(base), s.prediction(true)
+    return None if a is None or a['sse'] <= 0 else float(1.0 - b['sse'] / a['sse'])
 
 
 def evaluate(folder, truth, *, do_fit=True, progress=None):
@@ -121,6 +150,7 @@ def evaluate(folder, truth, *, do_fit=True, progress=None):
         rec['size_err'] = _rel(est[sp], truth['params'][sp]) if sp in est else None
         rec['gain_est'] = gain
     rec['gain_err'] = None if rec['gain_est'] is None else _rel(rec['gain_est'], truth['gain'])
+    rec['oracle_gain'] = visibility(runs, truth)
     rec['evaluate_s'] = time.perf_counter() - t0
     return rec
 
@@ -169,6 +199,10 @@ def summarise(records):
                                            / len(hits)) if hits else None
             s['heldout_gain_median'] = _q([r.get('heldout_gain') for r in rs], 50)
             s['named_instead'] = sorted({r['best'] or 'nothing' for r in rs if not r['top1']})
+            vis = [r for r in rs if r.get('oracle_gain') is not None and r['oracle_gain'] > VISIBLE]
+            s['visible_n'] = len(vis) if any('oracle_gain' in r for r in rs) else None
+            s['top1_rate_visible'] = (sum(1 for r in vis if r['top1']) / len(vis)) if vis else None
+            s['oracle_gain_median'] = _q([r.get('oracle_gain') for r in rs], 50)
         out[eff] = s
     return out
 
@@ -178,16 +212,19 @@ def table(summary):
     def f(v, pct=True):
         return '-' if v is None else (f'{100 * v:.0f} %' if pct else f'{v}')
     lines = ['| hidden effect | n | top-1 | size err median / p90 | sizes within 25 % (of hits) | '
-             'gain err median | held-out gain median | named instead / false alarms |',
-             '|---|---|---|---|---|---|---|---|']
+             'gain err median | held-out gain median | true effect\'s held-out gain median | '
+             'top-1 where visible (n) | named instead / false alarms |',
+             '|---|---|---|---|---|---|---|---|---|---|']
     for eff, s in summary.items():
         if eff == 'none':
-            lines.append(f'| none | {s["n"]} | - | - | - | {f(s["gain_err_median"])} | - | '
+            lines.append(f'| none | {s["n"]} | - | - | - | {f(s["gain_err_median"])} | - | - | - | '
                          f'false alarms {f(s["false_alarm_rate"])} {", ".join(s["named"])} |')
         else:
             lines.append(f'| {eff} | {s["n"]} | {f(s["top1_rate"])} | {f(s["size_err_median"])} / '
                          f'{f(s["size_err_p90"])} | {f(s["size_within_25_of_hits"])} | '
                          f'{f(s["gain_err_median"])} | {f(s["heldout_gain_median"])} | '
+                         f'{f(s.get("oracle_gain_median"))} | {f(s.get("top1_rate_visible"))} '
+                         f'({"-" if s.get("visible_n") is None else s["visible_n"]}) | '
                          f'{", ".join(s["named_instead"])} |')
     return '\n'.join(lines)
 
@@ -204,6 +241,9 @@ def parser():
     p.add_argument('--cache', default=os.environ.get('LABSIM_CACHE', str(DEFAULT_CACHE)),
                    help='generated data, one folder per realisation (default .labsim_cache)')
     p.add_argument('--no-fit', action='store_true', help='sizes from diagnose only (faster)')
+    p.add_argument('--add-visibility', metavar='RESULTS',
+                   help='only add oracle_gain (see visibility) to the records of a results JSON made '
+                        'before it existed, from the cached data, and print the table')
     return p
 
 
@@ -213,6 +253,8 @@ def main(argv=None):
     bad = [e for e in a.effects if e not in CASES]
     if bad:
         p.error(f'unknown effect(s) {bad}; known: {", ".join(CASES)}')
+    if a.add_visibility:
+        return _add_visibility(a.add_visibility)
     if a.jobs > 1:     # one core per worker: numba's own threads would only fight over the 2 cores
         os.environ.setdefault('NUMBA_NUM_THREADS', '1')
     tasks = [(e, s, g, a.cache, not a.no_fit) for e, s, g in plan(a.effects, a.n, a.seed)]
@@ -259,6 +301,22 @@ def main(argv=None):
     print(f'lab re-draws: {rd} over {nd} realisations ({100 * rd / max(rd + nd, 1):.1f} % of draws failed)')
     print(f'campaign run time {res["elapsed_s"]:.0f} s ({res["elapsed_s"] / max(len(records), 1):.0f} s per '
           f'realisation); results in {a.out}')
+    return 0
+
+
+def _add_visibility(path):
+    from pend_id.data import THESIS_ANGLE_LIMIT_PCT, load_runs, select
+    res = json.loads(Path(path).read_text())
+    for rec in res['records']:
+        if 'error' in rec or 'oracle_gain' in rec:
+            continue
+        truth = json.loads((Path(rec['folder']) / 'truth.json').read_text())
+        rec['oracle_gain'] = visibility(select(load_runs(rec['folder']), THESIS_ANGLE_LIMIT_PCT), truth)
+    res['summary'] = summarise(res['records'])
+    tmp = Path(path + '.tmp')
+    tmp.write_text(json.dumps(res, indent=1, default=float))
+    os.replace(tmp, path)
+    print(table(res['summary']))
     return 0
 
 
