@@ -94,12 +94,14 @@ def grid(effect_id, s, dt):
 def bounds(effect_id, s):
     """Estimator bounds narrower than the catalog's, where a parameter beyond them cannot be seen
     in this data: a Stribeck speed far above the speeds reached is plain Coulomb friction, one
-    below the velocity resolution of the encoders (one count per sample period) is unobservable
-    (and would only absorb the integrator's stick-slip timing)."""
+    far below the velocity resolution of the encoders (one count per sample period) leaves only
+    the breakaway level, which the level itself already sets. Speeds down to a tenth of the
+    resolution stay allowed: a narrow Stribeck band still shows as a pole or cart that sticks
+    harder than it slides (a PyBullet recording with 0.06 rad/s at a 0.26 rad/s resolution)."""
     if effect_id == 'cart_stribeck':
-        return {'cart_stribeck.eta_s': (s['dv'], max(3.0 * s['v'], 2 * s['dv']))}
+        return {'cart_stribeck.eta_s': (0.1 * s['dv'], max(3.0 * s['v'], 2 * s['dv']))}
     if effect_id == 'pole_stribeck':
-        return {'pole_stribeck.eta_s': (s['dw'], max(3.0 * s['w'], 2 * s['dw']))}
+        return {'pole_stribeck.eta_s': (0.1 * s['dw'], max(3.0 * s['w'], 2 * s['dw']))}
     return {}
 
 

@@ -125,19 +125,36 @@ def _stuck_free(S, s0):
     return S
 
 
+SECANT = 1.0
+"""The sensitivity to the smoothed origin is a secant over SECANT times the smoother's standard
+deviation (not a tangent): under stick-slip the trajectory's dependence on the initial rate has
+kinks (a pole that sticks at once or a step later), a tangent at the origin sees one side of a
+kink only and the correction then overshoots; the secant sees the average slope over the
+origin's uncertainty, which is what the correction moves across."""
+
+
+def _state_steps(prob, sub):
+    """Forward-difference steps of the window states (len(sub), 4), physical units."""
+    h = np.broadcast_to(STATE_STEP * STATE_SCALE, (len(sub), 4))
+    if prob.project:
+        h = np.maximum(h, SECANT * prob.W.s0_std[sub])
+    return np.array(h)
+
+
 def _fit_samples(prob, n1):
     k = prob.project_samples
     return (np.arange(n1) <= (n1 if k is None else k)).repeat(2)
 
 
-def _project(prob, r0, S, idx, others=()):
+def _project(prob, r0, S, idx, others=(), e=None):
     """Correct each window's smoothed initial state within its uncertainty: the state step d that
-    minimises |r_fit + S_fit d|^2 + |d / std|^2 on the window's fitted samples (all of an
-    estimation window, the lookback of a prediction window) (a
-    Gauss-Newton step of a MAP estimate with the smoother's Gaussian prior), applied to the whole
-    window. Returns the corrected residuals with the prior's terms appended, for r0 and for each
-    residual block in ``others`` (parameter perturbations: the same correction operator, the
-    variable-projection Jacobian).
+    minimises |r_fit + S_fit d|^2 + |(e + d) / std|^2 on the window's fitted samples (all of an
+    estimation window, the lookback of a prediction window) (a Gauss-Newton step of a MAP
+    estimate with the smoother's Gaussian prior; ``e`` is how far the current origin already is
+    from the smoothed one, zero at the first step), applied to the whole window. Returns the
+    corrected residuals with the prior's terms appended, for r0 and for each residual block in
+    ``others`` (parameter perturbations: the same correction operator, the variable-projection
+    Jacobian), the step, sqrt of the prior's precision and the fitted samples.
 
     Why: the smoothed rates carry noise (encoder counts, sensor noise); a prediction started from
     them grows that error, and a model with extra damping grows it less: without the correction
@@ -146,47 +163,75 @@ def _project(prob, r0, S, idx, others=()):
     fit = _fit_samples(prob, m // 2)
     std = np.maximum(PRIOR_INFLATION * prob.W.s0_std[idx], 1e-12)
     P = 1.0 / std ** 2
+    e = np.zeros((M, 4)) if e is None else e
     Sf = S[:, fit, :]
     A = np.einsum('nmi,nmj->nij', Sf, Sf) + P[:, :, None] * np.eye(4)
     Ainv = np.linalg.inv(A)
 
     def step(r):
-        return -np.einsum('nij,nj->ni', Ainv, np.einsum('nmi,nm->ni', Sf, r[:, fit]))
+        return -np.einsum('nij,nj->ni', Ainv, np.einsum('nmi,nm->ni', Sf, r[:, fit]) + P * e)
 
     def apply(r):
         d = step(r)
-        return np.concatenate([r + np.einsum('nmi,ni->nm', S, d), d * np.sqrt(P)], axis=1)
+        return np.concatenate([r + np.einsum('nmi,ni->nm', S, d), (e + d) * np.sqrt(P)], axis=1)
     return apply(r0), [apply(r) for r in others], step(r0), np.sqrt(P), fit
 
 
-def _checked(prob, p, s0, sub, r0, r_lin, d, sqP, fit):
+STEP_FRACTIONS = (0.5, 0.25, 0.1)
+"""Shorter corrections tried, in turn, in a window where the full linear step does not lower the
+cost (see :func:`_checked`)."""
+ORIGIN_ITERS = 8
+"""Gauss-Newton steps of the origin correction at most; windows where the first step behaves as
+its linearisation predicts stop after it (all windows of a smooth model, in practice)."""
+LINEAR_RHO = 0.95
+"""A step is taken as linear when the simulated cost falls by at least this share of the fall
+its linearisation predicts."""
+
+
+def _checked(prob, p, s, sub, r0, r_lin, d, sqP, fit, e=None):
     """The correction is a linear step: where the model is strongly nonlinear over it (a pole
     that sticks or falls within the window) it can make the prediction worse. Each window keeps
-    it only if the simulated cost at the corrected state (with the prior's terms) is lower than
-    without it. Returns (residuals, accepted mask)."""
-    yhat, _ = prob.pred.predict(prob.W, s0 + d, prob.full(np.repeat(p[None, :], len(sub), 0)), idx=sub)
-    rc = prob.residual(yhat, sub)
-    pen = d * sqP
-    c_new = np.sum(rc[:, fit] ** 2, axis=1) + np.sum(pen ** 2, axis=1)
-    c_old = np.sum(r0[:, fit] ** 2, axis=1)
-    ok = np.isfinite(c_new) & (c_new < c_old)
-    plain = np.concatenate([r0, np.zeros_like(pen)], axis=1)
-    return np.where(ok[:, None], np.concatenate([rc, pen], axis=1), plain), ok
+    the full step if the simulated cost at the corrected state (with the prior's terms) is lower
+    than without it, else the first of the shorter steps :data:`STEP_FRACTIONS` that is, else
+    none: under stick-slip the full step often overshoots where a part of it still removes most
+    of the origin's error (a window falling back to its plain smoothed origin costs many times
+    more, and most with the model that sticks, so dry friction would look worse than it is).
+    Returns (residuals with the prior's terms, step fraction per window: 1 full, 0 none, whether
+    the full step was as good as its linearisation said)."""
+    e = np.zeros_like(d) if e is None else e
+    c_old = np.sum(r0[:, fit] ** 2, axis=1) + np.sum((e * sqP) ** 2, axis=1)
+    out = np.concatenate([r0, e * sqP], axis=1)
+    frac = np.zeros(len(sub))
+    linear = np.zeros(len(sub), bool)
+    todo = np.arange(len(sub))
+    for a in (1.0,) + STEP_FRACTIONS:
+        da = a * d[todo]
+        yhat, _ = prob.pred.predict(prob.W, s[todo] + da,
+                                    prob.full(np.repeat(p[None, :], len(todo), 0)), idx=sub[todo])
+        rc = prob.residual(yhat, sub[todo])
+        pen = (e[todo] + da) * sqP[todo]
+        c_new = np.sum(rc[:, fit] ** 2, axis=1) + np.sum(pen ** 2, axis=1)
+        ok = np.isfinite(c_new) & (c_new < c_old[todo])
+        if a == 1.0 and r_lin is not None:
+            c_lin = np.sum(r_lin[:, np.r_[fit, np.ones(4, bool)]] ** 2, axis=1)
+            linear = ok & (c_old - c_new >= LINEAR_RHO * (c_old - c_lin))
+        out[todo[ok]] = np.concatenate([rc[ok], pen[ok]], axis=1)
+        frac[todo[ok]] = a
+        todo = todo[~ok]
+        if not len(todo):
+            break
+    return out, frac, linear
 
 
 def _initial_s0(W, nuisance):
     return W.s0.copy() if nuisance else measured_initial_states(W)
 
 
-def _jacobians(prob, p, s0, with_params=True, sub=None):
-    """One batched simulation: residuals r0 (N, m), state Jacobian A (N, m, 4) in STATE_SCALE
-    units, parameter Jacobian B (N, m, n_free) in scale units (None without parameters)."""
-    W = prob.W
-    sub = np.arange(len(W)) if sub is None else np.asarray(sub)
+def _simulate_blocks(prob, p, s0, sub, nst, npar):
+    """Residuals of one batched simulation: the base, ``nst`` state and ``npar`` parameter
+    perturbations of every window in ``sub``; with the steps used."""
     N = len(sub)
-    npar = len(p) if with_params else 0
-    hs = STATE_STEP * STATE_SCALE
-    nst = 4 if (prob.nuisance or prob.project) else 0
+    hs = _state_steps(prob, sub)
     hp = PARAM_STEP * prob.scale
     hp = np.where(p + hp > prob.upper, -hp, hp)
     blocks_s = [s0]
@@ -194,7 +239,7 @@ def _jacobians(prob, p, s0, with_params=True, sub=None):
     blocks_p = [base_p]
     for i in range(nst):
         s = s0.copy()
-        s[:, i] += hs[i]
+        s[:, i] += hs[:, i]
         blocks_s.append(s)
         blocks_p.append(base_p)
     for j in range(npar):
@@ -203,20 +248,63 @@ def _jacobians(prob, p, s0, with_params=True, sub=None):
         blocks_s.append(s0)
         blocks_p.append(np.repeat(q[None, :], N, 0))
     idx = np.tile(sub, len(blocks_s))
-    yhat, _ = prob.pred.predict(W, np.concatenate(blocks_s), prob.full(np.concatenate(blocks_p)), idx=idx)
-    R = prob.residual(yhat, idx).reshape(len(blocks_s), N, -1)
+    yhat, _ = prob.pred.predict(prob.W, np.concatenate(blocks_s), prob.full(np.concatenate(blocks_p)), idx=idx)
+    return prob.residual(yhat, idx).reshape(len(blocks_s), N, -1), hs, hp
+
+
+def _projected(prob, p, s_prior, s, sub, npar):
+    """One corrected evaluation at origins ``s`` (the smoothed ones ``s_prior`` carry the prior):
+    (residuals with the prior's terms, parameter Jacobian or None, corrected origins, linear)."""
+    N = len(sub)
+    R, hs, hp = _simulate_blocks(prob, p, s, sub, 4, npar)
     r0 = R[0]
-    A = np.stack([(R[1 + i] - r0) / STATE_STEP for i in range(nst)], axis=-1) if nst else None
+    S = _stuck_free(np.stack([(R[1 + i] - r0) / hs[:, i, None] for i in range(4)], axis=-1), s_prior)
+    Rj = [R[5 + j] for j in range(npar)]
+    e = s - s_prior
+    r_lin, Rp, d, sqP, fit = _project(prob, r0, S, sub, Rj, e)
+    r_fin, frac, linear = _checked(prob, p, s, sub, r0, r_lin, d, sqP, fit, e)
+    ok = frac == 1.0     # the variable-projection Jacobian holds for the full step only
+    zeros = np.zeros((N, 4))
+    B = (np.stack([np.where(ok[:, None], Rp[j] - r_lin,
+                            np.concatenate([Rj[j] - r0, zeros], axis=1)) / (hp[j] / prob.scale[j])
+                   for j in range(npar)], axis=-1) if npar else None)
+    return r_fin, B, s + frac[:, None] * d, linear
+
+
+def _corrected(prob, p, s0, sub, npar):
+    """The origin correction, iterated (:data:`ORIGIN_ITERS`) on the windows where one
+    Gauss-Newton step is not enough: (residuals, parameter Jacobian, origins)."""
+    r, B, s, linear = _projected(prob, p, s0, s0, sub, npar)
+    todo = np.flatnonzero(~linear)
+    for _ in range(ORIGIN_ITERS - 1):
+        if not len(todo):
+            break
+        r2, B2, s2, lin2 = _projected(prob, p, s0[todo], s[todo], sub[todo], npar)
+        better = np.sum(r2 ** 2, axis=1) < np.sum(r[todo] ** 2, axis=1)
+        upd = todo[better]
+        r[upd] = r2[better]
+        s[upd] = s2[better]
+        if B is not None:
+            B[upd] = B2[better]
+        todo = todo[better & ~lin2]
+    return r, B, s
+
+
+def _jacobians(prob, p, s0, with_params=True, sub=None):
+    """One batched simulation: residuals r0 (N, m), state Jacobian A (N, m, 4) in STATE_SCALE
+    units, parameter Jacobian B (N, m, n_free) in scale units (None without parameters). With
+    smoothed origins (``prob.project``) the residuals are those of the corrected origins and B
+    the variable-projection Jacobian (A is None)."""
+    W = prob.W
+    sub = np.arange(len(W)) if sub is None else np.asarray(sub)
+    npar = len(p) if with_params else 0
     if prob.project:
-        S = _stuck_free(A / STATE_SCALE, s0)   # per physical unit of state
-        Rj = [R[1 + nst + j] for j in range(npar)]
-        r_lin, Rp, d, sqP, fit = _project(prob, r0, S, sub, Rj)
-        r_fin, ok = _checked(prob, p, s0, sub, r0, r_lin, d, sqP, fit)
-        zeros = np.zeros((N, 4))
-        B = (np.stack([np.where(ok[:, None], Rp[j] - r_lin,
-                                np.concatenate([Rj[j] - r0, zeros], axis=1)) / (hp[j] / prob.scale[j])
-                       for j in range(npar)], axis=-1) if npar else None)
-        return r_fin, None, B
+        r, B, _ = _corrected(prob, p, s0, sub, npar)
+        return r, None, B
+    nst = 4 if prob.nuisance else 0
+    R, hs, hp = _simulate_blocks(prob, p, s0, sub, nst, npar)
+    r0 = R[0]
+    A = np.stack([(R[1 + i] - r0) / (hs[:, i, None] / STATE_SCALE[i]) for i in range(nst)], axis=-1) if nst else None
     B = (np.stack([(R[1 + nst + j] - r0) / (hp[j] / prob.scale[j]) for j in range(npar)], axis=-1)
          if npar else None)
     return r0, A, B
@@ -227,21 +315,7 @@ def corrected_states(prob, p, s0):
     scored sample by sample, e.g. held-out fits)."""
     if not prob.project:
         return s0
-    W = prob.W
-    N = len(W)
-    hs = STATE_STEP * STATE_SCALE
-    blocks = [s0] + [s0 + hs[i] * np.eye(4)[i] for i in range(4)]
-    idx = np.tile(np.arange(N), 5)
-    yhat, _ = prob.pred.predict(W, np.concatenate(blocks), prob.full(np.repeat(p[None, :], 5 * N, 0)), idx=idx)
-    R = prob.residual(yhat, idx).reshape(5, N, -1)
-    S = _stuck_free(np.stack([(R[1 + i] - R[0]) / hs[i] for i in range(4)], axis=-1), s0)
-    fit = _fit_samples(prob, R.shape[2] // 2)
-    P = 1.0 / np.maximum(PRIOR_INFLATION * W.s0_std, 1e-12) ** 2
-    Sf = S[:, fit, :]
-    A = np.einsum('nmi,nmj->nij', Sf, Sf) + P[:, :, None] * np.eye(4)
-    d = -np.linalg.solve(A, np.einsum('nmi,nm->ni', Sf, R[0][:, fit])[..., None])[..., 0]
-    _, ok = _checked(prob, p, s0, np.arange(N), R[0], None, d, np.sqrt(P), fit)
-    return s0 + np.where(ok[:, None], d, 0.0)
+    return _corrected(prob, p, np.array(s0, float), np.arange(len(prob.W)), 0)[2]
 
 
 def _window_costs(r):
