@@ -98,3 +98,14 @@ def test_model_that_already_has_the_true_effect_needs_nothing():
     d = api.diagnose(runs, true.with_free('cart_coulomb.b_c'),
                      include=['cart_viscous', 'cart_stribeck', 'pole_viscous', 'pwm_deadband'])
     assert d['needed'] is False, [(c['effect'], c['delta_bic'], c['heldout_gain']) for c in d['candidates']]
+
+
+def test_the_experiment_that_tells_two_candidates_apart_is_about_that_pair():
+    from pend_id.diagnosis.candidates import _tell_apart
+    from pend_plant.effects import CATALOG
+    assert 'sine sweep' in _tell_apart('actuator_lag', 'input_delay')
+    assert _tell_apart('input_delay', 'actuator_lag') == _tell_apart('actuator_lag', 'input_delay')
+    assert _tell_apart('cart_viscous', 'motor_back_emf') == CATALOG['cart_viscous'].tell_apart
+    assert 'dry friction' in _tell_apart('pole_coulomb', 'actuator_lag')
+    # not the catalog text of one effect's own aliases
+    assert _tell_apart('cart_viscous', 'actuator_lag') != CATALOG['cart_viscous'].tell_apart

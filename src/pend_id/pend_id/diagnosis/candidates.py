@@ -428,8 +428,21 @@ def _residual_vector(session, fit):
 DRY = ('coulomb', 'stribeck', 'deadband')
 
 
+PAIRS = {
+    frozenset(('actuator_lag', 'input_delay')):
+        ('a PWM sine sweep up to a few tens of Hz with the cart held near the middle (a lag attenuates '
+         'the drive as 1/sqrt(1 + (2 pi f tau)^2), a delay only shifts its phase), or a PWM step logged '
+         'at 1 kHz or faster (a lag builds the force up, a delay holds it off and then applies it all): '
+         'at lags and delays near the 10 ms sample period both are one phase lag to position data'),
+}
+"""Experiments that separate pairs the catalog does not declare as aliases but the data often
+cannot tell apart."""
+
+
 def _tell_apart(a, b):
     """The experiment that separates effects a and b: the catalog's, else one from their laws."""
+    if frozenset((a, b)) in PAIRS:
+        return PAIRS[frozenset((a, b))]
     t = CATALOG[a].tell_apart or CATALOG[b].tell_apart
     if t and (b in CATALOG[a].aliases or a in CATALOG[b].aliases):
         return t
@@ -437,7 +450,8 @@ def _tell_apart(a, b):
     if dry[0] != dry[1]:
         return ('runs at clearly different speeds (slow and fast pushes or swings, and rests): viscous '
                 'resistance grows with speed, dry friction does not and holds the body at rest')
-    return t or 'an experiment exciting the two effects differently (other amplitudes, speeds or rest phases)'
+    # (an effect's own tell_apart is about its declared aliases, not about this pair)
+    return 'an experiment exciting the two effects differently (other amplitudes, speeds or rest phases)'
 
 
 def _flag_alike(cands):
