@@ -132,6 +132,8 @@ def _modes(pl, codes, P, s, F):
     ps = om == 0.0 and bt > 0.0
     sx = _sign(v)
     st = _sign(om)
+    if not (cs or ps):  # both sliding: nothing to resolve (the common case, kept cheap)
+        return cs, ps, sx, st, bx, bt
     for _ in range(4):  # resolve which bodies stay stuck (at most one change per body)
         a, al, dc, dp = _accel(pl, codes, P, x, v, th, om, F, cs, ps, sx, st)
         changed = False
