@@ -14,7 +14,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import rclpy
-import yaml
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.srv import SetParameters as SetParams
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -24,7 +23,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
-from pend_id.bagfile import bag_info, read_messages, read_raw
+from pend_id.bagfile import bag_info, mcap_chunks, read_messages, read_raw
 from pend_id.data import load_runs
 from pend_id.excitation import prmls
 
@@ -189,15 +188,17 @@ def test_conditioned_prmls_experiment_is_recorded_fitted_and_diagnosed(launch, p
         assert round((t_stop - t0) * 1e-9 / 0.01) >= seq.size
     else:
         assert not (0.05 * 0.866 <= x_stop <= 0.95 * 0.866 and abs(th_stop) <= math.radians(36.0))
-    # files of less than chunk_duration of record time each, as many as the record times need
-    meta = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    # one MCAP file of chunks of less than chunk_duration of record time each (each flushed to the
+    # disk when closed), as many as the record times need
     needed, first = 0, None
     for t in sorted(t for _, _, t, _ in read_raw(bag)):
         if first is None or t - first >= chunk * 1e9:
             needed, first = needed + 1, t
-    assert len(info['files']) >= max(3, needed), (needed, info['files'])
-    assert all(f['duration']['nanoseconds'] < chunk * 1e9 for f in meta['files'])
-    assert sum(f['message_count'] for f in meta['files']) == info['message_count']
+    chunks = mcap_chunks(bag)
+    assert len(info['files']) == 1
+    assert len(chunks) >= max(3, needed), (needed, chunks)
+    assert all(end - start < chunk * 1e9 for start, end, _ in chunks)
+    assert sum(c[2] for c in chunks) == info['message_count']
     # the loader reads it (commands paired by stamp) and the run starts upright
     (run,) = load_runs(bag)
     assert run.Ts == pytest.approx(0.01, rel=0.05) and abs(run.theta[0]) < 0.05

@@ -1,19 +1,33 @@
 """Crash-safe rosbag2 recording and reading (the `rosbags` library, no ROS import).
 
-A :class:`BagRecorder` writes a standard **multi-file rosbag2 bag** (format version 9, Jazzy), storage
-MCAP or sqlite3, the layout ``ros2 bag record --max-bag-duration`` produces::
+A :class:`BagRecorder` writes a standard rosbag2 bag (format version 9, Jazzy).
+
+**MCAP storage: one file** (what Foxglove and ``ros2 bag`` open as one recording)::
+
+    <bag>/metadata.yaml        written when the bag is closed
+    <bag>/<bag>.mcap           the messages, in MCAP chunks of ``chunk_duration`` s each
+
+Crash safety: every ``chunk_duration`` s of record time the open MCAP chunk is closed, written and
+flushed to the disk (``fsync``). A process killed by SIGKILL leaves a file cut after its last whole
+chunk, without the summary and ``metadata.yaml``: the readers here (:func:`salvage`, called by every
+reading function) rebuild a complete bag from its whole chunks and keep the cut file beside it as
+``<bag>.mcap.cut``. So a crash loses at most the open chunk, ``chunk_duration`` s plus the caller's
+:meth:`BagRecorder.tick` period.
+
+**sqlite3 storage: one file per chunk** (the layout ``ros2 bag record --max-bag-duration``
+produces; sqlite3 has no chunks to flush)::
 
     <bag>/metadata.yaml        lists the closed files (rewritten after each one closes)
-    <bag>/<bag>_0.mcap         chunk 0: the first `chunk_duration` s
-    <bag>/<bag>_1.mcap         chunk 1 ...
+    <bag>/<bag>_0.db3          chunk 0: the first `chunk_duration` s
+    <bag>/<bag>_1.db3          chunk 1 ...
     <bag>/.partial_<i>/        the chunk being written (not listed in metadata.yaml)
 
-Crash safety: every chunk is a complete storage file written by `rosbags.rosbag2.Writer` into a
-hidden folder; when it is closed (after ``chunk_duration`` s of record time) it is moved into the bag and
-``metadata.yaml`` is replaced atomically (write a temporary file, ``os.replace``). So at any instant the
-bag on disk is a valid bag of all closed chunks: a process killed by SIGKILL loses only the open chunk,
-at most ``chunk_duration`` s plus the caller's :meth:`BagRecorder.tick` period. :meth:`BagRecorder.close`
-(Ctrl-C, SIGTERM, end of experiment) closes the open chunk too and removes the hidden folder.
+Every chunk is a complete storage file written by `rosbags.rosbag2.Writer` into a hidden folder;
+when it is closed it is moved into the bag and ``metadata.yaml`` is replaced atomically (write a
+temporary file, ``os.replace``). So at any instant the bag on disk is a valid bag of all closed
+chunks. ``split=True`` gives MCAP this layout too.
+
+:meth:`BagRecorder.close` (Ctrl-C, SIGTERM, end of experiment) finishes the bag either way.
 
 Messages are given already serialized (CDR, exactly what was on the wire: an rclpy ``raw=True``
 subscription) with their type name (``sensor_msgs/msg/JointState``) and a timestamp in ns (receive time).
@@ -22,6 +36,7 @@ Types are looked up in the ROS 2 Jazzy typestore; others can be registered from 
 from __future__ import annotations
 
 import io
+import logging
 import math
 import os
 import queue
@@ -86,10 +101,11 @@ class BagRecorder:
     threaded : write from a thread of its own: :meth:`write`, :meth:`tick` only queue the work (the
         caller never waits for the disk, and may call from any thread: sqlite3 objects must stay in
         the thread that made them). Errors of the writer thread are raised by the next call.
+    split : one storage file per chunk also with MCAP (sqlite3 always splits).
     """
 
     def __init__(self, path, storage='mcap', chunk_duration=0.5, custom_data=None, types=None, threaded=False,
-                 qos=None):
+                 qos=None, split=False):
         if storage not in STORAGES:
             raise BagError(f'storage must be one of {sorted(STORAGES)}, got {storage!r}')
         if not (isinstance(chunk_duration, (int, float)) and math.isfinite(chunk_duration)
@@ -111,8 +127,18 @@ class BagRecorder:
         self._chunk_start = None
         self._index = 0
         self._closed = False
-        self.path.mkdir(parents=True)
-        self._write_metadata()
+        self.single = storage == 'mcap' and not split
+        self._pending = {}        # single file: (topic, msgtype) -> messages in the open chunk
+        if self.single:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._writer = Writer(self.path, version=BAG_VERSION, storage_plugin=STORAGES[storage])
+            for k, v in self.custom_data.items():
+                self._writer.set_custom_data(k, v)
+            self._writer.open()
+            self._writer.storage.bio.flush()     # the MCAP header is on the disk from the start
+        else:
+            self.path.mkdir(parents=True)
+            self._write_metadata()
         self._queue = self._thread = self._error = None
         if threaded:
             self._queue = queue.Queue()
@@ -170,10 +196,16 @@ class BagRecorder:
             self._finish()
 
     def _write(self, topic, msgtype, data, t_ns):
-        if self._writer is not None and t_ns - self._chunk_start >= self.chunk_ns:
-            self._close_chunk()
-        if self._writer is None:
-            self._open_chunk(t_ns)
+        if self.single:
+            if self._chunk_start is None:
+                self._chunk_start = t_ns
+            elif t_ns - self._chunk_start >= self.chunk_ns:
+                self._flush(t_ns)
+        else:
+            if self._writer is not None and t_ns - self._chunk_start >= self.chunk_ns:
+                self._close_chunk()
+            if self._writer is None:
+                self._open_chunk(t_ns)
         key = (topic, msgtype)
         conn = self._conns.get(key)
         if conn is None:
@@ -188,13 +220,36 @@ class BagRecorder:
                                'register it with register_type(msgtype, msgdef)') from None
             self._conns[key] = conn
         self._writer.write(conn, t_ns, data)
+        if self.single:
+            self._pending[key] = self._pending.get(key, 0) + 1
 
     def _tick(self, now_ns):
-        if self._writer is not None and now_ns - self._chunk_start >= self.chunk_ns:
+        if self.single:
+            if self._chunk_start is not None and now_ns - self._chunk_start >= self.chunk_ns:
+                self._flush(now_ns)
+        elif self._writer is not None and now_ns - self._chunk_start >= self.chunk_ns:
             self._close_chunk()
 
+    def _flush(self, now_ns):
+        """Single file: write the open MCAP chunk and flush it to the disk (rosbags' McapWriter
+        keeps a chunk in memory until 1 MiB; closing it early is what bounds a crash's loss)."""
+        st = self._writer.storage
+        if st.chunk.bio.tell():
+            st.close_chunk()
+            st.bio.flush()
+            os.fsync(st.bio.fileno())
+        for (topic, msgtype), n in self._pending.items():
+            entry = self._topics.setdefault((topic, msgtype), {'message_count': 0})
+            entry['message_count'] += n
+        self._pending = {}
+        self._chunk_start = now_ns
+
     def _finish(self):
-        if self._writer is not None:
+        if self.single:
+            self._flush(self._chunk_start or 0)
+            self._writer.close()
+            self._writer = None
+        elif self._writer is not None:
             self._close_chunk()
 
     @property
@@ -212,6 +267,8 @@ class BagRecorder:
     @property
     def message_count(self):
         """Messages in the closed chunks."""
+        if self.single:
+            return sum(e['message_count'] for e in self._topics.values())
         return sum(f['message_count'] for f in self._files)
 
     def __enter__(self):
@@ -277,12 +334,127 @@ class BagRecorder:
         os.replace(tmp, self.path / 'metadata.yaml')
 
 
+# ---------------------------------------------------------------------- salvage
+
+MCAP_MAGIC = b'\x89MCAP0\r\n'
+_DATA_END, _FOOTER = 0x0F, 0x02
+
+
+def _whole_records_end(data):
+    """Offset just past the last whole top-level record of MCAP bytes, or None when ``data`` is
+    not MCAP or already finished (its data-end record reached)."""
+    if not data.startswith(MCAP_MAGIC):
+        return None
+    pos = end = len(MCAP_MAGIC)
+    while pos + 9 <= len(data):
+        op = data[pos]
+        nxt = pos + 9 + int.from_bytes(data[pos + 1:pos + 9], 'little')
+        if op in (_DATA_END, _FOOTER):
+            return None
+        if nxt > len(data):
+            break
+        pos = end = nxt
+    return end
+
+
+def salvage(path):
+    """Rebuild a single-file MCAP bag cut by a crash (no ``metadata.yaml``; the file ends inside or
+    after a chunk, without its summary): its whole chunks become a complete bag in place, the cut
+    file is kept as ``<name>.mcap.cut``. Returns a one-line report, or None when ``path`` needs no
+    salvage (a finished bag, a file, a sqlite3 bag). Raises BagError when nothing can be saved."""
+    from rosbags.rosbag2.storage_mcap import McapReader
+    path = Path(path)
+    if not path.is_dir() or (path / 'metadata.yaml').exists():
+        return None
+    files = sorted(path.glob('*.mcap'))
+    if len(files) != 1:
+        return None
+    cut = files[0]
+    data = cut.read_bytes()
+    if len(data) <= len(MCAP_MAGIC) and MCAP_MAGIC.startswith(data):
+        raise BagError(f'{path}: {cut.name} was cut before its first chunk was written: no message to salvage')
+    end = _whole_records_end(data)
+    if end is None:
+        raise BagError(f'{path}: no metadata.yaml and {cut.name} is not a cut MCAP recording')
+    footer = (bytes([_DATA_END]) + (4).to_bytes(8, 'little') + bytes(4)
+              + bytes([_FOOTER]) + (20).to_bytes(8, 'little') + bytes(20) + MCAP_MAGIC)
+    fixed = path / '.salvage.mcap'
+    fixed.write_bytes(data[:end] + footer)
+    rebuilt = path.parent / f'.{path.name}.salvaged'
+    if rebuilt.exists():
+        shutil.rmtree(rebuilt)
+    reader = McapReader(fixed)
+    try:
+        reader.open()
+        writer = Writer(rebuilt, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
+        writer.open()
+        types = typestore()    # the type hashes live in the lost metadata.yaml: recomputed from the types
+        for c in reader.connections:
+            if c.msgtype not in types.fielddefs:
+                types.register(get_types_from_msg(c.msgdef.data, c.msgtype))
+        conns = {c.id: writer.add_connection(c.topic, c.msgtype, typestore=types,
+                                             serialization_format=c.ext.serialization_format,
+                                             offered_qos_profiles=c.ext.offered_qos_profiles)
+                 for c in reader.connections}
+        n = 0
+        for c, t, raw in reader.messages(reader.connections):
+            writer.write(conns[c.id], t, raw)
+            n += 1
+        writer.close()
+    except Exception as err:  # rosbags raises several unrelated types for damaged files
+        raise BagError(f'{path}: {cut.name} is cut and could not be salvaged: {err}') from None
+    finally:
+        reader.close()
+        fixed.unlink()
+    if n == 0:
+        shutil.rmtree(rebuilt)
+        raise BagError(f'{path}: {cut.name} was cut before its first chunk was complete: no message to salvage')
+    os.replace(cut, path / f'{cut.name}.cut')
+    # the rebuilt bag's file is named after its folder: renamed to the bag's own name
+    info = _yaml().load((rebuilt / 'metadata.yaml').read_text())
+    name = cut.name
+    os.replace(rebuilt / info['rosbag2_bagfile_information']['relative_file_paths'][0], path / name)
+    meta = info['rosbag2_bagfile_information']
+    meta['relative_file_paths'] = [name]
+    for f in meta.get('files', []):
+        f['path'] = name
+    text = io.StringIO()
+    _yaml().dump(info, text)
+    tmp = path / '.metadata.yaml.tmp'
+    tmp.write_text(text.getvalue(), 'utf8')
+    os.replace(tmp, path / 'metadata.yaml')
+    shutil.rmtree(rebuilt)
+    return (f'{path}: salvaged a recording cut by a crash: {n} messages in its whole chunks kept, '
+            f'{len(data) - end} bytes of the last, unfinished chunk lost (the cut file is kept as {cut.name}.cut)')
+
+
+def mcap_chunks(path):
+    """The chunks of a (finished or salvaged) single-file MCAP bag: ``[(start_ns, end_ns, messages)]``
+    in file order (the crash-safety unit of :class:`BagRecorder`)."""
+    from rosbags.rosbag2.storage_mcap import McapReader
+    path = Path(path)
+    salvage(path)
+    files = [path] if path.is_file() else sorted(path.glob('*.mcap'))
+    out = []
+    for f in files:
+        r = McapReader(f)
+        r.open()
+        try:
+            out += [(c.message_start_time, c.message_end_time, sum(c.channel_count.values())) for c in r.chunks]
+        finally:
+            r.close()
+    return out
+
+
 # ---------------------------------------------------------------------- reading
 
 def _open(path):
     path = Path(path)
     if not path.exists():
         raise BagError(f'{path}: no such bag')
+    note = salvage(path)
+    if note:
+        logging.getLogger(__name__).warning(note)
     try:
         reader = AnyReader([path], default_typestore=typestore())
         reader.open()
@@ -336,6 +508,10 @@ def bag_info(path):
     {topic: {'type', 'count'}}, 'custom_data'}`` (from its metadata.yaml, via rosbags)."""
     path = Path(path)
     meta = path / 'metadata.yaml'
+    if not meta.exists() and path.exists():
+        note = salvage(path)
+        if note:
+            logging.getLogger(__name__).warning(note)
     if not meta.exists():
         raise BagError(f'{path}: no metadata.yaml (not a rosbag2 bag directory)')
     info = _yaml().load(meta.read_text())['rosbag2_bagfile_information']

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
 
-from pend_id.bagfile import BagError, BagRecorder, bag_info, read_messages, read_raw, serialize, typestore
+from pend_id.bagfile import (BagError, BagRecorder, bag_info, mcap_chunks, read_messages, read_raw,
+                             serialize, typestore)
 from pend_id.data import load_runs
 
 TS = typestore()
@@ -42,8 +43,13 @@ def test_round_trip_multi_file(tmp_path, storage):
                 bag.write('/setpoint', FLOAT, float_msg(-k), t0 + k * 10**7 + 1)
     info = bag_info(path)
     assert info['storage'] == storage
-    assert len(info['files']) == 5 and all(f.endswith('.mcap' if storage == 'mcap' else '.db3')
-                                           for f in info['files'])
+    # MCAP: one file (what Foxglove opens as one recording) of 0.5 s chunks; sqlite3: a file a chunk
+    assert len(info['files']) == (1 if storage == 'mcap' else 5)
+    assert all(f.endswith('.mcap' if storage == 'mcap' else '.db3') for f in info['files'])
+    if storage == 'mcap':
+        chunks = mcap_chunks(path)
+        assert len(chunks) == 5 and sum(c[2] for c in chunks) == 375
+        assert all(end - start < 0.5e9 for start, end, _ in chunks)
     assert info['topics'] == {'/pwm_cmd': {'type': FLOAT, 'count': 250},
                               '/setpoint': {'type': FLOAT, 'count': 125}}
     assert info['custom_data'] == {'seed': '7'}
@@ -98,18 +104,55 @@ CRASHER = textwrap.dedent('''
 ''')
 
 
-@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
-def test_sigkill_loses_only_the_open_chunk(tmp_path, storage):
+def _killed(tmp_path, storage):
     path = tmp_path / 'killed'
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
     proc = subprocess.run([sys.executable, '-c', CRASHER, str(path), storage], env=env, timeout=60)
     assert proc.returncode == -signal.SIGKILL
-    assert any(p.name.startswith('.partial') for p in path.iterdir())    # the chunk that was open
+    return path
+
+
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_sigkill_loses_only_the_open_chunk(tmp_path, storage):
+    path = _killed(tmp_path, storage)
+    if storage == 'mcap':     # one file, cut after its last flushed chunk, no summary, no metadata
+        assert [p.name for p in path.iterdir()] == ['killed.mcap']
+    else:
+        assert any(p.name.startswith('.partial') for p in path.iterdir())    # the chunk that was open
     values = [m[3].data for m in read_messages(path)]
     # everything in the closed chunks (0-2.0 s of record time), nothing half-written
     assert values == list(range(400))
     with AnyReader([path], default_typestore=TS) as reader:
         assert sum(c.msgcount for c in reader.connections) == 400
+    if storage == 'mcap':     # salvaged in place; the cut file kept
+        assert sorted(p.name for p in path.iterdir()) == ['killed.mcap', 'killed.mcap.cut', 'metadata.yaml']
+        assert bag_info(path)['message_count'] == 400
+
+
+def test_a_file_cut_inside_a_chunk_keeps_its_whole_chunks(tmp_path):
+    """Power lost while a chunk was being written: the file ends inside it. Pass criterion: a cut
+    anywhere inside chunk i (its first byte, its middle, its last byte) keeps exactly the i whole
+    chunks before it (100 values each), as a clean prefix."""
+    killed = _killed(tmp_path, 'mcap')
+    data = (killed / 'killed.mcap').read_bytes()
+    chunks, pos = [], 8
+    while pos + 9 <= len(data):           # the top-level MCAP records: opcode, length, body
+        n = int.from_bytes(data[pos + 1:pos + 9], 'little')
+        if data[pos] == 0x06:
+            chunks.append((pos, pos + 9 + n))
+        pos += 9 + n
+    assert len(chunks) == 4
+    for i, (start, end) in enumerate(chunks):
+        for cut in (start + 1, (start + end) // 2, end - 1):
+            path = tmp_path / f'cut{i}_{cut}'
+            path.mkdir()
+            (path / f'{path.name}.mcap').write_bytes(data[:cut])
+            if i == 0:
+                with pytest.raises(BagError):   # nothing whole to keep: said, not an empty bag
+                    read_messages(path)
+                continue
+            values = [m[3].data for m in read_messages(path)]
+            assert values == list(range(100 * i)), (i, cut, len(values))
 
 
 def test_refusals(tmp_path):
@@ -130,6 +173,10 @@ def test_refusals(tmp_path):
         bag.write('/x', FLOAT, float_msg(1), 2)
     with pytest.raises(BagError, match='no such bag'):
         read_messages(tmp_path / 'missing')
+    (tmp_path / 'empty').mkdir()
+    (tmp_path / 'empty' / 'empty.mcap').write_bytes(b'')
+    with pytest.raises(BagError, match='before its first chunk'):
+        read_messages(tmp_path / 'empty')
 
 
 def test_custom_type_registered_from_its_definition(tmp_path):
@@ -167,7 +214,7 @@ def test_threaded_writer_accepts_calls_from_any_thread(tmp_path, storage):
     bag.close()
     info = bag_info(path)
     assert {t: v['count'] for t, v in info['topics'].items()} == {'/t0': 200, '/t1': 200, '/t2': 200}
-    assert len(info['files']) == 10
+    assert len(info['files']) == (1 if storage == 'mcap' else 10)
     for i in range(3):
         assert [m[3].data for m in read_messages(path, [f't{i}'])] == list(range(200))
 
@@ -195,3 +242,12 @@ def test_offered_qos_profiles_are_stored_for_bag_play(tmp_path):
     (q,) = topics['/pwm_cmd']['offered_qos_profiles']
     assert (q['history'], q['depth'], q['reliability'], q['durability']) == ('keep_last', 1, 'best_effort', 'volatile')
     assert topics['/setpoint']['offered_qos_profiles'] in ('', [])       # no publisher known: none claimed
+
+
+def test_split_mcap_keeps_the_one_file_per_chunk_layout(tmp_path):
+    path = tmp_path / 'split'
+    with BagRecorder(path, 'mcap', chunk_duration=0.5, split=True) as bag:
+        for k in range(250):
+            bag.write('/pwm_cmd', FLOAT, float_msg(k), 10**9 + k * 10**7)
+    assert len(bag_info(path)['files']) == 5
+    assert [m[3].data for m in read_messages(path)] == list(range(250))

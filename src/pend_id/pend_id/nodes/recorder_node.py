@@ -2,8 +2,9 @@
 
 Each topic is subscribed as soon as a publisher makes its type known, with ``raw=True``: the bag holds
 the serialized messages exactly as they came off the wire, stamped with their receive time. The bag is
-split into files of ``chunk_duration`` s (:class:`pend_id.bagfile.BagRecorder`): Ctrl-C or SIGTERM closes
-it cleanly; after a SIGKILL all but the last ``chunk_duration`` (+0.1) s are still readable.
+one MCAP file flushed every ``chunk_duration`` s (a file per chunk with sqlite3;
+:class:`pend_id.bagfile.BagRecorder`): Ctrl-C or SIGTERM closes it cleanly; after a SIGKILL the readers
+salvage all but the last ``chunk_duration`` (+0.1) s.
 
 Parameters (read-only, set at start): ``topics`` (string[]), ``bag`` (output folder; empty: a new
 ``rec_<UTC time>`` folder in ``bag_folder``), ``bag_folder``, ``storage`` (mcap | sqlite3),
