@@ -166,7 +166,14 @@ def _project(prob, r0, S, idx, others=(), e=None):
     e = np.zeros((M, 4)) if e is None else e
     Sf = S[:, fit, :]
     A = np.einsum('nmi,nmj->nij', Sf, Sf) + P[:, :, None] * np.eye(4)
-    Ainv = np.linalg.inv(A)
+    try:
+        Ainv = np.linalg.inv(A)
+    except np.linalg.LinAlgError:
+        # a window whose sensitivities overflowed (a prediction that left every bound): no step there
+        bad = ~np.all(np.isfinite(A), axis=(1, 2))
+        A[bad] = np.eye(4)
+        Ainv = np.linalg.pinv(A)
+        Ainv[bad] = 0.0
 
     def step(r):
         return -np.einsum('nij,nj->ni', Ainv, np.einsum('nmi,nm->ni', Sf, r[:, fit]) + P * e)
@@ -268,7 +275,8 @@ def _projected(prob, p, s_prior, s, sub, npar):
     B = (np.stack([np.where(ok[:, None], Rp[j] - r_lin,
                             np.concatenate([Rj[j] - r0, zeros], axis=1)) / (hp[j] / prob.scale[j])
                    for j in range(npar)], axis=-1) if npar else None)
-    return r_fin, B, s + frac[:, None] * d, linear
+    # (not s + frac * d: a window without a step may have a non-finite d, and 0 * inf is nan)
+    return r_fin, B, np.where(frac[:, None] > 0, s + frac[:, None] * d, s), linear
 
 
 def _corrected(prob, p, s0, sub, npar):
@@ -280,7 +288,8 @@ def _corrected(prob, p, s0, sub, npar):
         if not len(todo):
             break
         r2, B2, s2, lin2 = _projected(prob, p, s0[todo], s[todo], sub[todo], npar)
-        better = np.sum(r2 ** 2, axis=1) < np.sum(r[todo] ** 2, axis=1)
+        with np.errstate(over='ignore', invalid='ignore'):
+            better = np.sum(r2 ** 2, axis=1) < np.sum(r[todo] ** 2, axis=1)
         upd = todo[better]
         r[upd] = r2[better]
         s[upd] = s2[better]
