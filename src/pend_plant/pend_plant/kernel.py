@@ -243,6 +243,19 @@ def _input_params(codes, P):
 
 
 @njit(cache=True)
+def _drive_force(pl, cmd, width):
+    """Force (N) of one command (% PWM) through the dead band, the saturation and the gain."""
+    if width > 0.0:
+        cmd = 0.0 if abs(cmd) <= width else cmd - width * _sign(cmd)
+    sat = pl[7]
+    if cmd > sat:
+        cmd = sat
+    elif cmd < -sat:
+        cmd = -sat
+    return pl[6] * cmd
+
+
+@njit(cache=True)
 def run(pl, codes, P, s0, fa0, u, k0, Ts, h, X, Fout):
     """Simulate commands u[k0:] (% PWM, one per period Ts) from state s0.
 
@@ -263,18 +276,19 @@ def run(pl, codes, P, s0, fa0, u, k0, Ts, h, X, Fout):
         fsum = 0.0
         for i in range(n_sub):
             if delay > 0.0:
-                kd = k0 + int(math.floor((k * Ts + i * h - delay) / Ts + 1e-9))
-                cmd = u[kd] if kd >= 0 else 0.0
+                # the delayed command may switch inside this step: the time-weighted mean force
+                # (exact in impulse; the delay acts continuously, not rounded to the step h)
+                pos = (k * Ts + i * h - delay) / Ts
+                ka = int(math.floor(pos + 1e-9))
+                end = pos + h / Ts
+                kb = int(math.floor(end - 1e-9))
+                fc = _drive_force(pl, u[k0 + ka] if k0 + ka >= 0 else 0.0, width)
+                if kb > ka:
+                    phi = (end - kb) * Ts / h
+                    fb = _drive_force(pl, u[k0 + kb] if k0 + kb >= 0 else 0.0, width)
+                    fc = (1.0 - phi) * fc + phi * fb
             else:
-                cmd = u[k0 + k]
-            if width > 0.0:
-                cmd = 0.0 if abs(cmd) <= width else cmd - width * _sign(cmd)
-            sat = pl[7]
-            if cmd > sat:
-                cmd = sat
-            elif cmd < -sat:
-                cmd = -sat
-            fc = pl[6] * cmd
+                fc = _drive_force(pl, u[k0 + k], width)
             if tau > 0.0:  # exact first-order response to a constant target over the step
                 f = fc + (fa - fc) * (tau / h) * (1.0 - decay)
                 fa = fc + (fa - fc) * decay

@@ -167,3 +167,16 @@ def test_encoder_quantization_reports_whole_counts():
     counts = r.theta / (2 * math.pi / 2400)
     np.testing.assert_allclose(counts, np.round(counts), atol=1e-9)
     assert np.max(np.abs(r.theta - r.states[:, 2])) <= math.pi / 2400 + 1e-12
+
+
+def test_a_delay_between_two_integration_steps_acts_continuously():
+    """The delayed command switches inside an integration step (2.5 ms): that step gets the
+    time-weighted force, so the cart's speed one period after a command step falls linearly with
+    the delay (an impulse F (T - d)), not in 2.5 ms stairs (the earlier kernel gave 5.5 and 7 ms the
+    same response; a fit could not resolve a delay between its steps)."""
+    u = np.concatenate([np.zeros(3), np.full(3, 20.0)])
+    delays = np.linspace(5.0e-3, 7.5e-3, 11)
+    v = np.array([run([make_effect('input_delay', delay=d)], u, hanging()).states[4, 1] for d in delays])
+    assert np.all(np.diff(v) < 0)
+    line = np.polyval(np.polyfit(delays, v, 1), delays)
+    assert np.max(np.abs(v - line)) < 0.01 * (v[0] - v[-1])

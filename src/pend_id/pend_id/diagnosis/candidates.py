@@ -60,7 +60,16 @@ def data_scales(model, runs):
             'dv': max(res['x'], 1e-6) / Ts, 'dw': max(res['theta'], 1e-6) / Ts,
             'M': p.cart_mass + p.pole_mass, 'J': p.pole_inertia + p.pole_mass * p.pole_com_distance ** 2,
             'mgl': p.pole_mass * p.gravity * p.pole_com_distance, 'v': max(_rms(v), 1e-3),
-            'w': max(_rms(w), 1e-3), 'Ts': runs[0].Ts}
+            'w': max(_rms(w), 1e-3), 'Ts': runs[0].Ts, **seen_timing(runs)}
+
+
+def seen_timing(runs):
+    """The drive's timing read off the data before any model (:func:`.smoothing.input_shape`, the
+    median over the runs): {'seen_delay': s, 'seen_lag': s}; a start of the delay and lag fits."""
+    from .smoothing import input_shape
+    sh = [input_shape(r) for r in runs]
+    return {'seen_delay': float(np.median([h['delay'] for h in sh])),
+            'seen_lag': float(np.median([h['tau'] for h in sh]))}
 
 
 def grid(effect_id, s, dt):
@@ -80,10 +89,15 @@ def grid(effect_id, s, dt):
         'actuator_lag': {'tau': [Ts * k for k in (0.5, 2.0, 6.0)]},
         'belt_backlash': {'gap': [k * 1e-3 for k in (0.5, 2.0, 5.0)]},
     }
+    if s.get('seen_lag', 0.0) > 0.0:
+        g['actuator_lag']['tau'].append(s['seen_lag'])
     if effect_id == 'input_delay':
         from .prediction import KPRE
         n = int(round((KPRE - 2) * Ts / dt))
-        return {'delay': [k * dt for k in range(1, n + 1)]}
+        d = [k * dt for k in range(1, n + 1)]
+        if 0.0 < s.get('seen_delay', 0.0) < (KPRE - 2) * Ts:
+            d.append(s['seen_delay'])
+        return {'delay': d}
     if effect_id in g:
         return g[effect_id]
     # an effect this module has no specific scale for: its declared default, and 1/3, 3 times it
@@ -111,7 +125,8 @@ NONSMOOTH = ('cart_coulomb.b_c', 'cart_stribeck.b_s', 'pole_coulomb.b_c', 'pole_
 refines them by a profile search (:meth:`.session.Session.fit`, ``polish``)."""
 
 DISCRETE = {'input_delay.delay'}
-"""Parameters with a piecewise-constant effect on the prediction (resolved on the grid only)."""
+"""Parameters searched on a grid first (the cost of a delay has a valley per sample period), then
+refined with the others (the kernel applies a delay continuously, not on its step)."""
 
 
 LEVELS = {'cart_coulomb': 'b_c', 'cart_stribeck': 'b_s', 'pole_coulomb': 'b_c', 'pole_stribeck': 'b_s',
@@ -210,10 +225,9 @@ def fit_candidate(session, base_fit, effect_id, scales, max_iter=20):
             costs.append(f.sse)
         p = pts[int(np.argmin(costs))]
         m = model.with_effects(make_effect(effect_id, **p))
-        best = session.fit(m, names=tuple(free + cont), s0=base_fit.s0, bounds=bounds(effect_id, scales),
+        best = session.fit(m, names=tuple(free + cont + disc), s0=base_fit.s0,
+                           bounds={**bounds(effect_id, scales), **_around(m, disc, session.dt)},
                            max_iter=max_iter)
-        best.std.update({n: session.dt / math.sqrt(12.0) for n in disc})
-        best.params.update({n: m.get(n) for n in disc})
     else:
         first = pts[0]
         m = model.with_effects(make_effect(effect_id, **first))
@@ -222,6 +236,11 @@ def fit_candidate(session, base_fit, effect_id, scales, max_iter=20):
         best = session.fit(m, names=tuple(free + cont), starts=st, s0=base_fit.s0,
                            bounds=bounds(effect_id, scales), max_iter=max_iter, profile=tuple(free))
     return best
+
+
+def _around(model, names, dt):
+    """Bounds of a gridded parameter's refinement: one grid step either side of its grid value."""
+    return {n: (max(model.get(n) - dt, 0.0), model.get(n) + dt) for n in names}
 
 
 TOP_K = 3
@@ -239,7 +258,7 @@ def _evidence(session, base_fit, f, eid, base_val, refined):
     if val is not None and base_val is not None and base_val['sse'] > 0:
         gain = 1.0 - val['sse'] / base_val['sse']
     eff_params = {f'{eid}.{p.name}': float(f.model.get(f'{eid}.{p.name}')) for p in CATALOG[eid].params}
-    std = {k: f.std.get(k, session.dt / math.sqrt(12.0) if k in DISCRETE else None) for k in eff_params}
+    std = {k: f.std.get(k) for k in eff_params}
     converged, message = bool(f.converged), f.message
     if score < -0.01:   # adding an effect cannot make the best fit worse: the estimator failed
         converged = False
@@ -402,7 +421,7 @@ def estimate_notes(eid, params, model, scales, dt):
             lo, hi = max(lo, b[k][0]), min(hi, b[k][1])
         if np.isclose(v, lo, rtol=1e-3, atol=0) or np.isclose(v, hi, rtol=1e-3, atol=0):
             notes[k] = f'at the bound of its search ({lo:.3g}..{hi:.3g}): the data push it there'
-        elif k not in DISCRETE and any(np.isclose(v, gv, rtol=1e-6, atol=0) for gv in g.get(name, ())):
+        elif any(np.isclose(v, gv, rtol=1e-6, atol=0) for gv in g.get(name, ())):
             notes[k] = 'on a point of its starting grid: the optimiser did not move it'
     return notes
 

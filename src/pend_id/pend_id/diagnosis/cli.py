@@ -202,12 +202,27 @@ def _print_nominal(noms, n=4):
               f'(nominal {c["nominal"]:.4g}){bound}{flag}')
 
 
+def _print_timing(timing):
+    """One line on when the command acts, as the positions show it (before any model)."""
+    late = {n: t for n, t in timing.items() if t['delay'] > 0 or t['tau'] > 0}
+    if not timing:
+        return
+    if not late:
+        print('drive timing seen in the data: the command acts at once (within the encoders\' resolution)')
+        return
+    kinds = ', '.join(f'{n}: ' + (f'{1e3 * t["delay"]:.1f} ms delay' if t['delay'] > 0 else f'{1e3 * t["tau"]:.1f} ms lag')
+                      for n, t in late.items())
+    print(f'drive timing seen in the data (the window origins use it): {kinds}'
+          + ('' if len(late) == len(timing) else f'; the other {len(timing) - len(late)} run(s): at once'))
+
+
 def _run_diagnose(args):
     from . import api, report
     runs = _runs(args)
     res = api.diagnose(runs, args.model, include=args.include, exclude=args.exclude, progress=_progress,
                        exclude_inconsistent=args.exclude_inconsistent, **_kw(args))
     _print_consistency(res)
+    _print_timing(res.get('drive_timing') or {})
     print(f'{res["model"]}: ' + (f'missing effect found: {res["best"]}' if res['needed']
                                  else 'no candidate effect is worth adding'))
     _print_candidates(res['candidates'])
