@@ -28,7 +28,6 @@ its gravity torque m g l, the measured rms cart and pole speeds, and the sample 
 ``encoder_quantization`` is not a candidate: quantisation is a property of the sensors, read from
 the data (:func:`resolution`), not a dynamic effect the prediction can be improved by.
 """
-import math
 
 import numpy as np
 
