@@ -122,7 +122,7 @@ def input_shape(run):
     if len(x) >= 4 * _window(len(x), float(run.Ts), SPAN_S) and np.ptp(x) > 0:
         r0 = _x_residual(run, 0.0, 0.0)
         if r0 > 0:
-            best = (1.0, 0.0, 0.0)
+            best = (1.0, 0.0, 0)
             for grid, which in ((SHAPE_DELAYS_S, 0), (SHAPE_LAGS_S, 1)):
                 cost = [_x_residual(run, *((g, 0.0) if which == 0 else (0.0, g))) / r0 for g in grid]
                 i = int(np.argmin(cost))
