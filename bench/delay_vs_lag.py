@@ -1,17 +1,17 @@
-"""Benchmark: why a short input delay is taken for an actuator lag (a known failure, docs/diagnosis.md).
+"""Benchmark: a short input delay against an actuator lag, with and without the drive's timing in
+the window origins (docs/diagnosis.md, "Where each window starts").
 
-Data: one campaign realisation made by PyBullet (labsim, no code shared with the estimator):
-a hidden input delay of 7.1 ms (realisation seed 100003 of ``bench/diagnosis_campaign.py``), three
-closed-loop runs of 20 s. With utfpr2022 at the true actuator gain, prints the estimation cost and
-the held-out prediction error of a range of delays and lags relative to the model without either.
-What it shows: (1) the estimator's integrator switches a delayed command at its 2.5 ms steps, so
-a delay of 7.1 ms acts as 7.5 ms (the same cost) and the delay is resolved on that grid only;
-(2) the true delay is not where the cost is lowest, and a lag of 5-7 ms fits better than any delay.
-Suspected, not yet tested: the smoothed window origins assume the command acts at once (its double
-integral is a regressor of the local fit), which biases them when it acts late. The fixes to try:
-a delay applied within a step (the time-weighted force of the step in which it switches, as the
-PyBullet generator does) fitted as a continuous parameter, and origins smoothed with the
-candidate's delay.
+Data: campaign realisations made by PyBullet and the hybrid engine (labsim, no code shared with the
+estimator): a hidden input delay of 7.1 ms (seed 100003, PyBullet) and a hidden actuator lag of
+7.9 ms (seed 100003, hybrid), three closed-loop runs of 20 s each. With utfpr2022 at the true
+actuator gain, prints the estimation cost and the held-out prediction error of a range of delays
+and lags relative to the model without either, twice: origins smoothed as if the command acted at
+once (the earlier method), and with the timing read off the data (``smoothing.input_shape``).
+
+What it showed before the fix: on the delay recording a lag of 5-7 ms fitted better than any delay,
+the true delay was not where the cost was lowest, and the campaign named the delay in 2 of 10
+realisations. The origins were the cause: with the labsim engine's true states as origins the true
+delay's cost is 1 % of the baseline's, with the smoothed ones 67 %.
 
     python bench/delay_vs_lag.py
 """
@@ -31,24 +31,45 @@ from pend_plant.model import load_model  # noqa: E402
 
 from pend_id.data import THESIS_ANGLE_LIMIT_PCT, load_runs, select  # noqa: E402
 from pend_id.diagnosis.session import Session  # noqa: E402
+from pend_id.diagnosis.smoothing import input_shape  # noqa: E402
+
+CASES = (('input_delay', 100003, 'bullet'), ('actuator_lag', 100003, 'hybrid'))
+ROWS = [('input_delay', 'delay', v) for v in (2.5e-3, 5e-3, 7.5e-3, 10e-3)] + \
+       [('actuator_lag', 'tau', v) for v in (2e-3, 5e-3, 8e-3, 12e-3)]
+
+
+def table(runs, base, timing):
+    s = Session(runs, timing=timing)
+    s.set_weights_from(base)
+    e0, p0 = s.fit(base, names=()).sse, s.prediction(base)['sse']
+    out = {}
+    for eff, name, v in ROWS:
+        m = base.with_effects(make_effect(eff, **{name: v}))
+        out[(eff, v)] = (s.fit(m, names=()).sse / e0, s.prediction(m)['sse'] / p0)
+    return out
 
 
 def main():
-    folder = Path(os.environ.get('LABSIM_CACHE', tempfile.mkdtemp())) / 'input_delay_bullet_100003'
-    truth = realise.realise('input_delay', 100003, folder, 'bullet')
-    runs = select(load_runs(folder), THESIS_ANGLE_LIMIT_PCT)
-    base = load_model('utfpr2022').with_params({'actuator.gain': truth['gain']})
-    s = Session(runs)
-    s.set_weights_from(base)
-    e0, p0 = s.fit(base, names=()).sse, s.prediction(base)['sse']
-    print(f'hidden input delay {1e3 * truth["params"]["input_delay.delay"]:.1f} ms (PyBullet), '
-          f'gain {truth["gain"]:.4f} N/%; relative to no delay and no lag:')
-    rows = [('input_delay', 'delay', v) for v in (2.5e-3, 5e-3, truth['params']['input_delay.delay'], 10e-3)]
-    rows += [('actuator_lag', 'tau', v) for v in (2e-3, 5e-3, 7e-3)]
-    for eff, name, v in rows:
-        m = base.with_effects(make_effect(eff, **{name: v}))
-        print(f'  {eff:13s} {1e3 * v:5.1f} ms: estimation cost {s.fit(m, names=()).sse / e0:.2f}, '
-              f'held-out error {s.prediction(m)["sse"] / p0:.2f}')
+    cache = Path(os.environ.get('LABSIM_CACHE', tempfile.mkdtemp()))
+    for effect, seed, gen in CASES:
+        folder = cache / f'{effect}_{gen}_{seed}'
+        truth = realise.realise(effect, seed, folder, gen)
+        runs = select(load_runs(folder), THESIS_ANGLE_LIMIT_PCT)
+        base = load_model('utfpr2022').with_params({'actuator.gain': truth['gain']})
+        (k, v), = truth['params'].items()
+        seen = [input_shape(r) for r in runs]
+        print(f'hidden {k} = {1e3 * v:.1f} ms ({gen}), gain {truth["gain"]:.4f} N/%; timing read off the '
+              'runs: ' + ', '.join(f'{1e3 * t["delay"]:.1f} ms delay' if t['delay'] else f'{1e3 * t["tau"]:.1f} ms lag'
+                                   for t in seen))
+        at_once, timed = table(runs, base, False), table(runs, base, True)
+        print('  relative to no delay and no lag: estimation cost, held-out error  '
+              '[origins as if at once | with the timing]')
+        for eff, _, val in ROWS:
+            a, b = at_once[(eff, val)], timed[(eff, val)]
+            print(f'  {eff:13s} {1e3 * val:5.1f} ms: {a[0]:5.2f} {a[1]:5.2f} | {b[0]:5.2f} {b[1]:5.2f}')
+        for name, t in (('as if at once', at_once), ('with the timing', timed)):
+            best = min(t, key=lambda r: t[r][1])
+            print(f'  best held-out, origins {name}: {best[0]} {1e3 * best[1]:.1f} ms')
     return 0
 
 

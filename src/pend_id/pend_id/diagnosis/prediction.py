@@ -85,17 +85,20 @@ def _velocity_guess(pos, Ts):
     return float(np.polyfit(t, pos[:k], min(2, k - 1))[-2])
 
 
-def make_windows(runs, horizon_s, *, lookback_s=0.0, stride_s=None, min_fraction=0.5, smoothed=False):
+def make_windows(runs, horizon_s, *, lookback_s=0.0, stride_s=None, min_fraction=0.5, smoothed=False,
+                 timing=True):
     """Cut ``runs`` into windows of ``horizon_s`` seconds (after ``lookback_s`` seconds of state fit).
 
     ``stride_s`` defaults to the window length (non-overlapping). Windows of a run shorter than a
     full window are kept (masked) if they hold at least ``min_fraction`` of it. ``smoothed``: the
     initial states are the smoothed measured states (:func:`.smoothing.smoothed_states`) and the
-    first sample (the origin itself) is not scored.
+    first sample (the origin itself) is not scored; ``timing``: with the drive's timing read off each
+    run (:func:`.smoothing.input_shape`; False: as if the command acted at once, an ablation).
     """
     if smoothed:
         from .smoothing import smoothed_states
-        states, stds = zip(*[smoothed_states(r, with_std=True) for r in runs])
+        states, stds = zip(*[smoothed_states(r, with_std=True, shape='auto' if timing else None)
+                             for r in runs])
     SD = []
     if not runs:
         raise ValueError('no runs to cut into windows')
@@ -163,9 +166,16 @@ def measured_initial_states(W):
     return s0
 
 
-def backlash(x, gap, y0):
-    """Play operator on predicted cart positions x (N, n+1), the pulley reading starting at y0 (N,)."""
+def backlash(x, gap, y0, side=0.0):
+    """Play operator on predicted cart positions x (N, n+1), the pulley reading starting at y0 (N,).
+
+    ``side`` (N,): where the cart sits in the play at the start, -1..1 (+1: at the +x edge, as
+    after moving toward +x). The window's origin is the smoothed *reading*; a cart that has been
+    moving drags the pulley from one edge of the play, half a gap ahead of the reading. Starting
+    it in the middle (side 0) would make every moving window's reading stall for half a gap at
+    its start, a cost the gap does not have, and the gap came out about half its size."""
     half = 0.5 * np.asarray(gap, float)
+    x = x + (np.asarray(side, float) * half)[..., None]
     out = np.empty_like(x)
     last = np.clip(np.asarray(y0, float), x[:, 0] - half, x[:, 0] + half)
     for i in range(x.shape[1]):
@@ -233,5 +243,6 @@ class Predictor:
         elif self.model.has('belt_backlash'):
             gap = np.full(M, self.model.effect('belt_backlash')['gap'])
         if gap is not None:
-            yhat[:, :, 0] = backlash(yhat[:, :, 0], gap, W.y[idx, 0, 0])
+            # the cart sits at the edge of the play it last moved toward (the origin's rate sign)
+            yhat[:, :, 0] = backlash(yhat[:, :, 0], gap, W.y[idx, 0, 0], np.sign(s0[:, 1]))
         return yhat, X

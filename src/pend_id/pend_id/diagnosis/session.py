@@ -109,16 +109,18 @@ class Session:
 
     ``horizon_s``: estimation window length (s); ``dt``: the estimator's RK4 step (s, divides Ts);
     ``holdout``: split off validation data; ``nuisance=False``: initial states fixed at the
-    measured ones (ablation, not for use); ``progress``: callable(str) for long work.
+    measured ones (ablation, not for use); ``progress``: callable(str) for long work; ``timing``:
+    origins smoothed with the drive's timing read off the data (False: an ablation).
     """
 
     def __init__(self, runs, *, horizon_s=0.25, dt=2.5e-3, holdout=True, nuisance=None,
-                 lookback_s=LOOKBACK_S, progress=None, states='smoothed'):
+                 lookback_s=LOOKBACK_S, progress=None, states='smoothed', timing=True):
         if not runs:
             raise ValueError('no runs')
         if states not in STATES:
             raise ValueError(f"states must be one of {', '.join(STATES)}, not {states!r}")
         self.smoothed = states == 'smoothed'
+        self.timing = timing
         nuisance = (states == 'estimated') if nuisance is None else nuisance
         self.runs = list(runs)
         self.horizon_s = horizon_s
@@ -127,7 +129,7 @@ class Session:
         self.lookback_s = lookback_s
         self.progress = progress or (lambda msg: None)
         self.est_runs, self.val_runs = split_runs(self.runs, holdout)
-        self.W = make_windows(self.est_runs, horizon_s, smoothed=self.smoothed)
+        self.W = make_windows(self.est_runs, horizon_s, smoothed=self.smoothed, timing=timing)
         self.weights = None
         self.n_sim = 0
         self._val_windows = {}
@@ -142,7 +144,7 @@ class Session:
         for est, val in fold_splits(self.runs):
             f = copy.copy(self)
             f.est_runs, f.val_runs = est, val
-            f.W = make_windows(est, self.horizon_s, smoothed=self.smoothed)
+            f.W = make_windows(est, self.horizon_s, smoothed=self.smoothed, timing=self.timing)
             f._val_windows = {}
             f._idx = None
             f.n_sim = 0
@@ -269,7 +271,7 @@ class Session:
             runs = {'val': self.val_runs, 'est': self.est_runs, 'all': self.runs}[which]
             lookback = self.lookback_s
             self._val_windows[key] = make_windows(runs, horizon_s, lookback_s=lookback, stride_s=horizon_s,
-                                                  smoothed=self.smoothed) if runs else None
+                                                  smoothed=self.smoothed, timing=self.timing) if runs else None
         return self._val_windows[key]
 
     def prediction(self, model, horizon_s=None, which='val'):
