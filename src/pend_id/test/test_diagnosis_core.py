@@ -34,6 +34,21 @@ def test_backlash_operator_matches_the_plant_sensor():
     assert np.allclose(ours, ref)
 
 
+def test_a_window_of_a_moving_cart_starts_at_the_edge_of_the_play():
+    """A cart moving toward +x drags the pulley from the play's +x edge: from a window origin read
+    at the pulley, the reading follows at once (side +1), where a centred start (side 0) stalls it
+    for half the gap; reversing, it stands still for the whole gap."""
+    gap = 2e-3
+    x = 0.4 + np.concatenate([np.linspace(0, 3e-3, 31), 3e-3 - np.linspace(0, 3e-3, 31)[1:]])[None, :]
+    y0 = np.array([0.4])
+    at_edge = backlash(x, gap, y0, side=np.array([1.0]))[0]
+    centred = backlash(x, gap, y0)[0]
+    np.testing.assert_allclose(at_edge[:31], x[0, :31], atol=1e-15)       # follows from the start
+    assert np.all(centred[:10] == 0.4) and centred[30] == pytest.approx(x[0, 30] - gap / 2)
+    assert np.all(at_edge[31:51] == at_edge[30])                           # the reversal: the whole gap
+    assert at_edge[-1] == pytest.approx(x[0, -1] + gap)
+
+
 def test_windows_cover_the_runs_and_prediction_masks_hide_the_fitted_part():
     runs = list(nominal_runs())
     W = make_windows(runs, 0.25)

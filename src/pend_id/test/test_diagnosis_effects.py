@@ -66,9 +66,7 @@ def test_every_dynamic_effect_of_the_catalog_is_tested():
     assert dynamic | {'belt_backlash'} == set(HIDDEN)
 
 
-KNOWN_FAILING = {
-    'belt_backlash': 'named first, held-out gain 71 %, but the gap comes out 1.47 mm for 2 mm (26 %, tolerance 25 %)',
-}
+KNOWN_FAILING = {}
 """Cases that fail with the smoothed-origin estimator (criteria unchanged; docs/diagnosis.md lists
 them). Strict: a case that starts passing must be moved out of this list."""
 

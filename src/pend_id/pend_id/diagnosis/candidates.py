@@ -448,10 +448,12 @@ DRY = ('coulomb', 'stribeck', 'deadband')
 
 PAIRS = {
     frozenset(('actuator_lag', 'input_delay')):
-        ('a PWM sine sweep up to a few tens of Hz with the cart held near the middle (a lag attenuates '
-         'the drive as 1/sqrt(1 + (2 pi f tau)^2), a delay only shifts its phase), or a PWM step logged '
-         'at 1 kHz or faster (a lag builds the force up, a delay holds it off and then applies it all): '
-         'at lags and delays near the 10 ms sample period both are one phase lag to position data'),
+        ('the drive timing diagnose reads off the positions (drive_timing: a delay or a lag, whichever '
+         'bends the motion where it bends) tells them apart where each command step moves the cart by '
+         'several encoder counts; where it reads nothing, a PWM sine sweep up to a few tens of Hz with '
+         'the cart held near the middle (a lag attenuates the drive as 1/sqrt(1 + (2 pi f tau)^2), a '
+         'delay only shifts its phase), or a PWM step logged at 1 kHz or faster (a lag builds the force '
+         'up, a delay holds it off and then applies it all)'),
 }
 """Experiments that separate pairs the catalog does not declare as aliases but the data often
 cannot tell apart."""
