@@ -71,3 +71,9 @@ def test_the_drive_timing_is_read_off_the_data(delay, tau):
 def test_a_command_acting_at_once_reads_as_no_timing():
     run, _ = _cart(seed=5)
     assert input_shape(run) == {'delay': 0.0, 'tau': 0.0, 'ratio': 1.0}
+
+
+def test_a_run_without_a_cart_has_no_drive_timing():
+    run = SimpleNamespace(name='arm', t=np.arange(100) * 0.1, Ts=0.1, u=np.full(100, 6.0), x=None,
+                          theta=np.zeros(100))
+    assert input_shape(run) == {'delay': 0.0, 'tau': 0.0, 'ratio': 1.0}

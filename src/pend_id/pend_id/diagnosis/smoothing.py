@@ -113,6 +113,8 @@ def input_shape(run):
     over the residual with the command acting at once} (see the module's docstring). Both zero
     where no timing lowers the residual by ``SHAPE_GAIN``, where the best sits at the longest delay
     or lag searched, or where the run is too short to tell (under four smoothing spans)."""
+    if getattr(run, 'x', None) is None:          # a plant without a cart (the arm): no drive to time
+        return {'delay': 0.0, 'tau': 0.0, 'ratio': 1.0}
     x = np.asarray(run.x, float)
     key = (getattr(run, 'name', ''), len(x), float(run.Ts), hash(x.tobytes()),
            hash(np.asarray(run.u, float).tobytes()))
