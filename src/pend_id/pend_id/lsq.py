@@ -69,6 +69,10 @@ def levenberg_marquardt(fun, jac, x0, *, lower=None, upper=None, feasible=None, 
         return LSQResult(x, cost, r, aux, H, 0, evals, True, 'no free parameters')
     while True:
         J = jac(x, r, aux)
+        with np.errstate(invalid='ignore'):
+            bad = ~np.all(np.isfinite(J), axis=1) | (np.max(np.abs(J), axis=1, initial=0.0) > 1e100)
+        if bad.any():   # residuals whose sensitivity overflowed (a diverging simulation): left out
+            J = np.where(bad[:, None], 0.0, J)
         g = J.T @ r
         H = J.T @ J
         diag = np.diag_indices_from(H)
@@ -128,4 +132,6 @@ def covariance(result, n_residuals, n_params=None):
     """Parameter covariance sigma^2 (J^T J)^-1 with sigma^2 = S / (residuals - parameters)."""
     k = len(result.x) if n_params is None else n_params
     sigma2 = result.cost / max(n_residuals - k, 1)
+    if not np.all(np.isfinite(result.H)):     # a Jacobian with non-finite entries: no covariance
+        return np.full_like(result.H, np.nan)
     return sigma2 * np.linalg.pinv(result.H)

@@ -1,0 +1,23 @@
+"""The one least-squares engine (pend_id.lsq): behaviour a fit relies on when data misbehave."""
+import numpy as np
+
+from pend_id.lsq import covariance, levenberg_marquardt
+
+
+def _fun(x):
+    return np.array([x[0] - 1.0, x[1] + 2.0, 0.0]), None
+
+
+def test_a_residual_whose_sensitivity_overflows_is_left_out_not_fatal():
+    """A diverging window's finite-difference row can be nan, inf or astronomically large: the fit
+    goes on without that row (it crashed in SVD before: 1 of 150 campaign realisations)."""
+    for row in ([np.nan, np.inf], [1e200, -1e200]):
+        res = levenberg_marquardt(_fun, lambda x, r, a: np.array([[1.0, 0.0], [0.0, 1.0], row]), np.zeros(2))
+        np.testing.assert_allclose(res.x, [1.0, -2.0], atol=1e-9)
+        assert np.all(np.isfinite(covariance(res, 3)))
+
+
+def test_a_hessian_that_is_not_finite_gives_an_unknown_covariance():
+    res = levenberg_marquardt(_fun, lambda x, r, a: np.eye(3, 2), np.zeros(2), max_iter=0)
+    res.H[0, 0] = np.nan
+    assert np.all(np.isnan(covariance(res, 3)))
