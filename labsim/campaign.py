@@ -244,6 +244,10 @@ def parser():
     p.add_argument('--add-visibility', metavar='RESULTS',
                    help='only add oracle_gain (see visibility) to the records of a results JSON made '
                         'before it existed, from the cached data, and print the table')
+    p.add_argument('--redo-errors', metavar='RESULTS',
+                   help='re-evaluate only the realisations of a results JSON that raised an error (after '
+                        'a fix), with this checkout\'s code; the others are kept, the fix is noted in '
+                        'the config (redone, at_commit)')
     return p
 
 
@@ -255,6 +259,8 @@ def main(argv=None):
         p.error(f'unknown effect(s) {bad}; known: {", ".join(CASES)}')
     if a.add_visibility:
         return _add_visibility(a.add_visibility)
+    if a.redo_errors:
+        return _redo_errors(a.redo_errors)
     if a.jobs > 1:     # one core per worker: numba's own threads would only fight over the 2 cores
         os.environ.setdefault('NUMBA_NUM_THREADS', '1')
     tasks = [(e, s, g, a.cache, not a.no_fit) for e, s, g in plan(a.effects, a.n, a.seed)]
@@ -301,6 +307,33 @@ def main(argv=None):
     print(f'lab re-draws: {rd} over {nd} realisations ({100 * rd / max(rd + nd, 1):.1f} % of draws failed)')
     print(f'campaign run time {res["elapsed_s"]:.0f} s ({res["elapsed_s"] / max(len(records), 1):.0f} s per '
           f'realisation); results in {a.out}')
+    return 0
+
+
+def _redo_errors(path):
+    import subprocess
+    res = json.loads(Path(path).read_text())
+    cfg = res['config']
+    try:
+        commit = subprocess.run(['git', 'rev-parse', '--short', 'HEAD'], capture_output=True, text=True,
+                                cwd=Path(__file__).resolve().parent, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        commit = 'unknown'
+    redone = []
+    for i, rec in enumerate(res['records']):
+        if 'error' not in rec:
+            continue
+        new = _task((rec['effect'], rec['seed'], rec['generator'], cfg['cache'], cfg['fit']))
+        new['redone_after'] = rec['error']
+        res['records'][i] = new
+        redone.append(f'{rec["effect"]} {rec["generator"]} {rec["seed"]}')
+        print(f'{redone[-1]}: was {rec["error"]}; now ' + (new.get('error') or f'top1={new.get("top1")}'), flush=True)
+    cfg.setdefault('redone', []).append({'at_commit': commit, 'realisations': redone})
+    res['summary'] = summarise(res['records'])
+    tmp = Path(path + '.tmp')
+    tmp.write_text(json.dumps(res, indent=1, default=float))
+    os.replace(tmp, path)
+    print(table(res['summary']))
     return 0
 
 
