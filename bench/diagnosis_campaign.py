@@ -44,6 +44,9 @@ if __name__ == '__main__':
     t0 = time.perf_counter()
     rc = campaign.main(argv)
     wall = time.perf_counter() - t0
+    a = campaign.parser().parse_args(argv)
+    if a.redo_errors or a.add_visibility:     # a results file amended, not a campaign run
+        sys.exit(rc)
     import json
     res = json.load(open(campaign.parser().parse_args(argv).out))
     base = baseline(res['config']['cache'], res['config']['seed'])
