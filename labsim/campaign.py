@@ -248,6 +248,9 @@ def parser():
                    help='re-evaluate only the realisations of a results JSON that raised an error (after '
                         'a fix), with this checkout\'s code; the others are kept, the fix is noted in '
                         'the config (redone, at_commit)')
+    p.add_argument('--redo', nargs='+', metavar='EFFECT:GENERATOR:SEED',
+                   help='with --redo-errors: also re-evaluate these realisations (a change that alters '
+                        'only their inputs, shown to leave every other one as it was)')
     return p
 
 
@@ -260,7 +263,7 @@ def main(argv=None):
     if a.add_visibility:
         return _add_visibility(a.add_visibility)
     if a.redo_errors:
-        return _redo_errors(a.redo_errors)
+        return _redo_errors(a.redo_errors, a.redo or ())
     if a.jobs > 1:     # one core per worker: numba's own threads would only fight over the 2 cores
         os.environ.setdefault('NUMBA_NUM_THREADS', '1')
     tasks = [(e, s, g, a.cache, not a.no_fit) for e, s, g in plan(a.effects, a.n, a.seed)]
@@ -310,7 +313,7 @@ def main(argv=None):
     return 0
 
 
-def _redo_errors(path):
+def _redo_errors(path, also=()):
     import subprocess
     res = json.loads(Path(path).read_text())
     cfg = res['config']
@@ -321,13 +324,14 @@ def _redo_errors(path):
         commit = 'unknown'
     redone = []
     for i, rec in enumerate(res['records']):
-        if 'error' not in rec:
+        if 'error' not in rec and f'{rec["effect"]}:{rec["generator"]}:{rec["seed"]}' not in also:
             continue
         new = _task((rec['effect'], rec['seed'], rec['generator'], cfg['cache'], cfg['fit']))
-        new['redone_after'] = rec['error']
+        new['redone_after'] = rec.get('error', 'a change of its inputs')
         res['records'][i] = new
         redone.append(f'{rec["effect"]} {rec["generator"]} {rec["seed"]}')
-        print(f'{redone[-1]}: was {rec["error"]}; now ' + (new.get('error') or f'top1={new.get("top1")}'), flush=True)
+        was = rec.get('error') or f'top1={rec.get("top1")}'
+        print(f'{redone[-1]}: was {was}; now ' + (new.get('error') or f'top1={new.get("top1")}'), flush=True)
     cfg.setdefault('redone', []).append({'at_commit': commit, 'realisations': redone})
     res['summary'] = summarise(res['records'])
     tmp = Path(path + '.tmp')
