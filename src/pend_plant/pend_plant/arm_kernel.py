@@ -133,6 +133,14 @@ def _input_params(codes, P):
 
 
 @njit(cache=True)
+def _drive_voltage(pl, cmd, width):
+    """Voltage (V) of one command through the dead band and the saturation [v_min, v_max]."""
+    if width > 0.0:
+        cmd = 0.0 if abs(cmd) <= width else cmd - width * _sign(cmd)
+    return min(max(cmd, pl[14]), pl[15])
+
+
+@njit(cache=True)
 def run(pl, codes, P, s0, va0, u, k0, Ts, h, X, Vout):
     """Simulate voltage commands u[k0:] (V, one per period Ts) from state s0.
 
@@ -154,13 +162,18 @@ def run(pl, codes, P, s0, va0, u, k0, Ts, h, X, Vout):
         vsum = 0.0
         for i in range(n_sub):
             if delay > 0.0:
-                kd = k0 + int(math.floor((k * Ts + i * h - delay) / Ts + 1e-9))
-                cmd = u[kd] if kd >= 0 else 0.0
+                # as in the cart-pole kernel: the step in which the delayed command switches gets
+                # the time-weighted voltage (the delay acts continuously, not rounded to h)
+                pos = (k * Ts + i * h - delay) / Ts
+                ka = int(math.floor(pos + 1e-9))
+                end = pos + h / Ts
+                kb = int(math.floor(end - 1e-9))
+                cmd = _drive_voltage(pl, u[k0 + ka] if k0 + ka >= 0 else 0.0, width)
+                if kb > ka:
+                    phi = (end - kb) * Ts / h
+                    cmd = (1.0 - phi) * cmd + phi * _drive_voltage(pl, u[k0 + kb] if k0 + kb >= 0 else 0.0, width)
             else:
-                cmd = u[k0 + k]
-            if width > 0.0:
-                cmd = 0.0 if abs(cmd) <= width else cmd - width * _sign(cmd)
-            cmd = min(max(cmd, pl[14]), pl[15])
+                cmd = _drive_voltage(pl, u[k0 + k], width)
             if tau > 0.0:  # exact first-order response to a constant target over the step
                 v = cmd + (va - cmd) * (tau / h) * (1.0 - decay)
                 va = cmd + (va - cmd) * decay

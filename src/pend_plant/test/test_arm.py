@@ -147,3 +147,18 @@ def test_effects_cli_lists_what_applies_to_the_arm():
     out = subprocess.run([sys.executable, '-m', 'pend_plant.cli', 'linearize', 'cefetmg2024'],
                          capture_output=True, text=True, check=True).stdout
     assert '6.5326 V' in out and 'G1(s)' in out
+
+
+def test_a_delay_between_two_integration_steps_acts_continuously_on_the_arm():
+    """As in the cart-pole kernel: the voltage reaching the motor over a period falls linearly with
+    a delay that switches inside an integration step (1 ms here), not in stairs of that step."""
+    m0 = load_model('cefetmg2024').without('adc_quantization')
+    u = np.concatenate((np.full(5, 0.0), np.full(5, 6.0)))
+    delays = np.linspace(0.2, 0.201, 11)
+    v = []
+    for d in delays:
+        r = arm.forced_response(m0.with_effects(arm.make_arm_effect('input_delay', delay=d)), u, dt=1e-3)
+        v.append(r.voltage[7])          # the period in which the delayed step arrives
+    v = np.array(v)
+    assert np.all(np.diff(v) < 0)
+    np.testing.assert_allclose(v, np.polyval(np.polyfit(delays, v, 1), delays), atol=1e-9)
