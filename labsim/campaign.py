@@ -333,6 +333,11 @@ def _redo_errors(path, also=()):
         was = rec.get('error') or f'top1={rec.get("top1")}'
         print(f'{redone[-1]}: was {was}; now ' + (new.get('error') or f'top1={new.get("top1")}'), flush=True)
     cfg.setdefault('redone', []).append({'at_commit': commit, 'realisations': redone})
+    return _rewrite(path, res)
+
+
+def _rewrite(path, res):
+    """Summarise an amended results JSON, write it atomically, print its table."""
     res['summary'] = summarise(res['records'])
     tmp = Path(path + '.tmp')
     tmp.write_text(json.dumps(res, indent=1, default=float))
@@ -349,12 +354,7 @@ def _add_visibility(path):
             continue
         truth = json.loads((Path(rec['folder']) / 'truth.json').read_text())
         rec['oracle_gain'] = visibility(select(load_runs(rec['folder']), THESIS_ANGLE_LIMIT_PCT), truth)
-    res['summary'] = summarise(res['records'])
-    tmp = Path(path + '.tmp')
-    tmp.write_text(json.dumps(res, indent=1, default=float))
-    os.replace(tmp, path)
-    print(table(res['summary']))
-    return 0
+    return _rewrite(path, res)
 
 
 if __name__ == '__main__':

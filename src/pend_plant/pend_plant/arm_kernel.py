@@ -27,7 +27,7 @@ import math
 from numba import njit
 import numpy as np
 
-from .kernel import ACTUATOR_LAG, INPUT_DELAY, MAX_EVENTS, _dry, _sign, _smooth
+from .kernel import ACTUATOR_LAG, INPUT_DELAY, MAX_EVENTS, _dry, _sign, _smooth, delayed_switch
 
 PLANT_COLUMNS = ('plant.arm_mass', 'plant.arm_length', 'plant.arm_inertia', 'plant.gravity',
                  'plant.arm_damping', 'plant.motor_inertia', 'plant.motor_damping',
@@ -164,13 +164,9 @@ def run(pl, codes, P, s0, va0, u, k0, Ts, h, X, Vout):
             if delay > 0.0:
                 # as in the cart-pole kernel: the step in which the delayed command switches gets
                 # the time-weighted voltage (the delay acts continuously, not rounded to h)
-                pos = (k * Ts + i * h - delay) / Ts
-                ka = int(math.floor(pos + 1e-9))
-                end = pos + h / Ts
-                kb = int(math.floor(end - 1e-9))
+                ka, kb, phi = delayed_switch(k, i, Ts, h, delay)
                 cmd = _drive_voltage(pl, u[k0 + ka] if k0 + ka >= 0 else 0.0, width)
-                if kb > ka:
-                    phi = (end - kb) * Ts / h
+                if phi > 0.0:
                     cmd = (1.0 - phi) * cmd + phi * _drive_voltage(pl, u[k0 + kb] if k0 + kb >= 0 else 0.0, width)
             else:
                 cmd = _drive_voltage(pl, u[k0 + k], width)

@@ -243,6 +243,20 @@ def _input_params(codes, P):
 
 
 @njit(cache=True)
+def delayed_switch(k, i, Ts, h, delay):
+    """The commands in force over integration step i of period k under an input delay: (index at
+    the step's start, index at its end, fraction of the step after the switch: 0 when none), the
+    indices counted in periods from the first simulated one."""
+    pos = (k * Ts + i * h - delay) / Ts
+    ka = int(math.floor(pos + 1e-9))
+    end = pos + h / Ts
+    kb = int(math.floor(end - 1e-9))
+    if kb > ka:
+        return ka, kb, (end - kb) * Ts / h
+    return ka, ka, 0.0
+
+
+@njit(cache=True)
 def _drive_force(pl, cmd, width):
     """Force (N) of one command (% PWM) through the dead band, the saturation and the gain."""
     if width > 0.0:
@@ -278,15 +292,10 @@ def run(pl, codes, P, s0, fa0, u, k0, Ts, h, X, Fout):
             if delay > 0.0:
                 # the delayed command may switch inside this step: the time-weighted mean force
                 # (exact in impulse; the delay acts continuously, not rounded to the step h)
-                pos = (k * Ts + i * h - delay) / Ts
-                ka = int(math.floor(pos + 1e-9))
-                end = pos + h / Ts
-                kb = int(math.floor(end - 1e-9))
+                ka, kb, phi = delayed_switch(k, i, Ts, h, delay)
                 fc = _drive_force(pl, u[k0 + ka] if k0 + ka >= 0 else 0.0, width)
-                if kb > ka:
-                    phi = (end - kb) * Ts / h
-                    fb = _drive_force(pl, u[k0 + kb] if k0 + kb >= 0 else 0.0, width)
-                    fc = (1.0 - phi) * fc + phi * fb
+                if phi > 0.0:
+                    fc = (1.0 - phi) * fc + phi * _drive_force(pl, u[k0 + kb] if k0 + kb >= 0 else 0.0, width)
             else:
                 fc = _drive_force(pl, u[k0 + k], width)
             if tau > 0.0:  # exact first-order response to a constant target over the step
