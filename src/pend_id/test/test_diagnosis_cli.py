@@ -124,3 +124,14 @@ def test_closed_loop_comparison_prefers_the_true_model():
     nominal = api.compare_closed_loop(list(_runs()), NOMINAL, ctrl)['fit_pct']
     better = api.compare_closed_loop(list(_runs()), true, ctrl)['fit_pct']
     assert better['x'] > nominal['x'] + 1 and better['theta'] > nominal['theta'] + 1
+
+
+def test_diagnose_prints_the_drive_timing_it_read(capsys):
+    from pend_id.diagnosis.cli import _print_timing
+    _print_timing({'run1': {'delay': 0.0, 'tau': 0.0, 'ratio': 1.0}})
+    assert 'acts at once' in capsys.readouterr().out
+    _print_timing({'run1': {'delay': 7.5e-3, 'tau': 0.0, 'ratio': 0.06},
+                   'run2': {'delay': 0.0, 'tau': 8.0e-3, 'ratio': 0.2},
+                   'run3': {'delay': 0.0, 'tau': 0.0, 'ratio': 1.0}})
+    out = capsys.readouterr().out
+    assert 'run1: 7.5 ms delay' in out and 'run2: 8.0 ms lag' in out and 'other 1 run(s): at once' in out
