@@ -48,7 +48,7 @@ if __name__ == '__main__':
     if a.redo_errors or a.add_visibility:     # a results file amended, not a campaign run
         sys.exit(rc)
     import json
-    res = json.load(open(campaign.parser().parse_args(argv).out))
+    res = json.load(open(a.out))
     base = baseline(res['config']['cache'], res['config']['seed'])
     per = wall / max(res['done'], 1)
     print(f'baseline (compare, nominal model, one realisation): {base:.2f} s; campaign {per:.1f} s per '

@@ -13,7 +13,7 @@ from pend_plant.effects import CATALOG, make_effect
 from pend_plant.model import load_model
 
 from . import candidates as cand
-from . import consistency, nominal
+from . import consistency, nominal, smoothing
 from .regimes import regime_table, worst_windows
 from .session import HORIZON_S, HORIZONS_S, Session, split_runs
 
@@ -144,17 +144,10 @@ def diagnose(runs, model, *, horizon_s=HORIZON_S, dt=2.5e-3, include=None, exclu
             'baseline': {'params': base.params, 'std': base.std, 'converged': base.converged,
                          'heldout_fit_pct': None if base_val is None else base_val['fit_pct']},
             'resolution': cand.resolution(s.runs),
-            'drive_timing': drive_timing(s.runs),
+            'drive_timing': smoothing.drive_timing(s.runs),
             'split': {'estimation': [r.name for r in s.est_runs], 'heldout': [r.name for r in s.val_runs]},
             'n_simulations': s.n_sim, 'elapsed_s': time.perf_counter() - t0,
             '_ranked': ranked, '_session': s, '_base': base}
-
-
-def drive_timing(runs):
-    """Per run, the delay or lag with which the command acts, read off the positions before any
-    model (:func:`.smoothing.input_shape`; the window origins use it): {run: {delay s, tau s, ratio}}."""
-    from .smoothing import input_shape
-    return {r.name: input_shape(r) for r in runs}
 
 
 def _continuous(eid):

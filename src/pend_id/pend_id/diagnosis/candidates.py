@@ -66,7 +66,7 @@ def seen_timing(runs):
     """The drive's timing read off the data before any model (:func:`.smoothing.input_shape`, the
     median over the runs): {'seen_delay': s, 'seen_lag': s}; a start of the delay and lag fits."""
     from .smoothing import input_shape
-    sh = [input_shape(r) for r in runs]
+    sh = [input_shape(r) for r in runs]      # a list: runs may share a name
     return {'seen_delay': float(np.median([h['delay'] for h in sh])),
             'seen_lag': float(np.median([h['tau'] for h in sh]))}
 

@@ -92,6 +92,16 @@ def _local_design(K, Ts, w, D, V):
     return idx, np.stack(cols, axis=-1)                                                # (K, w, p)
 
 
+def _gram(A):
+    return np.einsum('kwi,kwj->kij', A, A) + 1e-18 * np.eye(A.shape[-1])
+
+
+def _local_fit(A, AtA, Y):
+    """Every sample's local least squares of Y (K, w) on the design A (K, w, p): (coef, residuals)."""
+    coef = np.linalg.solve(AtA, np.einsum('kwi,kw->ki', A, Y)[..., None])[..., 0]
+    return coef, Y - np.einsum('kwi,ki->kw', A, coef)
+
+
 def _commands(run, K):
     u = np.asarray(run.u, float)
     return u[:K - 1] if len(u) >= K - 1 else np.pad(u, (0, K - 1 - len(u)))
@@ -102,10 +112,8 @@ def _x_residual(run, delay, tau, span_s=SPAN_S):
     K = len(x)
     D, V = _drive_term(_commands(run, K), float(run.Ts), delay, tau)
     idx, A = _local_design(K, float(run.Ts), _window(K, float(run.Ts), span_s), D[:K], V[:K])
-    Y = x[idx]
-    AtA = np.einsum('kwi,kwj->kij', A, A) + 1e-18 * np.eye(A.shape[-1])
-    coef = np.linalg.solve(AtA, np.einsum('kwi,kw->ki', A, Y)[..., None])[..., 0]
-    return float(np.sum((Y - np.einsum('kwi,ki->kw', A, coef)) ** 2))
+    _, res = _local_fit(A, _gram(A), x[idx])
+    return float(np.sum(res ** 2))
 
 
 _SHAPES = {}
@@ -127,13 +135,14 @@ def input_shape(run):
     if len(x) >= 4 * _window(len(x), float(run.Ts), SPAN_S) and np.ptp(x) > 0:
         r0 = _x_residual(run, 0.0, 0.0)
         if r0 > 0:
+            def ratio(g, which):     # which: 0 a delay of g s, 1 a lag of g s
+                return _x_residual(run, *((g, 0.0) if which == 0 else (0.0, g))) / r0
             best = (1.0, 0.0, 0)
             for grid, which in ((SHAPE_DELAYS_S, 0), (SHAPE_LAGS_S, 1)):
-                cost = [_x_residual(run, *((g, 0.0) if which == 0 else (0.0, g))) / r0 for g in grid]
-                i = int(np.argmin(cost))
+                i = int(np.argmin([ratio(g, which) for g in grid]))
                 lo, hi = grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)]
                 for g in np.linspace(lo, hi, 9):      # refine between the neighbours
-                    c = _x_residual(run, *((g, 0.0) if which == 0 else (0.0, g))) / r0
+                    c = ratio(g, which)
                     if c < best[0]:
                         best = (c, g, which)
             longest = (SHAPE_DELAYS_S, SHAPE_LAGS_S)[best[2]][-1]
@@ -143,6 +152,11 @@ def input_shape(run):
                        'tau': float(best[1]) if best[2] == 1 else 0.0, 'ratio': float(best[0])}
     _SHAPES[key] = out
     return dict(out)
+
+
+def drive_timing(runs):
+    """{run name: :func:`input_shape`} for ``runs`` (diagnose reports it; the fits start from it)."""
+    return {r.name: input_shape(r) for r in runs}
 
 
 def smoothed_states(run, span_s=None, with_std=False, shape='auto'):
@@ -167,16 +181,15 @@ def smoothed_states(run, span_s=None, with_std=False, shape='auto'):
     shape = shape or {}
     D, V = _drive_term(_commands(run, K), Ts, shape.get('delay', 0.0), shape.get('tau', 0.0))
     idx, A = _local_design(K, Ts, w, D[:K], V[:K])
-    AtA = np.einsum('kwi,kwj->kij', A, A) + 1e-18 * np.eye(A.shape[-1])
+    AtA = _gram(A)
     out = np.empty((K, 4))
     std = np.empty((K, 4))
     inv = np.linalg.inv(AtA)
     dof = max(w - A.shape[-1], 1)
     for c, sig in ((0, x), (2, th)):
         Y = sig[idx]
-        coef = np.linalg.solve(AtA, np.einsum('kwi,kw->ki', A, Y)[..., None])[..., 0]
+        coef, res = _local_fit(A, AtA, Y)
         out[:, c] = coef[:, 0]
-        res = Y - np.einsum('kwi,ki->kw', A, coef)
         d = np.abs(np.diff(sig))
         q = float(np.min(d[d > 0])) if np.any(d > 0) else 1e-9
         var = np.maximum(np.sum(res ** 2, axis=1) / dof, q * q / 12.0)
