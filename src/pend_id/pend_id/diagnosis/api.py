@@ -151,7 +151,9 @@ def diagnose(runs, model, *, horizon_s=HORIZON_S, dt=2.5e-3, include=None, exclu
 
 
 def _continuous(eid):
-    """Names of the effect's parameters LM estimates (the input delay is resolved on a grid)."""
+    """Names of the effect's parameters ``fit`` and the ladder free for LM. The input delay is held
+    at its value (diagnose finds it by a grid search and a refinement within one grid step: its
+    cost has a valley per sample period, where LM from a default start would stay)."""
     return [f'{eid}.{p.name}' for p in CATALOG[eid].params if f'{eid}.{p.name}' not in cand.DISCRETE]
 
 
