@@ -293,6 +293,8 @@ def rank(session, base_fit, effect_ids, scales, base_val=None):
     top = [eid for _, eid, _ in screened[:TOP_K]]
     for eid in list(top[:1]):
         top += [a for a in CATALOG[eid].aliases if a in effect_ids and a not in top]
+    if screen is not session:
+        top += [eid for eid in _best_predicting(screen, base_s, screened) if eid not in top]
     out = []
     for dbic, eid, f in screened:
         if screen is not session and eid in top:
@@ -321,6 +323,27 @@ def rank(session, base_fit, effect_ids, scales, base_val=None):
         c['worth_adding'] = worth(c)
         c['estimate_notes'] = estimate_notes(c['effect'], c['params'], c['_fit'].model, scales, session.dt)
     return out
+
+
+TOP_PRED = 2
+"""Screened candidates that predict the estimation runs best, refined as well as the TOP_K."""
+
+
+def _best_predicting(screen, base_s, screened):
+    """The TOP_PRED screened candidates whose k-step prediction error on the estimation runs is
+    lowest, where it is below the baseline's. Why beside the screening BIC: with dry friction
+    the estimation cost and the prediction error can disagree after a few iterations (a pivot
+    Stribeck fit still above the baseline's cost while it already predicts 70 % better), and
+    the ranking is by prediction error (held-out runs, never looked at here)."""
+    base = screen.prediction(base_s.model, which='est')
+    if base is None or not base['sse'] > 0:
+        return []
+    sse = []
+    for _, eid, f in screened:
+        v = screen.prediction(f.model, which='est')
+        if v is not None and np.isfinite(v['sse']) and v['sse'] < base['sse']:
+            sse.append((v['sse'], eid))
+    return [eid for _, eid in sorted(sse)[:TOP_PRED]]
 
 
 CV_TIE = 0.02

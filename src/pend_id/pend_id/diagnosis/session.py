@@ -217,7 +217,7 @@ class Session:
         # Initial states start from the data (by continuation on the horizon) - states fitted for
         # another model are poor starts once dry friction makes the cart stick - and, given
         # ``s0`` (the states of a related fit), each window keeps the better of the two.
-        best_p, best_s, best_c = values, None, None
+        tried = []   # (projected cost, parameters, states) of every start
         for start in [values] + [np.asarray(v, float) for v in starts]:
             start = np.clip(start, lo, hi)
             if self.nuisance:
@@ -237,9 +237,12 @@ class Session:
                 else:
                     idx = [names.index(n) for n in profile]
                     p_s, s, c = _profiled(prob, start, idx, s)
-            if best_c is None or c < best_c:
-                best_p, best_s, best_c = p_s, s, c
-        res = solve(prob, best_p, best_s, max_iter=max_iter, tol=1e-4) if names else None
+            tried.append((c, p_s, s))
+        _, best_p, best_s = min(tried, key=lambda t: t[0])
+        if names and len(tried) > 1:
+            res = self._best_of_starts(model, names, prob, tried, max_iter)
+        else:
+            res = solve(prob, best_p, best_s, max_iter=max_iter, tol=1e-4) if names else None
         if res is not None and polish:
             res = _polish(prob, res, [names.index(n) for n in polish if n in names])
         if res is None:
@@ -253,6 +256,28 @@ class Session:
         self.n_sim += pred.n_sim
         fitted = model.with_params(params) if params else model
         return Fit(fitted, names, params, std, sse, n_res, conv, msg, it, s_fin)
+
+    def _best_of_starts(self, model, names, prob, tried, max_iter):
+        """LM from two starts - the lowest projected cost, and the lowest k-step prediction error
+        on the estimation runs (:meth:`prediction` ``'est'``) - and the result whose prediction
+        error on the estimation runs is lower.
+
+        Why two criteria: the estimation cost lets every window's origin move, and a wrong basin
+        (a Stribeck band as wide as every speed, a friction level near zero) can buy a lower cost
+        with origins that absorb the effect, while it predicts worse from the smoothed origins; the
+        true basin then starts second or worse. The held-out runs are never looked at here: the
+        prediction error is the ranking's criterion (:mod:`.candidates`) on the estimation runs."""
+        def pred_sse(p):
+            v = self.prediction(model.with_params(dict(zip(names, map(float, p)))), which='est')
+            return v['sse'] if v is not None and np.isfinite(v['sse']) else np.inf
+        by_cost = min(range(len(tried)), key=lambda i: tried[i][0])
+        scores = [pred_sse(t[1]) for t in tried]
+        by_pred = int(np.argmin(scores))
+        picks = [by_cost] + ([by_pred] if by_pred != by_cost and np.isfinite(scores[by_pred]) else [])
+        results = [solve(prob, tried[i][1], tried[i][2], max_iter=max_iter, tol=1e-4) for i in picks]
+        if len(results) == 1:
+            return results[0]
+        return min(results, key=lambda r: pred_sse(r.p))
 
     def _warm(self, s0):
         """Warm-start states for this session's windows (s0 of the parent session is sliced)."""
