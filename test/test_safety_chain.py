@@ -227,3 +227,28 @@ def test_bridge_refuses_a_v1_firmware_by_name(launch, probe):
         reply = srv(probe, 'enable', True)
         assert not reply.success and 'protocol v1' in reply.message
         assert not [f for _, f in emu.received if f.command == 'START']
+
+
+def test_replay_with_live_control_next_to_a_running_plant_refuses_before_publishing(launch, probe,
+                                                                                      tmp_path):
+    """A replay told to publish on the live names (live_control) next to plant_sim: it looks for a
+    live plant long enough for DDS discovery, refuses (exit 2), and not one recorded command
+    reaches /pwm_cmd. (Checked at once, it saw no plant yet and its first messages went out.)"""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    F64 = ts.types['std_msgs/msg/Float64']
+    bag = tmp_path / 'bag'
+    with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        conn = w.add_connection('/pwm_cmd', F64.__msgtype__, typestore=ts)
+        for k in range(300):
+            w.write(conn, 1_700_000_000_000_000_000 + k * 10_000_000,
+                    ts.serialize_cdr(F64(5.0), F64.__msgtype__))
+    launch('pend_plant', 'plant_sim')
+    cmds = probe.collect(Float64, 'pwm_cmd')
+    assert probe.spin_until(lambda: probe.node.count_publishers('/joint_states') > 0, 15)
+    rep = launch('pend_id', 'replay', {'bag': str(bag), 'live_control': True, 'delay': 0.0})
+    assert rep.proc.wait(timeout=30) == 2, rep.output()
+    assert 'live_control refused' in rep.output()
+    probe.spin_for(0.5)
+    assert cmds == []

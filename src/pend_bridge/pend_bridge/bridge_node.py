@@ -134,6 +134,11 @@ class SerialBridge(Node):
         self.declare_parameter('auto_enable', False, ParameterDescriptor(
             description='send START on the first connection (else wait for ~/enable); never '
                         're-arms after a trip or a link loss'))
+        self.declare_parameter('follow_host_clock', True, ParameterDescriptor(
+            description='stamp states with the firmware time mapped onto the host clock and '
+                        'following it (default); false: the firmware time from the first frame '
+                        'on (an emulator in lockstep, whose time runs slower than the host\'s)',
+            read_only=True))
         self.declare_parameter('model', 'utfpr2022', ParameterDescriptor(
             description='plant model whose actuator gain turns the applied PWM into the cart '
                         'effort (N) of joint_states', read_only=True))
@@ -146,7 +151,7 @@ class SerialBridge(Node):
         self.safety = BridgeSafety(self.p['sensor_timeout'], self.p['command_timeout'],
                                    self.p['u_max'], OperatingLimits.for_rail(self.p['rail_length']))
         self.kin = InfoToJoint(self.p['rail_length'])
-        self.clock = FirmwareClock()
+        self.clock = FirmwareClock(follow=self.get_parameter('follow_host_clock').value)
         self.latency = deque(maxlen=500)   # host latency of the last INFO frames, s
         self._malformed_hist = deque(maxlen=12)  # (monotonic s, malformed count) at 2 Hz
         self.info = None                 # last Info

@@ -30,6 +30,13 @@ Firmware behaviour emulated:
 * Fault injection for tests: :meth:`inject` raw bytes, :meth:`drop_info`, :meth:`truncate_info`,
   :meth:`mute` (no output for a while), :meth:`unplug` / :meth:`replug` (the USB cable), random
   garbage / drops at given rates, send ``jitter`` (s) and a firmware clock ``drift`` (ppm).
+* ``lockstep`` (tests only; a real plant does not wait): after each INFO, while the host drives the
+  motor, the next cycle waits (up to ``lockstep`` s of wall time) for the host's PWM frame that
+  answers it, and, when the host heartbeat is about to time out, for any host frame. A host
+  process that stalls on a loaded machine then pauses the plant instead of letting it run without
+  control; the cycle then catches up with the wall-clock schedule (no resynchronisation), so the
+  firmware's time stamps keep to the host's clock and a recording through the bridge stays one
+  uniform run. The physics no longer depends on how the host was scheduled.
 """
 import argparse
 from collections import deque
@@ -66,6 +73,11 @@ GOTO_LIMIT_PCT = 25.0     # % PWM
 GOTO_TOLERANCE_PCT = 0.5  # % of rail (and 0.5 %/s) to call the move done
 
 
+LOCKSTEP_CATCHUP = 2.0
+"""In lockstep, a cycle further than this behind the wall-clock schedule (s) resynchronises
+instead of catching up (a host that is really gone, not one that stalled)."""
+
+
 class FirmwareEmulator:
     """The firmware and plant behind a pty; :attr:`port` is the device path to open.
 
@@ -75,11 +87,12 @@ class FirmwareEmulator:
     garbage / of not sending it; link: optional symlink path to the pty; jitter: each INFO leaves
     up to this many s late (uniform; the firmware's time stamps stay on the Ts grid); drift: the
     firmware clock runs this many ppm fast (t_ms = t (1 + drift 1e-6)); protocol: 2, or 1 to
-    emulate an old firmware.
+    emulate an old firmware; lockstep: see the module docstring (0: off, the real-time default).
     """
 
     def __init__(self, model='utfpr2022', x0=None, *, noise=None, seed=None, pwm_timeout=0.1,
-                 garbage_rate=0.0, drop_rate=0.0, link=None, jitter=0.0, drift=0.0, protocol=2):
+                 garbage_rate=0.0, drop_rate=0.0, link=None, jitter=0.0, drift=0.0, protocol=2,
+                 lockstep=0.0):
         self.model = load_model(model)
         rail = self.model.plant.rail_length
         self.rail_length = rail if rail > 0 else units.RAIL_LENGTH_M
@@ -93,6 +106,9 @@ class FirmwareEmulator:
         self.garbage_rate, self.drop_rate = float(garbage_rate), float(drop_rate)
         self.jitter, self.drift = float(jitter), float(drift)
         self.protocol = int(protocol)
+        self.lockstep = float(lockstep)
+        self._early = []                      # host frames read while waiting in lockstep
+        self._info_sent = False
         self._rng = np.random.default_rng(seed)
         self.link = link
         self._lock = threading.Lock()
@@ -220,7 +236,7 @@ class FirmwareEmulator:
 
     def _read_commands(self):
         """getSerialData(): every complete frame received since the last cycle."""
-        frames = []
+        frames, self._early = self._early, []
         if self.timestamps is not None:            # the receiver thread has read them already
             while self._rx:
                 frames.append(self._rx.popleft())
@@ -346,6 +362,7 @@ class FirmwareEmulator:
             self._drop = max(0, self._drop - 1)
             if not drop:
                 self._truncate = max(0, self._truncate - 1)
+        self._info_sent = False
         if self.muted:
             return
         if self.garbage_rate and self._rng.random() < self.garbage_rate:
@@ -357,6 +374,7 @@ class FirmwareEmulator:
             return
         data = info.encode(self.protocol)
         self._write(data[:len(data) // 2] if truncate else data + b'\r\n')
+        self._info_sent = not truncate
         self.sent_times.append((info.seq, time.perf_counter()))
 
     def step(self):
@@ -374,6 +392,8 @@ class FirmwareEmulator:
         ``timestamps``: a second thread reads the port as bytes arrive and keeps
         (perf_counter s, Frame) of every host frame in :attr:`timestamps` (for latency
         benchmarks; the firmware cycle itself still obeys them once per Ts)."""
+        if timestamps and self.lockstep:
+            raise ValueError('timestamps (a latency benchmark) and lockstep exclude each other')
         if timestamps:
             self.timestamps = deque(maxlen=200000)
             self._rx_thread = threading.Thread(target=self._receive, name='firmware-rx',
@@ -402,17 +422,44 @@ class FirmwareEmulator:
                 self.timestamps.append((now, frame))
                 self._rx.append(frame)
 
+    def _await_host(self):
+        """Lockstep: wait for the host's answer to the INFO just sent (see the module docstring)."""
+        driving = self._info_sent and self.connected and self._pwm_fresh() and self.host_pwm != 0.0
+        beat = (self.protocol >= 2 and self.connected
+                and self.sim.t - self._host_t >= HEARTBEAT_TIMEOUT - 2 * self.Ts)
+        if not (driving or beat):
+            return
+        import select
+        deadline = time.monotonic() + self.lockstep
+        while self._running:
+            left = deadline - time.monotonic()
+            fd = self._master
+            if left <= 0 or fd is None:
+                return
+            try:
+                ready, _, _ = select.select([fd], [], [], min(left, 0.05))
+                chunk = os.read(fd, 4096) if ready else b''
+            except (BlockingIOError, OSError, ValueError, TypeError):
+                continue
+            frames = self._parser.feed(chunk)
+            self._early += frames
+            if any(f.command == 'PWM' for f in frames) if driving else frames:
+                return
+
     def _run(self):
         next_t = time.monotonic()
+        behind = LOCKSTEP_CATCHUP if self.lockstep else 5 * self.Ts
         while self._running:
             self.step()
+            if self.lockstep:
+                self._await_host()
             next_t += self.Ts
             # the next INFO leaves up to `jitter` late; the schedule itself does not drift
             late = self._rng.uniform(0.0, self.jitter) if self.jitter else 0.0
             delay = next_t + late - time.monotonic()
             if delay > 0:
                 time.sleep(delay)
-            elif delay < -5 * self.Ts:        # fell behind (a loaded machine): resynchronise
+            elif delay < -behind:             # fell behind (a loaded machine): resynchronise
                 next_t = time.monotonic()
 
     def stop(self):
@@ -477,9 +524,15 @@ def main(argv=None):
                    help='each INFO leaves up to this many s late (uniform, fault injection)')
     p.add_argument('--drift', type=float, default=0.0,
                    help='the firmware clock runs this many ppm fast')
+    p.add_argument('--lockstep', type=float, default=0.0, metavar='S',
+                   help='tests on a loaded machine only: wait up to S s for the host\'s answer to '
+                        'each INFO while it drives the motor, so host stalls pause the plant '
+                        '(default 0: real time, as the board runs)')
     p.add_argument('--protocol', type=int, choices=(1, 2), default=PROTOCOL_VERSION,
                    help='protocol version to speak (1: an old firmware, no CRC, no heartbeat)')
     args = p.parse_args(argv)
+    if not 0.0 <= args.lockstep <= 60.0:
+        p.error('--lockstep must be within [0, 60] s')
     if not 0.0 <= args.jitter <= 0.05:
         p.error('--jitter must be within [0, 0.05] s')
     for name in ('garbage_rate', 'drop_rate'):
@@ -492,7 +545,7 @@ def main(argv=None):
     emu = FirmwareEmulator(model, args.initial_state, noise=args.noise, seed=args.seed,
                            garbage_rate=args.garbage_rate, drop_rate=args.drop_rate,
                            link=args.link, jitter=args.jitter, drift=args.drift,
-                           protocol=args.protocol)
+                           protocol=args.protocol, lockstep=args.lockstep)
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     signal.signal(signal.SIGINT, signal.default_int_handler)   # even if started with SIGINT ignored

@@ -83,11 +83,23 @@ class FirmwareClock:
     """Host time of each firmware sample, from the firmware's own ``t_ms``.
 
     ``stamp = t_fw + offset``: ``t_fw`` the firmware time (unwrapped across the 2^32 ms wrap),
-    ``offset`` the smallest ``host_receive - t_fw`` over the last ``window`` s of firmware time.
-    The smallest delay is the one with the least queueing, so stamps keep the firmware's uniform
-    sample spacing (host scheduling jitter does not enter them) while following a firmware clock
-    that drifts from the host's. ``latency = host_receive - stamp`` (>= 0) is what the host added:
-    USB, the OS, the reader thread.
+    ``offset`` follows the smallest ``host_receive - t_fw`` over the last ``window`` s of firmware
+    time. The smallest delay is the one with the least queueing, so stamps keep the firmware's
+    uniform sample spacing (host scheduling jitter does not enter them) while following a firmware
+    clock that drifts from the host's. ``latency = host_receive - (t_fw + that smallest delay)``
+    (>= 0) is what the host added: USB, the OS, the reader thread.
+
+    The offset is slewed toward that smallest delay, at most ``slew`` s per s (2000 ppm, ten times
+    a crystal's drift), not stepped: on a loaded host the first second of frames may all queue for
+    several ms, and stepping the offset back when a fast frame finally arrives put one sample
+    0.66 Ts after the one before it (seen through the emulator), which no loader can place on the
+    grid. Slewed, successive stamps stay within 0.2 % of Ts of the grid spacing; meanwhile a stamp
+    may lie a few ms after its receipt.
+
+    ``follow=False``: the firmware's time from the first frame on, the offset fixed then (and at a
+    firmware restart), never slewed or re-anchored: for an emulator in lockstep, whose time runs
+    slower than the host's whenever the host cannot keep up, so that a recording stays on the
+    firmware's grid. (On a real board the stamps would drift from the host clock with its crystal.)
 
     If even the smallest latency over the last ``recent`` s exceeds ``max_latency``, the firmware's
     clock has slipped behind the host's (a board reset without a link loss, an emulator that
@@ -96,8 +108,9 @@ class FirmwareClock:
     small latencies again.
     """
 
-    def __init__(self, window=5.0, recent=0.5, max_latency=0.05):
+    def __init__(self, window=5.0, recent=0.5, max_latency=0.05, slew=2e-3, follow=True):
         self.window, self.recent, self.max_latency = float(window), float(recent), float(max_latency)
+        self.slew, self.follow = float(slew), bool(follow)
         self.reanchors = 0
         self.reset()
 
@@ -106,6 +119,8 @@ class FirmwareClock:
         self._base = 0          # ms added to t_ms for the wraps seen
         self._long = deque()    # (t_fw s, offset s), increasing offsets: sliding minimum
         self._short = deque()   # the same over the last `recent` s
+        self._offset = None     # applied offset (slewed), s
+        self._last_fw = None
 
     @staticmethod
     def _push(mins, t_fw, offset, span):
@@ -124,6 +139,7 @@ class FirmwareClock:
             else:                    # the firmware restarted its clock: start over
                 self._long.clear()
                 self._short.clear()
+                self._offset = None
         first = self._t_ms is None
         self._t_ms = t_ms
         t_fw = (self._base + t_ms) * 1e-3
@@ -132,10 +148,17 @@ class FirmwareClock:
         self._push(self._short, t_fw, offset, self.recent)
         if first:
             self._since = t_fw
-        if (self._short[0][1] - self._long[0][1] > self.max_latency
+        if (self.follow and self._short[0][1] - self._long[0][1] > self.max_latency
                 and t_fw - self._since >= self.recent):
             self._long = deque(self._short)
             self._since = t_fw
             self.reanchors += 1
-        stamp = t_fw + self._long[0][1]
-        return stamp, host_now - stamp
+            self._offset = None      # a slipped firmware clock: stepped, not slewed
+        best = self._long[0][1]
+        if self._offset is None:
+            self._offset = best
+        elif self.follow:
+            room = self.slew * max(t_fw - self._last_fw, 0.0)
+            self._offset = min(max(best, self._offset - room), self._offset + room)
+        self._last_fw = t_fw
+        return t_fw + self._offset, host_now - (t_fw + best)

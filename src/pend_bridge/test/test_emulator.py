@@ -304,3 +304,38 @@ def test_bridge_safety_second_line_of_defence():
     assert s.arm(0.2)[0] and not s.on_publishers(1)
     assert s.on_publishers(2) and s.tripped and 'publish pwm_cmd' in s.reason
     assert 'cart' in BridgeSafety(limits=OperatingLimits.for_rail(0.866)).limits.violation(0.01, 0)
+
+
+@pytest.mark.parametrize('lockstep', [0.0, 2.0])
+def test_lockstep_pauses_the_plant_while_the_host_owes_an_answer(lockstep):
+    """Real time (0): a host that stops answering for 0.4 s leaves the plant running on (about 40
+    cycles, at least 10 on a loaded machine; the firmware's PWM watchdog stops the motor after
+    0.1 s). Lockstep: the plant waits for the answer (a cycle or two at most), however loaded the
+    machine is."""
+    emu = FirmwareEmulator('utfpr2022', [0.433, 0.0, 0.0, 0.0], lockstep=lockstep)
+    ser = serial.Serial(emu.port, 115200, timeout=0)
+    try:
+        for frame in (('START',), ('SETX',), ('SET0',)):
+            ser.write(encode(*frame))
+        emu.start()
+
+        def answer(seconds):          # a host that answers every INFO with a small PWM
+            end = time.monotonic() + seconds
+            parser = FrameParser()
+            while time.monotonic() < end:
+                for f in parser.feed(ser.read(65536)):
+                    if f.command == 'INFO':
+                        ser.write(encode('PWM', 1.0))
+                time.sleep(0.001)
+
+        answer(0.5)
+        t_before = emu.sim.t
+        time.sleep(0.4)               # the host stalls
+        t_stall = emu.sim.t - t_before
+    finally:
+        ser.close()
+        emu.close()
+    if lockstep:
+        assert t_stall <= 0.03
+    else:
+        assert t_stall >= 0.1

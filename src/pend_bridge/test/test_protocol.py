@@ -207,6 +207,42 @@ def test_info_to_joint_state_in_si_with_backward_differences():
     assert wrap_pct(100.0) == -100.0 and wrap_pct(-150.0) == 50.0
 
 
+def test_firmware_clock_slews_to_a_faster_frame_instead_of_stepping_the_stamps():
+    """A loaded host queues every frame of the first second for 7-9 ms, then frames come through in
+    0.3-2 ms (the emulator through the bridge): the stamps keep the grid spacing within 0.5 % of Ts
+    all along, and lie within 1 ms of the fastest delivery after 10 s."""
+    from pend_bridge.kinematics import FirmwareClock
+    rng = np.random.default_rng(5)
+    clock = FirmwareClock()
+    stamps, truth = [], []
+    for k in range(1500):
+        t_ms = 10 * k
+        true = 50.0 + t_ms * 1e-3
+        delay = (0.007 + rng.uniform(0, 0.002)) if k < 100 else (0.0003 + rng.uniform(0, 0.0017))
+        s, lat = clock.update(t_ms, true + delay)
+        assert lat >= 0.0
+        stamps.append(s)
+        truth.append(true)
+    d = np.diff(stamps)
+    assert np.all(np.abs(d - 0.01) < 0.005 * 0.01), d[np.argmax(np.abs(d - 0.01))]
+    err = np.array(stamps) - np.array(truth)
+    assert np.all(np.abs(err[1000:] - 0.0003) < 0.001)
+
+
+def test_firmware_clock_that_does_not_follow_the_host_keeps_the_firmware_time():
+    """follow=False: an emulator in lockstep running at 70 % of real time, with host stalls: the
+    stamps are the firmware times plus the first frame's delay, never re-anchored."""
+    from pend_bridge.kinematics import FirmwareClock
+    clock = FirmwareClock(follow=False)
+    out = []
+    for k in range(2000):
+        host = 7.0 + 10 * k * 1e-3 / 0.7 + (0.2 if k % 300 == 5 else 0.0)
+        s, lat = clock.update(10 * k, host + 0.001)
+        out.append(s - 10 * k * 1e-3)
+        assert lat >= 0.0
+    assert np.allclose(out, out[0]) and clock.reanchors == 0
+
+
 def test_firmware_clock_stamps_on_the_firmware_grid_through_jitter_drift_and_slips():
     from pend_bridge.kinematics import FirmwareClock
     rng = np.random.default_rng(2)

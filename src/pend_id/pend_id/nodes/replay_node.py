@@ -40,6 +40,12 @@ PLANT_TOPICS = ('joint_states', 'pwm_applied')
 """Published by a live plant (``plant_sim``, ``serial_bridge``): with ``live_control`` the replay
 refuses while another node publishes one of them."""
 
+DISCOVERY_S = 5.0
+"""With ``live_control``, how long the replay looks for a live plant before it publishes anything:
+DDS discovery takes a while (2.7 s seen on a loaded machine), and a check at once saw no plant next
+to a running bridge: its first messages went out on the live topics before the per-message check
+caught it."""
+
 RULES = {'rate': number_in(0.0, 100.0, '(time factor)', open_low=True), 'delay': number_in(0.0, 60.0, 's')}
 
 
@@ -108,7 +114,11 @@ class Replay(Node):
     def _begin(self, path, topics, duration):
         qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
         if self.live:
+            end = time.monotonic() + DISCOVERY_S
             busy = self.live_plant()
+            while not busy and time.monotonic() < end:
+                time.sleep(0.05)
+                busy = self.live_plant()
             if busy:
                 raise ValueError(f'live_control refused: another node publishes /{busy} (a plant or '
                                  'a bridge is running); a replay must not drive it')
