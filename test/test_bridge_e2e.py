@@ -129,9 +129,10 @@ def test_real_plant_path_records_bags_the_tools_accept(launch, probe, tmp_path):
     # the same bag through replay while the controller still balances the armed plant (an upright
     # pole left at 0 % falls: the bridge would trip on the angle, whatever the replay does): the
     # motor follows the live controller's commands only, nothing trips, the pole stays up
+    probe.spin_for(1.0)      # take in what queued while compare and diagnose ran (not spun)
+    n_applied, n_pwm, n_states = len(applied), len(pwm), len(states)
     replay = launch('pend_id', 'replay', {'bag': str(bag), 'rate': 4.0, 'delay': 0.5})
     replayed = probe.collect(JointState, '/replay/joint_states')
-    n_applied, n_pwm, n_states = len(applied), len(pwm), len(states)
     assert probe.spin_until(lambda: replay.proc.poll() is not None, 30), replay.output()
     assert replay.proc.returncode == 0 and len(replayed) > 100, replay.output()
     assert probe.node.count_publishers('/pwm_cmd') == 1                # the controller only
