@@ -200,3 +200,62 @@ def test_console_starts_and_stops_an_identification_experiment_and_names_the_bag
         st = status_until(ws, lambda s: s['identifier']['bag'] == bag)
         assert st['identifier']['message']
     assert os.path.isdir(bag) and os.listdir(bag), console.output()
+
+
+def test_console_rig_controls_drive_the_serial_bridge_and_its_firmware(launch, browser, tmp_path):
+    """The rig card against the firmware emulator behind a real serial_bridge. Pass criteria
+    (written before the run): the page finds serial_bridge as the plant and shows the rig card;
+    Reference is confirmed by the firmware; on-board gains with a flipped sign are refused with the
+    bridge's reason, valid ones applied and echoed by the firmware; the fan slider sets the
+    bridge's fan_pct; Arm, on-board control on and off, and Disarm are each confirmed by the
+    firmware; no page errors. Screenshot in test-artifacts/console/console-rig.png."""
+    os.makedirs(ARTIFACTS, exist_ok=True)
+    link = str(tmp_path / 'due')
+    emu = launch('pend_bridge', 'firmware_emulator', args=['--link', link, '--initial-state', '0.433,0,0,0'])
+    assert emu.wait_for_output('serving on', 30), emu.output()
+    bridge = launch('pend_bridge', 'serial_bridge', {'port': link, 'sensor_timeout': 0.5, 'reply_timeout': 2.0})
+    console = launch('pend_console', 'console', {'port': 0})
+    assert console.wait_for_output('console at http://', timeout=60), console.output()
+    port = re.search(r'console at http://127\.0\.0\.1:(\d+)/', console.output()).group(1)
+    page = browser.new_context(viewport={'width': 1400, 'height': 1050}).new_page()
+    errors = []
+    page.on('pageerror', lambda e: errors.append(str(e)))
+    page.goto(f'http://127.0.0.1:{port}/')
+    page.wait_for_function('window.__pend && window.__pend.status && window.__pend.status.graph.plant === '
+                           '"serial_bridge" && window.__pend.buf.t.length > 20', timeout=60000)
+    assert page.text_content('#plant') == 'plant: serial_bridge'
+    assert page.is_visible('#reference') and page.is_visible('#onboard-gains')
+
+    def result(op, act):
+        n = page.evaluate(f'window.__pend.results.filter(r => r.op === "{op}").length')
+        act()
+        page.wait_for_function(f'window.__pend.results.filter(r => r.op === "{op}").length > {n}',
+                               timeout=30000)
+        return page.evaluate(f'window.__pend.results.filter(r => r.op === "{op}").pop()')
+
+    r = result('reference', lambda: page.click('#reference'))
+    assert r['ok'], (r, bridge.output())
+    flipped = '95.7 -445 -1.27 0.01 0.088 0.008 0.078 0.25'     # inner Kp > 0: positive feedback
+    page.fill('#onboard-gains', flipped)
+    r = result('onboard_gains', lambda: page.click('#onboard-set'))
+    assert not r['ok'] and 'flipped sign' in r['message'], r
+    page.fill('#onboard-gains', '-100 -445 -1.27 0.01 0.088 0.008 0.078 0.25')
+    r = result('onboard_gains', lambda: page.click('#onboard-set'))
+    assert r['ok'], r
+    page.wait_for_function('window.__pend.status.bridge.gains && window.__pend.status.bridge.gains[0] === -100',
+                           timeout=15000)
+    r = result('fan', lambda: page.evaluate(
+        '(() => { const f = document.getElementById("fan"); f.value = 30; f.dispatchEvent(new Event("change")); })()'))
+    assert r['ok'], r
+    page.wait_for_function('window.__pend.status.bridge.fan_pct === 30', timeout=15000)
+    r = result('arm', lambda: page.click('#arm'))
+    assert r['ok'], (r, bridge.output())
+    r = result('onboard', lambda: page.click('#onboard-on'))
+    assert r['ok'] and 'on-board control on' in r['message'], (r, bridge.output())
+    r = result('onboard', lambda: page.click('#onboard-off'))
+    assert r['ok'] and 'off' in r['message'], r
+    r = result('arm', lambda: page.click('#disarm'))
+    assert r['ok'] and 'disabled' in r['message'], r
+    page.evaluate('window.scrollTo(0, 0)')
+    page.screenshot(path=os.path.join(ARTIFACTS, 'console-rig.png'))
+    assert not errors, errors
