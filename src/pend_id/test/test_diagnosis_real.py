@@ -39,16 +39,20 @@ def test_real_plant_needs_viscous_cart_resistance(ladder):
     step = ladder['steps'][1]
     assert {a['effect'] for a in step['alike']} & {'cart_viscous', 'motor_back_emf'}
     b = [v for k, v in ladder['final_params'].items() if k in ('cart_viscous.b_v', 'motor_back_emf.k_e')][0]
-    assert b == pytest.approx(5.74, rel=0.15)
-    assert ladder['final_params']['actuator.gain'] == pytest.approx(0.177, rel=0.1)
+    # Re-pinned (same tolerances) when the baseline's weights came to be taken from the fitted
+    # baseline instead of the nominal model (diagnosis.api._base): b 5.74 -> 5.17 N s/m, gain 0.177
+    # -> 0.160 N/%, held-out fits 10.4 / -294 -> 64.9 / -62.9 % before, 17.0 / -265 -> 69.8 / -59.5 %
+    # now (x / theta).
+    assert b == pytest.approx(5.17, rel=0.15)
+    assert ladder['final_params']['actuator.gain'] == pytest.approx(0.160, rel=0.1)
 
 
 def test_real_plant_held_out_fit_rises(ladder):
     start, end = ladder['steps'][0]['fit_pct'], ladder['steps'][-1]['fit_pct']
-    assert start['x'] == pytest.approx(10.4, abs=5)
-    assert start['theta'] == pytest.approx(-294, abs=15)
-    assert end['x'] == pytest.approx(64.9, abs=5)
-    assert end['theta'] == pytest.approx(-62.9, abs=15)
+    assert start['x'] == pytest.approx(17.0, abs=5)
+    assert start['theta'] == pytest.approx(-265, abs=15)
+    assert end['x'] == pytest.approx(69.8, abs=5)
+    assert end['theta'] == pytest.approx(-59.5, abs=15)
     assert end['x'] - start['x'] > 40 and end['theta'] - start['theta'] > 150
 
 

@@ -106,9 +106,21 @@ def _blackbox_for_compare(runs, model, horizon_s, dt, weights):
 
 
 def _base(session, model):
-    if session.weights is None:
-        session.set_weights_from(model)
-    base = session.fit(model)
+    """The baseline: ``model`` with its free parameters fitted, and its held-out prediction.
+
+    The weights of x and theta (1 / rms residual) are taken from the *fitted* baseline, then the
+    baseline is refitted with them. Taken from the nominal model, as before, an actuator gain that
+    is off (the campaign draws 0.08-0.3 N/% against the file's 0.262) makes the cart residual
+    large and the cart's weight small, and an effect seen in the cart's motion alone nearly
+    vanishes from the ranking: a 0.21 mm belt play had a cross-validated held-out gain of 3 % with
+    the nominal weights and 53 % with the fitted baseline's (hybrid engine, seed 100007)."""
+    if session.weights is not None:
+        base = session.fit(model)
+        return base, session.prediction(base.model)
+    session.set_weights_from(model)
+    first = session.fit(model)
+    session.set_weights_from(first.model)
+    base = session.fit(first.model, s0=first.s0)
     return base, session.prediction(base.model)
 
 
