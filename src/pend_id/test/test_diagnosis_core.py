@@ -124,3 +124,34 @@ def test_the_experiment_that_tells_two_candidates_apart_is_about_that_pair():
     assert 'dry friction' in _tell_apart('pole_coulomb', 'actuator_lag')
     # not the catalog text of one effect's own aliases
     assert _tell_apart('cart_viscous', 'actuator_lag') != CATALOG['cart_viscous'].tell_apart
+
+
+def test_a_window_starts_with_the_lag_force_of_its_delayed_dead_banded_commands():
+    """Actuator lag (30 ms) behind an input delay (30 ms) and a dead band (3 %): windows cut from one
+    long simulation and predicted from its true states must follow it. Criteria (before the run):
+    the largest cart error over the windows is under 50 um, and under a tenth of what the same
+    windows give when their starting lag force ignores the delay and the dead band."""
+    from pend_id.diagnosis.prediction import KPRE, Windows
+    from pend_plant.simulate import simulate_batch
+    model = load_model('utfpr2022').with_effects(make_effect('actuator_lag', tau=0.03),
+                                                 make_effect('input_delay', delay=0.03),
+                                                 make_effect('pwm_deadband', width=3.0))
+    rng = np.random.default_rng(4)
+    u = np.repeat(rng.choice([-12.0, -6.0, -2.0, 2.0, 6.0, 12.0], 20), rng.integers(4, 9, 20))[:80]
+    X, _ = simulate_batch(model, [0.43, 0.0, 0.0, 0.0], u[None, :], dt=2.5e-3)
+    n, starts = 20, np.arange(KPRE, 60, 4)
+    W = Windows(u=np.array([u[k - KPRE:k + n] for k in starts]),
+                y=np.array([X[0, k:k + n + 1][:, [0, 2]] for k in starts]),
+                fit_mask=np.ones((len(starts), n + 1), bool), eval_mask=np.ones((len(starts), n + 1), bool),
+                s0=X[0, starts], run=np.zeros(len(starts), int), start=starts, Ts=0.01)
+    pred = Predictor(model, (), dt=2.5e-3)
+    yhat, _ = pred.predict(W, W.s0, np.zeros((len(starts), 0)))
+    err = np.abs(yhat[:, :, 0] - W.y[:, :, 0]).max()
+    # the lag force of the raw commands (what the window start took before)
+    a, gain, sat = np.exp(-0.01 / 0.03), model.actuator.gain, model.actuator.saturation
+    f = np.zeros(len(starts))
+    for k in range(KPRE):
+        f = a * f + (1 - a) * gain * np.clip(W.u[:, k], -sat, sat)
+    Xo, _ = simulate_batch(model, W.s0, W.u, dt=2.5e-3, k0=KPRE, fa0=f)
+    err_raw = np.abs(Xo[:, :, 0] - W.y[:, :, 0]).max()
+    assert err < 50e-6 and err < 0.1 * err_raw, (err, err_raw)

@@ -71,6 +71,10 @@ def seen_timing(runs):
             'seen_lag': float(np.median([h['tau'] for h in sh]))}
 
 
+DELAY_PERIODS = 10
+"""Input delays are searched up to this many sample periods (0.1 s at 100 Hz), on the grid of dt."""
+
+
 def grid(effect_id, s, dt):
     """Starting values {param: [values]} of an effect, from the scales ``s`` (see data_scales)."""
     F, M, J, mgl, v, w, Ts = s['F'], s['M'], s['J'], s['mgl'], s['v'], s['w'], s['Ts']
@@ -91,10 +95,9 @@ def grid(effect_id, s, dt):
     if s.get('seen_lag', 0.0) > 0.0:
         g['actuator_lag']['tau'].append(s['seen_lag'])
     if effect_id == 'input_delay':
-        from .prediction import KPRE
-        n = int(round((KPRE - 2) * Ts / dt))
+        n = int(round(DELAY_PERIODS * Ts / dt))
         d = [k * dt for k in range(1, n + 1)]
-        if 0.0 < s.get('seen_delay', 0.0) < (KPRE - 2) * Ts:
+        if 0.0 < s.get('seen_delay', 0.0) < DELAY_PERIODS * Ts:
             d.append(s['seen_delay'])
         return {'delay': d}
     if effect_id in g:

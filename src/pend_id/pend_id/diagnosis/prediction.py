@@ -29,8 +29,10 @@ import numpy as np
 from pend_plant.model import load_model
 from pend_plant.simulate import simulate_batch
 
-KPRE = 12
-"""Commands kept before each window (feed an input delay of up to KPRE * Ts)."""
+KPRE = 40
+"""Commands kept before each window: they feed an input delay (up to KPRE * Ts) and the actuator
+lag's force at the window start (:meth:`Predictor._lag_force`). 40 at 100 Hz: a 60 ms lag forgets
+all but 0.1 % of the force before them (with 12, as before, 14 %)."""
 
 STATE_SCALE = np.array([1e-3, 1e-2, 1e-3, 1e-2])
 """Typical size of an initial-state correction (m, m/s, rad, rad/s): scaling and damping."""
@@ -207,20 +209,28 @@ class Predictor:
     def _lag_force(self, W, idx, values):
         """Actuator-lag force at each window's start: the lag run over the KPRE commands before
         it (the window's state does not carry it, and a lag starting from zero force would look
-        like a longer lag). None without an actuator lag."""
-        def value(name, default):
-            if name in self.names:
-                return values[:, self.names.index(name)]
-            return np.full(values.shape[0], default)
+        like a longer lag), each command through the model's input delay (to the nearest
+        sample) and dead band as the kernel applies them. None without an actuator lag."""
+        def value(eid, name, default=0.0):
+            full = f'{eid}.{name}'
+            if full in self.names:
+                return values[:, self.names.index(full)]
+            return np.full(values.shape[0], self.model.effect(eid)[name] if self.model.has(eid) else default)
         if not (self.model.has('actuator_lag') or 'actuator_lag.tau' in self.names):
             return None
-        tau = value('actuator_lag.tau', self.model.effect('actuator_lag')['tau'] if self.model.has('actuator_lag') else 0.0)
-        gain = value('actuator.gain', self.model.actuator.gain)
+        tau = value('actuator_lag', 'tau')
+        gain = (values[:, self.names.index('actuator.gain')] if 'actuator.gain' in self.names
+                else np.full(values.shape[0], self.model.actuator.gain))
+        width = value('pwm_deadband', 'width')
+        shift = np.rint(value('input_delay', 'delay') / W.Ts).astype(int)
         sat = self.model.actuator.saturation
         a = np.exp(-W.Ts / np.maximum(tau, 1e-9))
         f = np.zeros(len(idx))
         for k in range(KPRE):
-            f = a * f + (1.0 - a) * gain * np.clip(W.u[idx, k], -sat, sat)
+            j = k - shift                  # the command in force at this earlier sample
+            cmd = np.where(j >= 0, W.u[idx, np.clip(j, 0, None)], 0.0)
+            cmd = np.where(np.abs(cmd) <= width, 0.0, cmd - width * np.sign(cmd))
+            f = a * f + (1.0 - a) * gain * np.clip(cmd, -sat, sat)
         return f
 
     def predict(self, W, s0, values, idx=None):
