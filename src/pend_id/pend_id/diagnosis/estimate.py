@@ -447,7 +447,9 @@ def _solve_fixed_origins(prob, p_init, s0_init, *, max_iter, tol, progress):
                               tol=1e-10, rtol=tol, max_iter=max_iter, lam0=1e-3,
                               progress=None if progress is None else
                               (lambda it, c, e, lam: progress(it, 0.5 * c, 0.0, lam)))
-    p = res.x * sc
+    # back from scaled units inside the box: (lower / sc) * sc can round below the lower bound
+    # (a lag's tau at its 1e-4 s bound came back as 9.999999999999999e-05 and the model refused it)
+    p = np.clip(res.x * sc, prob.lower, prob.upper)
     n_res = int(prob.mask.sum()) * 2
     std = {}
     if len(p) and res.H.size:
