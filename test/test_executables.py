@@ -42,7 +42,9 @@ def test_executable_starts(ros_domain, tmp_path, pkg, name):
     proc = subprocess.Popen([path], stdout=log, stderr=subprocess.STDOUT,
                             env=dict(os.environ, PYTHONUNBUFFERED='1', RCUTILS_LOGGING_BUFFERED_STREAM='0'))
     end = time.monotonic() + 120
-    while '[' not in (tmp_path / 'log.txt').read_text() and proc.poll() is None and time.monotonic() < end:
+    # (a ROS log line has '[': the firmware emulator is no node and prints its own first line)
+    first = 'serving on' if name == 'firmware_emulator' else '['
+    while first not in (tmp_path / 'log.txt').read_text() and proc.poll() is None and time.monotonic() < end:
         time.sleep(0.05)
     time.sleep(0.5)
     assert proc.poll() is None, (tmp_path / 'log.txt').read_text()
