@@ -155,3 +155,16 @@ def test_a_window_starts_with_the_lag_force_of_its_delayed_dead_banded_commands(
     Xo, _ = simulate_batch(model, W.s0, W.u, dt=2.5e-3, k0=KPRE, fa0=f)
     err_raw = np.abs(Xo[:, :, 0] - W.y[:, :, 0]).max()
     assert err < 50e-6 and err < 0.1 * err_raw, (err, err_raw)
+
+
+def test_runs_whose_sample_time_a_step_does_not_divide_are_compared():
+    """A bag recorded through the bridge on the host clock has Ts = 9.9989 ms (the firmware's
+    10 ms on a host clock that runs 110 ppm apart): compare must take it (it raised 'dt = 0.0025 s
+    must divide the sample time'), with the same fit as at 10 ms to within 1 point."""
+    import dataclasses
+    runs = list(nominal_runs())
+    Ts = 0.0099989
+    odd = [dataclasses.replace(r, Ts=Ts, t=np.arange(len(r.t)) * Ts) for r in runs]
+    a = api.compare(runs, 'utfpr2022', blackbox=False)['fit_pct']
+    b = api.compare(odd, 'utfpr2022', blackbox=False)['fit_pct']
+    assert abs(a['x'] - b['x']) < 1.0 and abs(a['theta'] - b['theta']) < 1.0, (a, b)

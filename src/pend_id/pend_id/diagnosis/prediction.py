@@ -196,15 +196,19 @@ class Predictor:
     def __init__(self, model, names=(), dt=2.5e-3):
         self.model = load_model(model)
         self.names = tuple(names)
-        self.dt = dt
+        self.dt = self._dt = dt
         self.n_sim = 0
         self.dyn_names = tuple(n for n in self.names if not n.startswith('belt_backlash.'))
         self.dyn_cols = [self.names.index(n) for n in self.dyn_names]
         self.gap_col = self.names.index('belt_backlash.gap') if 'belt_backlash.gap' in self.names else None
 
     def for_ts(self, Ts):
+        """Simulate at the runs' sample time ``Ts``, with the RK4 step nearest ``dt`` that divides
+        it: a bag recorded through the bridge on the host clock has Ts = 9.9989 ms, say, which a
+        2.5 ms step does not divide (compare and diagnose refused such bags)."""
         if abs(self.model.plant.sample_time - Ts) > 1e-9:
             self.model = self.model.with_params({'plant.sample_time': Ts})
+        self.dt = Ts / max(1, round(Ts / self._dt))
 
     def _lag_force(self, W, idx, values):
         """Actuator-lag force at each window's start: the lag run over the KPRE commands before
