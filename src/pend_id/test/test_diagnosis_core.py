@@ -168,3 +168,15 @@ def test_runs_whose_sample_time_a_step_does_not_divide_are_compared():
     a = api.compare(runs, 'utfpr2022', blackbox=False)['fit_pct']
     b = api.compare(odd, 'utfpr2022', blackbox=False)['fit_pct']
     assert abs(a['x'] - b['x']) < 1.0 and abs(a['theta'] - b['theta']) < 1.0, (a, b)
+
+
+def test_runs_within_a_nanosecond_of_the_models_sample_time_are_compared():
+    """A lockstep bag's Ts is 10.0000000003 ms: the model keeps its own 10 ms (within 1e-9 s), and
+    the step must divide that one (CI failed: 'dt = 0.0025000000008 s must divide Ts = 0.01 s')."""
+    import dataclasses
+    runs = list(nominal_runs())
+    Ts = 0.01 + 3.2e-12
+    odd = [dataclasses.replace(r, Ts=Ts, t=np.arange(len(r.t)) * Ts) for r in runs]
+    a = api.compare(runs, 'utfpr2022', blackbox=False)['fit_pct']
+    b = api.compare(odd, 'utfpr2022', blackbox=False)['fit_pct']
+    assert abs(a['x'] - b['x']) < 1e-6 and abs(a['theta'] - b['theta']) < 1e-6, (a, b)

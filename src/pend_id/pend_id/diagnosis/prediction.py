@@ -208,6 +208,9 @@ class Predictor:
         2.5 ms step does not divide (compare and diagnose refused such bags)."""
         if abs(self.model.plant.sample_time - Ts) > 1e-9:
             self.model = self.model.with_params({'plant.sample_time': Ts})
+        # From the model's Ts, not the runs': within 1e-9 s of each other the model keeps its own
+        # (a lockstep bag's Ts = 10.0000000003 ms gave a step that did not divide 10 ms).
+        Ts = self.model.plant.sample_time
         self.dt = Ts / max(1, round(Ts / self._dt))
 
     def _lag_force(self, W, idx, values):
