@@ -186,6 +186,33 @@ def backlash(x, gap, y0, side=0.0):
     return out
 
 
+SIDE_SAMPLES = 7
+"""Samples after the origin that place the cart in the play (0.07 s at 10 ms: the forward half of
+the smoother's span, data the origin is already read from)."""
+SIDES = (-1.0, -0.5, 0.0, 0.5, 1.0)
+
+
+def backlash_side(x, gap, y, rate_sign):
+    """Where the cart sits in the play at each window's origin, -1..1 (see :func:`backlash`): the
+    side of :data:`SIDES` whose play reading follows the first :data:`SIDE_SAMPLES` measured
+    readings ``y`` (N, n+1) best, the origin's rate sign on ties. The rate sign alone is wrong
+    where the reading stalls in the play: there the smoothed rate is near zero while the cart is
+    crossing the gap, and starting it at the far edge made every stall too long, so the gap came
+    out small (10 PyBullet and hybrid-engine recordings: all but one under, median -17 %)."""
+    k = min(SIDE_SAMPLES + 1, x.shape[1])
+    xs, ys = x[:, :k], np.nan_to_num(y[:, :k], nan=0.0)
+    ok = ~np.isnan(y[:, :k])
+    rate_sign = np.asarray(rate_sign, float)
+    best = rate_sign.copy()
+    best_e = np.sum(np.where(ok, backlash(xs, gap, y[:, 0], rate_sign) - ys, 0.0) ** 2, axis=1)
+    for s in SIDES:
+        e = np.sum(np.where(ok, backlash(xs, gap, y[:, 0], np.full(len(x), s)) - ys, 0.0) ** 2, axis=1)
+        better = e < best_e * (1.0 - 1e-9) - 1e-18
+        best = np.where(better, s, best)
+        best_e = np.where(better, e, best_e)
+    return best
+
+
 class Predictor:
     """Simulates windows of one model with per-window parameter overrides; counts simulations.
 
@@ -260,6 +287,6 @@ class Predictor:
         elif self.model.has('belt_backlash'):
             gap = np.full(M, self.model.effect('belt_backlash')['gap'])
         if gap is not None:
-            # the cart sits at the edge of the play it last moved toward (the origin's rate sign)
-            yhat[:, :, 0] = backlash(yhat[:, :, 0], gap, W.y[idx, 0, 0], np.sign(s0[:, 1]))
+            side = backlash_side(yhat[:, :, 0], gap, W.y[idx, :, 0], np.sign(s0[:, 1]))
+            yhat[:, :, 0] = backlash(yhat[:, :, 0], gap, W.y[idx, 0, 0], side)
         return yhat, X
