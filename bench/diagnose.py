@@ -5,7 +5,8 @@ Coulomb friction on the rails and viscous pivot friction; the ladder starts from
 Prints the wall time, the number of model simulations (one simulation = one window of one
 candidate parameter vector), and the ratio to a baseline run in the same process: the estimation
 of the nominal model's free actuator gain on the same data (one multiple-shooting fit).
-Goal: the ladder under 60 s on the project's 2-core machine.
+Also times one ``diagnose`` (the ladder's first step alone) on the same data. Goals (issue 8): the
+ladder under 60 s, ``diagnose`` under 20 s on the project's 2-core machine.
 
     python bench/diagnose.py
 """
@@ -37,6 +38,11 @@ def main():
     s.fit(nominal)
     t_base = time.perf_counter() - t0
     print(f'baseline: fit of the free actuator gain: {t_base:.2f} s, {s.n_sim} simulations')
+    t0 = time.perf_counter()
+    d = api.diagnose(runs, nominal)
+    t_d = time.perf_counter() - t0
+    print(f'diagnose: {t_d:.1f} s, {d["n_simulations"]} simulations, {t_d / t_base:.1f} x the baseline fit '
+          f'({"under" if t_d < 20 else "OVER"} the 20 s goal); best: {d["best"]}')
     t0 = time.perf_counter()
     lad = api.ladder(runs, nominal, progress=lambda m: print('  ' + m, file=sys.stderr, flush=True))
     t = time.perf_counter() - t0

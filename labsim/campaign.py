@@ -106,7 +106,8 @@ def evaluate(folder, truth, *, do_fit=True, progress=None):
     ok = {hidden, *TWINS.get(hidden, ())}
     rec = {'effect': hidden, 'generator': truth['generator'], 'seed': truth['seed'], 'folder': str(folder),
            'needed': res['needed'], 'best': res['best'], 'first': order[0] if order else None,
-           'ranking': order[:5], 'true_params': truth['params'], 'true_gain': truth['gain'],
+           'ranking': order[:5], 'first_cv_gain': cands[0].get('cv_gain') if cands else None,
+           'true_params': truth['params'], 'true_gain': truth['gain'],
            'redraws': truth['redraws'], 'diagnose_s': res['elapsed_s'],
            'nominal_beating_best': [c.get('param') for c in res.get('nominal_candidates', ())
                                     if c.get('beats_best_effect')]}
@@ -190,6 +191,10 @@ def summarise(records):
         if eff == 'none':
             s['false_alarm_rate'] = (sum(r['false_alarm'] for r in rs) / len(rs)) if rs else None
             s['named'] = sorted({r['best'] for r in rs if r['needed']})
+            # the noise floor the held-out margin must clear: what the best candidate "explains"
+            # on data with nothing hidden (recorded from this field on)
+            g = [r['first_cv_gain'] for r in rs if r.get('first_cv_gain') is not None]
+            s['first_cv_gain_median'], s['first_cv_gain_max'] = (_q(g, 50), max(g)) if g else (None, None)
         else:
             hits = [r for r in rs if r['top1']]
             s['top1_rate'] = len(hits) / len(rs) if rs else None
@@ -217,7 +222,9 @@ def table(summary):
              '|---|---|---|---|---|---|---|---|---|---|']
     for eff, s in summary.items():
         if eff == 'none':
-            lines.append(f'| none | {s["n"]} | - | - | - | {f(s["gain_err_median"])} | - | - | - | '
+            cv = ('-' if s.get('first_cv_gain_median') is None else
+                  f'best candidate {f(s["first_cv_gain_median"])} (max {f(s["first_cv_gain_max"])})')
+            lines.append(f'| none | {s["n"]} | - | - | - | {f(s["gain_err_median"])} | {cv} | - | - | '
                          f'false alarms {f(s["false_alarm_rate"])} {", ".join(s["named"])} |')
         else:
             lines.append(f'| {eff} | {s["n"]} | {f(s["top1_rate"])} | {f(s["size_err_median"])} / '

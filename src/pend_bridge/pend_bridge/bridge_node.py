@@ -28,8 +28,6 @@ import signal
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                SetParametersResult)
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
@@ -39,6 +37,7 @@ from std_msgs.msg import Float64
 from std_srvs.srv import SetBool, Trigger
 
 from pend_plant.model import load_model
+from pend_plant.ros_params import describe, set_result
 
 from .bridge import ERROR, FLOATS, INTS, OK, Bridge, check_param
 from .emulator import DEFAULT_GAINS
@@ -49,29 +48,25 @@ LEVELS = {OK: DiagnosticStatus.OK, 'WARN': DiagnosticStatus.WARN, ERROR: Diagnos
 class SerialBridge(Node):
     def __init__(self):
         super().__init__('serial_bridge')
-        self.declare_parameter('port', '', ParameterDescriptor(
-            description='serial device of the Arduino Due (e.g. /dev/ttyACM0) or an emulator pty'))
+        self.declare_parameter('port', '', describe(
+            'serial device of the Arduino Due (e.g. /dev/ttyACM0) or an emulator pty'))
         for name, (default, lo, hi, unit, doc) in FLOATS.items():
-            self.declare_parameter(name, default, ParameterDescriptor(
-                description=f'{doc} [{unit}]', floating_point_range=[
-                    FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]))
+            self.declare_parameter(name, default, describe(f'{doc} [{unit}]', lo=lo, hi=hi))
         for name, (default, lo, hi, unit, doc) in INTS.items():
-            self.declare_parameter(name, default, ParameterDescriptor(
-                description=f'{doc} [{unit}]',
-                integer_range=[IntegerRange(from_value=lo, to_value=hi, step=1)]))
-        self.declare_parameter('gains', list(DEFAULT_GAINS), ParameterDescriptor(
-            description='on-board cascade PI-DF gains sent as GAIN: inner Kp, Ki, Kd, Tf, '
+            self.declare_parameter(name, default, describe(f'{doc} [{unit}]', lo=lo, hi=hi, integer=True))
+        self.declare_parameter('gains', list(DEFAULT_GAINS), describe(
+            'on-board cascade PI-DF gains sent as GAIN: inner Kp, Ki, Kd, Tf, '
                         'outer Kp, Ki, Kd, Tf (percent units, s)'))
-        self.declare_parameter('auto_enable', False, ParameterDescriptor(
-            description='send START on the first connection (else wait for ~/enable); never '
+        self.declare_parameter('auto_enable', False, describe(
+            'send START on the first connection (else wait for ~/enable); never '
                         're-arms after a trip or a link loss'))
-        self.declare_parameter('follow_host_clock', True, ParameterDescriptor(
-            description='stamp states with the firmware time mapped onto the host clock and '
+        self.declare_parameter('follow_host_clock', True, describe(
+            'stamp states with the firmware time mapped onto the host clock and '
                         'following it (default); false: the firmware time from the first frame '
                         'on (an emulator in lockstep, whose time runs slower than the host\'s)',
             read_only=True))
-        self.declare_parameter('model', 'utfpr2022', ParameterDescriptor(
-            description='plant model whose actuator gain turns the applied PWM into the cart '
+        self.declare_parameter('model', 'utfpr2022', describe(
+            'plant model whose actuator gain turns the applied PWM into the cart '
                         'effort (N) of joint_states', read_only=True))
         actuator = load_model(self.get_parameter('model').value).actuator
         p = {name: check_param(name, self.get_parameter(name).value)
@@ -121,7 +116,7 @@ class SerialBridge(Node):
     def _on_params(self, params):
         values = {p.name: p.value for p in params if p.name not in ('auto_enable', 'use_sim_time')}
         reason = self.core.set_params(values)
-        return SetParametersResult(successful=reason is None, reason=reason or '')
+        return set_result(reason)
 
     def _watchdog(self):
         self.core.watchdog(self.count_publishers('pwm_cmd'))

@@ -14,14 +14,15 @@ import time
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                ParameterEvent)
+from rcl_interfaces.msg import ParameterEvent
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
+
+from pend_plant.ros_params import describe
 
 from .core import CommandError, State
 from .graph import Graph, _jsonable, act
@@ -30,12 +31,8 @@ from .web import WebServer
 
 
 def _desc(text, lo=None, hi=None, integer=False, read_only=True):
-    d = ParameterDescriptor(description=text, read_only=read_only)
-    if integer:
-        d.integer_range = [IntegerRange(from_value=lo, to_value=hi, step=1)]
-    elif lo is not None:
-        d.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
-    return d
+    """The console's parameters are read-only unless said otherwise (one helper: describe)."""
+    return describe(text, lo=lo, hi=hi, integer=integer, read_only=read_only)
 
 
 class Console(Node):

@@ -15,13 +15,14 @@ the controller's own plus ``u_min``/``u_max`` (V, the document's 0-8.5 V), ``sta
 import math
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import SetBool, Trigger
 
 from pend_plant.model import load_model
+from pend_plant.ros_params import describe
 
 from .node_base import Spec, run
 from .supervisor import TRIPPED, Supervisor
@@ -60,8 +61,8 @@ class ArmControllerNode(Node):
 
     def __init__(self, name):
         super().__init__(name)
-        self.declare_parameter('model', 'cefetmg2024', ParameterDescriptor(
-            description='arm model the controller is designed on (shipped name or YAML path)',
+        self.declare_parameter('model', 'cefetmg2024', describe(
+            'arm model the controller is designed on (shipped name or YAML path)',
             read_only=True))
         self.model = load_model(self.get_parameter('model').value)
         if self.model.kind != 'arm':

@@ -8,7 +8,7 @@ set-point weights ``b`` and ``c``, ``theta_ref_max`` (rad, limit of the outer lo
 """
 import math
 
-from rcl_interfaces.msg import ParameterDescriptor
+from pend_plant.ros_params import describe
 
 from .cascade import DEFAULT_PRESET, CascadePIDF
 from .node_base import ControllerNode, Spec, run
@@ -31,8 +31,8 @@ class CascadeNode(ControllerNode):
         super().__init__('cascade_pidf')
 
     def declare_startup_parameters(self):
-        name = self.declare_parameter('preset', DEFAULT_PRESET, ParameterDescriptor(
-            description=f'gain preset: {", ".join(PRESETS)}', read_only=True)).value
+        name = self.declare_parameter('preset', DEFAULT_PRESET, describe(
+            f'gain preset: {", ".join(PRESETS)}', read_only=True)).value
         self.gains = preset(name)
 
     def specs(self, model):

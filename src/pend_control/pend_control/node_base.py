@@ -25,8 +25,7 @@ import signal
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import (FloatingPointRange, ParameterDescriptor, ParameterType,
-                                SetParametersResult)
+from rcl_interfaces.msg import ParameterType, SetParametersResult
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -38,6 +37,7 @@ from std_srvs.srv import SetBool, Trigger
 
 from pend_plant.limits import OperatingLimits
 from pend_plant.model import load_model
+from pend_plant.ros_params import describe
 
 from .supervisor import TRIPPED, Supervisor
 
@@ -51,11 +51,10 @@ class Spec:
         self.why = why          # the reason of the range, said when a value is refused
 
     def descriptor(self):
-        return ParameterDescriptor(
-            name=self.name, type=ParameterType.PARAMETER_DOUBLE,
-            description=(f'{self.doc} [{self.unit}]' if self.unit else self.doc)
-            + (f' ({self.why})' if self.why else ''),
-            floating_point_range=[FloatingPointRange(from_value=self.lo, to_value=self.hi, step=0.0)])
+        d = describe((f'{self.doc} [{self.unit}]' if self.unit else self.doc)
+                     + (f' ({self.why})' if self.why else ''), lo=self.lo, hi=self.hi)
+        d.name, d.type = self.name, ParameterType.PARAMETER_DOUBLE
+        return d
 
     def check(self, value):
         """The value as float, or raise ValueError with the reason."""
@@ -79,8 +78,8 @@ class ControllerNode(Node):
 
     def __init__(self, name):
         super().__init__(name)
-        self.declare_parameter('model', 'utfpr2022', ParameterDescriptor(
-            description='model the controller is designed on (shipped name or YAML path)',
+        self.declare_parameter('model', 'utfpr2022', describe(
+            'model the controller is designed on (shipped name or YAML path)',
             read_only=True))
         self.model = load_model(self.get_parameter('model').value)
         self.declare_startup_parameters()
