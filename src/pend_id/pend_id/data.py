@@ -241,6 +241,12 @@ def _check_uniform(path, t):
 JITTER_TOL = 0.25
 """Largest deviation of a bag's sample stamp from its fitted uniform grid, as a fraction of Ts."""
 
+WANDER_S = 1.0
+"""Span, s, of the moving mean that separates a slow wander of the stamps from per-sample jitter."""
+
+WANDER_TOL = 0.5
+"""Largest slow wander of the stamps from the fitted grid, as a fraction of Ts (see :func:`_grid`)."""
+
 MAX_FILL = 2
 """Most consecutive lost samples (seq gaps) a bag's run is filled across, by linear interpolation
 of the positions; a longer gap splits the run."""
@@ -252,8 +258,12 @@ def _grid(path, t):
 
     Each step is a whole number of periods (``round(dt / Ts)``, Ts the median step; a step that
     rounds to 0 periods is an error), so lost samples leave empty slots. A straight line fitted to
-    time against slot gives Ts and absorbs a clock that drifts from the host's; every stamp must
-    then lie within ``JITTER_TOL * Ts`` of it."""
+    time against slot gives Ts and absorbs a clock that drifts from the host's. The residual's
+    moving mean over ``WANDER_S`` is the stamps' slow wander: a plant's firmware samples at its own
+    uniform period, and the bridge maps its time onto the host clock with an offset that slews (up
+    to 2 ms/s while it settles, :class:`pend_bridge.kinematics.FirmwareClock`), which bends the
+    stamps of a real-time recording by a few ms in its first second (such bags were refused). The
+    wander must stay within ``WANDER_TOL * Ts``, and every stamp within ``JITTER_TOL * Ts`` of it."""
     dt = np.diff(t)
     Ts = float(np.median(dt))
     if not Ts > 0:
@@ -266,12 +276,23 @@ def _grid(path, t):
     slots = np.r_[0, np.cumsum(steps)]
     b, a = np.polyfit(slots, t, 1)
     resid = t - (a + b * slots)
-    bad = np.flatnonzero(np.abs(resid) > JITTER_TOL * b)
+    half = max(1, int(round(0.5 * WANDER_S / b)))
+    c = np.r_[0.0, np.cumsum(resid)]
+    i = np.arange(len(resid))
+    lo, hi = np.maximum(i - half, 0), np.minimum(i + half + 1, len(resid))
+    wander = (c[hi] - c[lo]) / (hi - lo)            # centred moving mean, truncated at the ends
+    bad = np.flatnonzero(np.abs(wander) > WANDER_TOL * b)
+    if bad.size:
+        k = int(bad[0])
+        raise DataError(f'{path}: non-uniform time: around sample {k} (t = {t[k]:.6g} s) the stamps '
+                        f'wander {wander[k] * 1e3:+.3g} ms off the uniform grid of Ts = {b:.6g} s, '
+                        f'averaged over {WANDER_S:g} s (more than {WANDER_TOL:.0%} of Ts)')
+    bad = np.flatnonzero(np.abs(resid - wander) > JITTER_TOL * b)
     if bad.size:
         k = int(bad[0])
         raise DataError(f'{path}: non-uniform time: sample {k} (t = {t[k]:.6g} s) lies '
-                        f'{resid[k] * 1e3:+.3g} ms off the uniform grid of Ts = {b:.6g} s (more '
-                        f'than {JITTER_TOL:.0%} of Ts; {bad.size} such samples)')
+                        f'{(resid[k] - wander[k]) * 1e3:+.3g} ms off the uniform grid of Ts = {b:.6g} s '
+                        f'(more than {JITTER_TOL:.0%} of Ts from the stamps\' slow wander; {bad.size} such samples)')
     return slots, a + b * np.arange(slots[-1] + 1), float(b)
 
 

@@ -191,6 +191,33 @@ def test_bag_with_real_timing_jitter_drops_and_drift_is_accepted(tmp_path):
     assert run.u == pytest.approx(np.arange(float(n)))
 
 
+def _slewed_stamps(n, slew_ms, over_s, rng):
+    """Stamps of a real-time bridge recording: 10 ms firmware samples mapped onto the host clock
+    by an offset that slews by ``slew_ms`` over the first ``over_s`` seconds, +-1 ms jitter."""
+    t = np.arange(n) * 0.01
+    slew = slew_ms * 1e-3 * np.clip(t / over_s, 0.0, 1.0)
+    return {k: int(round((t[k] - slew[k]) * 1e9 + rng.uniform(-1e6, 1e6))) for k in range(n)}
+
+
+def test_bag_whose_stamps_slew_as_the_bridge_clock_settles_is_accepted(tmp_path):
+    """The real-time run of bench/bridge_e2e.py: the bridge's clock offset slewed 3.4 ms in the
+    first second (2 ms/s at most), which put stamps more than 25 % of Ts off one straight line and
+    the loader refused the bag. The firmware sampled uniformly: one run on the uniform grid."""
+    write_bag(tmp_path / 'bag', StoragePlugin.MCAP, n=1000,
+              stamps=_slewed_stamps(1000, 3.4, 1.7, np.random.default_rng(2)))
+    (run,) = load_runs(tmp_path / 'bag')
+    assert len(run) == 1000 and run.Ts == pytest.approx(0.01, rel=1e-3)
+    assert run.x == pytest.approx(0.3 + 0.001 * np.arange(1000))
+    assert run.u == pytest.approx(np.arange(1000.0))
+
+
+def test_bag_whose_stamps_wander_more_than_half_a_period_is_an_error(tmp_path):
+    write_bag(tmp_path / 'bag', StoragePlugin.MCAP, n=1000,
+              stamps=_slewed_stamps(1000, 20.0, 2.0, np.random.default_rng(2)))
+    with pytest.raises(DataError, match='the stamps wander'):
+        load_runs(tmp_path / 'bag')
+
+
 def test_bag_with_jitter_is_still_an_error(tmp_path):
     write_bag(tmp_path / 'bag', StoragePlugin.MCAP, n=30, jitter_at=10)
     with pytest.raises(DataError, match='non-uniform time'):
