@@ -180,3 +180,19 @@ def test_runs_within_a_nanosecond_of_the_models_sample_time_are_compared():
     a = api.compare(runs, 'utfpr2022', blackbox=False)['fit_pct']
     b = api.compare(odd, 'utfpr2022', blackbox=False)['fit_pct']
     assert abs(a['x'] - b['x']) < 1e-6 and abs(a['theta'] - b['theta']) < 1e-6, (a, b)
+
+
+def test_a_best_candidate_under_the_margin_is_reported_with_the_experiment_that_shows_it():
+    """Not worth adding at 11 % (margin 20 %): diagnose names it and the catalog's experiment; at
+    3 %, or when it is worth adding, there is nothing to say beside the ranking."""
+    from pend_id.diagnosis import candidates as cand
+    from pend_plant.effects import CATALOG
+    c = {'effect': 'pole_viscous', 'worth_adding': False, 'cv_gain': 0.11, 'heldout_gain': 0.2}
+    hint = cand.below_margin([c])
+    assert hint == {'effect': 'pole_viscous', 'gain': 0.11, 'margin': cand.HELDOUT_MARGIN,
+                    'experiment': CATALOG['pole_viscous'].tell_apart}
+    assert 'free swings' in hint['experiment']
+    assert cand.below_margin([dict(c, cv_gain=0.03)]) is None
+    assert cand.below_margin([dict(c, worth_adding=True)]) is None
+    assert cand.below_margin([dict(c, cv_gain=None, heldout_gain=0.07)])['gain'] == 0.07
+    assert cand.below_margin([]) is None

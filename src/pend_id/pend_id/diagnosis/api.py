@@ -150,7 +150,7 @@ def diagnose(runs, model, *, horizon_s=HORIZON_S, dt=2.5e-3, include=None, exclu
                                       and c['heldout_gain'] > best_gain + cand.CV_TIE)
     return {'command': 'diagnose', 'model': model.name, 'horizon_s': horizon_s, 'needed': needed,
             'best': ranked[0]['effect'] if needed else None,
-            'candidates': [cand.public(c) for c in ranked],
+            'candidates': [cand.public(c) for c in ranked], 'below_margin': cand.below_margin(ranked),
             'nominal_candidates': [cand.public(c) for c in nom],
             'consistency': check,
             'baseline': {'params': base.params, 'std': base.std, 'converged': base.converged,

@@ -451,6 +451,28 @@ def estimate_notes(eid, params, model, scales, dt):
     return notes
 
 
+HINT_GAIN = 0.05
+"""A best candidate that is not worth adding but removes more than this share of the held-out error
+is reported as seen below the margin (:func:`below_margin`)."""
+
+
+def below_margin(ranked):
+    """The best candidate when it is not worth adding yet removes more than :data:`HINT_GAIN` of
+    the held-out error: {effect, gain, margin, experiment}, else None. The margin is not lowered
+    for it: on no-effect recordings of another engine (PyBullet) the best candidate removes up to
+    about 13 % across folds (docs/diagnosis.md), so a small pivot effect's 10 % is not evidence;
+    the experiment that makes the effect large is."""
+    if not ranked or ranked[0]['worth_adding']:
+        return None
+    c = ranked[0]
+    g = c['cv_gain'] if c['cv_gain'] is not None else c['heldout_gain']
+    if g is None or g <= HINT_GAIN:
+        return None
+    eff = CATALOG[c['effect']]
+    return {'effect': c['effect'], 'gain': float(g), 'margin': HELDOUT_MARGIN,
+            'experiment': eff.tell_apart or ''}
+
+
 def worth(c):
     if c['delta_bic'] > -BIC_MARGIN:
         return False

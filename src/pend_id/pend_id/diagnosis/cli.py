@@ -225,6 +225,11 @@ def _run_diagnose(args):
     _print_timing(res.get('drive_timing') or {})
     print(f'{res["model"]}: ' + (f'missing effect found: {res["best"]}' if res['needed']
                                  else 'no candidate effect is worth adding'))
+    hint = res.get('below_margin')
+    if hint:
+        print(f'  seen below the margin: {hint["effect"]} removes {100 * hint["gain"]:.0f} % of the held-out '
+              f'error, under the {100 * hint["margin"]:.0f} % an effect must clear (what other engines\' '
+              f'no-effect data reach); to see it large: {hint["experiment"] or "an experiment that excites it"}')
     _print_candidates(res['candidates'])
     _print_nominal(res.get('nominal_candidates') or [])
     if args.plot:
