@@ -9,7 +9,7 @@ of ``pend_id.diagnosis`` (the one thing shared is the percent <-> SI conversion 
   (Coulomb, Stribeck; rail and pivot) is exact: stuck bodies are held by a computed constraint
   force and slip when it exceeds the breakaway level;
 * :mod:`labsim.bullet`: PyBullet (DIRECT mode), a URDF cart-pole written at run time, its own
-  1 ms integrator, dry joint friction as a velocity motor with a force limit.
+  0.1 ms integrator, dry joint friction as a velocity motor with a force limit.
 
 Both run the experiment as a lab does (:mod:`labsim.lab`): LQR balancing designed on the nominal
 model from quantised encoder positions, excitation added to the command, set-point steps, an

@@ -3,8 +3,12 @@
 The robot is a URDF written at run time: a fixed base, the cart on a prismatic joint along +x, the
 pole on a revolute joint about +y at the cart (positive rotation tips the pole's top toward +x, the
 project's theta), the pole's centre of mass at ``l`` above the pivot with inertia ``I`` about it
-(the thesis' convention). PyBullet integrates it with its own semi-implicit scheme at 1 ms
-(``setTimeStep``), ten steps per 10 ms sample.
+(the thesis' convention). PyBullet integrates it with its own semi-implicit scheme at 0.1 ms
+(``setTimeStep``), a hundred steps per 10 ms sample. Why so fine: at 1 ms the scheme's error reads
+as pivot damping in closed loop (a nothing-hidden realisation fitted with pole_viscous: 0.95e-3
+N m s/rad at 1 ms, 0.24e-3 at 0.25 ms, 0.26e-3 at 0.1 ms, the estimator's floor on such data;
+the hybrid engine's: 0-0.24e-3), as large as the pivot friction the campaign hides, so the
+PyBullet truths of pole_viscous understated the data's damping by about 1e-3.
 
 Friction, as a PyBullet user builds it:
 
@@ -17,7 +21,7 @@ Friction, as a PyBullet user builds it:
   torques (``applyExternalForce`` on the cart, ``applyExternalTorque`` on the pole), recomputed every
   step; PyBullet's own link damping is switched off and its default velocity motors disabled first.
 
-An input delay that is not a multiple of 1 ms is applied exactly in impulse: the step in which
+An input delay that is not a multiple of the step is applied exactly in impulse: the step in which
 the delayed command switches gets the time-weighted mean force. An actuator lag is integrated
 exactly (exponential) over each step and applied as its mean over the step.
 """
@@ -29,7 +33,7 @@ import numpy as np
 
 from . import lab
 
-DT = 1e-3
+DT = 1e-4
 URDF = """<?xml version="1.0"?>
 <robot name="utfpr_cartpole">
   <link name="rail">
@@ -137,7 +141,7 @@ class BulletEngine:
 
     def advance(self, pieces, play=None):
         """Integrate one sample given as pieces [(duration s, commanded force N)] summing to 10 ms
-        (ten 1 ms steps); returns the state at its end; ``play`` is fed the cart position every 1 ms."""
+        (steps of DT); returns the state at its end; ``play`` is fed the cart position every step."""
         bounds = np.cumsum([d for d, _ in pieces])
         total = bounds[-1]
         n = int(round(total / DT))

@@ -42,8 +42,9 @@ from . import realise
 CASES = ('none',) + realise.EFFECTS
 TWINS = {'cart_viscous': ('motor_back_emf',), 'motor_back_emf': ('cart_viscous',)}
 MODEL = 'utfpr2022'
-CACHE_VERSION = 1
-"""Bumped whenever the generators change what they produce (invalidates cached data)."""
+CACHE_VERSION = {'hybrid': 1, 'bullet': 2}
+"""Per generator, bumped whenever it changes what it produces (invalidates its cached data).
+bullet 2: the PyBullet step 1 ms -> 0.1 ms (see labsim.bullet)."""
 DEFAULT_CACHE = Path(__file__).resolve().parent.parent / '.labsim_cache'
 
 
@@ -63,7 +64,7 @@ def plan(effects, n, seed):
 
 
 def folder_of(cache, effect, rseed, generator):
-    return Path(cache) / f'v{CACHE_VERSION}' / f'{effect}_{generator}_{rseed}'
+    return Path(cache) / f'v{CACHE_VERSION[generator]}' / f'{effect}_{generator}_{rseed}'
 
 
 def _rel(est, true):
