@@ -51,7 +51,7 @@ def main():
             realise.realise('none', SEED, folder, 'bullet')
             bv = fitted_bv(folder)
             print(f'PyBullet step {1e3 * dt:g} ms: fitted pole_viscous b_v = {bv:.2e} N m s/rad, '
-                  f'{bv / max(base, 1e-12):.1f} x the hybrid engine\'s ({time.perf_counter() - t0:.0f} s)')
+                  f'{bv - base:+.2e} beside the hybrid engine\'s ({time.perf_counter() - t0:.0f} s)')
         bullet.DT = default
 
 
