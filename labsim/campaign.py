@@ -216,7 +216,7 @@ def summarise(records):
 def table(summary):
     """The summary as a Markdown table (what README / docs/diagnosis.md show)."""
     def f(v, pct=True):
-        return '-' if v is None else (f'{100 * v:.0f} %' if pct else f'{v}')
+        return '-' if v is None else (f'{round(100 * v)} %' if pct else f'{v}')
     lines = ['| hidden effect | n | top-1 | size err median / p90 | sizes within 25 % (of hits) | '
              'gain err median | held-out gain median | true effect\'s held-out gain median | '
              'top-1 where visible (n) | named instead / false alarms |',

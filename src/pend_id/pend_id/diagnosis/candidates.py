@@ -458,10 +458,11 @@ is reported as seen below the margin (:func:`below_margin`)."""
 
 def below_margin(ranked):
     """The best candidate when it is not worth adding yet removes more than :data:`HINT_GAIN` of
-    the held-out error: {effect, gain, margin, experiment}, else None. The margin is not lowered
-    for it: on no-effect recordings of another engine (PyBullet) the best candidate removes up to
-    about 13 % across folds (docs/diagnosis.md), so a small pivot effect's 10 % is not evidence;
-    the experiment that makes the effect large is."""
+    the held-out error: {effect, gain, margin, experiment}, else None. A hint, not a finding: the
+    margin was fixed before the campaign (with dry friction one model's held-out error moves by
+    about 10 % under tiny parameter changes), and between 5 and 20 % the campaign's best candidate
+    is the wrong effect about as often as the right one (docs/diagnosis.md); the experiment that
+    makes the effect large settles it."""
     if not ranked or ranked[0]['worth_adding']:
         return None
     c = ranked[0]

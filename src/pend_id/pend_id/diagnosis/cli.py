@@ -228,8 +228,8 @@ def _run_diagnose(args):
     hint = res.get('below_margin')
     if hint:
         print(f'  seen below the margin: {hint["effect"]} removes {100 * hint["gain"]:.0f} % of the held-out '
-              f'error, under the {100 * hint["margin"]:.0f} % an effect must clear (what other engines\' '
-              f'no-effect data reach); to see it large: {hint["experiment"] or "an experiment that excites it"}')
+              f'error, under the {100 * hint["margin"]:.0f} % an effect must clear: a hint, not a finding; '
+              f'to see it large: {hint["experiment"] or "an experiment that excites it"}')
     _print_candidates(res['candidates'])
     _print_nominal(res.get('nominal_candidates') or [])
     if args.plot:
