@@ -111,8 +111,12 @@ def test_pend_graph_balance_starts_the_graph_and_the_lqr_moves_the_cart_upright(
     graph = runner.Running(argvs, str(tmp_path))
     try:
         states = probe.collect(JointState, 'joint_states', 1000)
+        cmds = probe.collect(Float64, 'pwm_cmd', 1000)
         setpoint = probe.node.create_publisher(Float64, 'setpoint', 10)
-        assert probe.spin_until(lambda: states, 120), open(tmp_path / 'plant_sim.log').read()
+        # enable once the controller answers states (its 0 % while disabled), not when the probe
+        # sees the first one: under load the controller's subscription matched later than the
+        # probe's, and enable was refused for want of a state (CI, once in four runs)
+        assert probe.spin_until(lambda: states and cmds, 120), open(tmp_path / 'plant_sim.log').read()
         reply = probe.call(SetBool, '/lqr/enable', SetBool.Request(data=True), timeout=120)
         assert reply.success, reply.message
         n = len(states)
