@@ -198,7 +198,7 @@ def backlash_side(x, gap, y, rate_sign):
     readings ``y`` (N, n+1) best, the origin's rate sign on ties. The rate sign alone is wrong
     where the reading stalls in the play: there the smoothed rate is near zero while the cart is
     crossing the gap, and starting it at the far edge made every stall too long, so the gap came
-    out small (10 PyBullet and hybrid-engine recordings: all but one under, median -17 %)."""
+    out small (10 PyBullet and hybrid-engine recordings: all but one under, median -16 %)."""
     k = min(SIDE_SAMPLES + 1, x.shape[1])
     xs, ys = x[:, :k], np.nan_to_num(y[:, :k], nan=0.0)
     ok = ~np.isnan(y[:, :k])
