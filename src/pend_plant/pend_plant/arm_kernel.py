@@ -24,8 +24,9 @@ Plant vector (``pl``): see :data:`PLANT_COLUMNS`.
 """
 import math
 
-from numba import njit
 import numpy as np
+
+from .jit import compiled
 
 from .kernel import ACTUATOR_LAG, INPUT_DELAY, MAX_EVENTS, _dry, _sign, _smooth, delayed_switch
 
@@ -38,7 +39,7 @@ NPLANT = len(PLANT_COLUMNS)
 VOLTAGE_DEADBAND = 23
 
 
-@njit(cache=True)
+@compiled()
 def _drive(pl, codes, P, th, om, w, cur):
     """(arm torque without dry friction N*m, motor speed rate rad/s^2, current rate A/s) at v = 0."""
     m, r, g = pl[0], pl[1], pl[3]
@@ -49,7 +50,7 @@ def _drive(pl, codes, P, th, om, w, cur):
     return tau, wd, di
 
 
-@njit(cache=True)
+@compiled()
 def _deriv(pl, codes, P, th, om, w, cur, v, stuck, st):
     tau, wd, di = _drive(pl, codes, P, th, om, w, cur)
     di += v / pl[11]
@@ -59,7 +60,7 @@ def _deriv(pl, codes, P, th, om, w, cur, v, stuck, st):
     return om, (tau - st * kt) / pl[2], wd, di
 
 
-@njit(cache=True)
+@compiled()
 def _rk4(pl, codes, P, s, v, h, stuck, st, out):
     """One RK4 step of length h from s into out, the stick mode and friction sign frozen."""
     th, om, w, cur = s[0], s[1], s[2], s[3]
@@ -76,7 +77,7 @@ def _rk4(pl, codes, P, s, v, h, stuck, st, out):
     out[3] = cur + h / 6.0 * (d1 + 2.0 * d2 + 2.0 * d3 + d4)
 
 
-@njit(cache=True)
+@compiled()
 def _step(pl, codes, P, s, v, h, out):
     """One step of length h from s (modified in place) under constant voltage v; a reversal of a
     sliding arm inside the step is located and the rest of the step starts from a stick test
@@ -117,7 +118,7 @@ def _step(pl, codes, P, s, v, h, out):
             s[1] = max(s[1], 0.0)
 
 
-@njit(cache=True)
+@compiled()
 def _input_params(codes, P):
     width = 0.0
     tau = 0.0
@@ -132,7 +133,7 @@ def _input_params(codes, P):
     return width, tau, delay
 
 
-@njit(cache=True)
+@compiled()
 def _drive_voltage(pl, cmd, width):
     """Voltage (V) of one command through the dead band and the saturation [v_min, v_max]."""
     if width > 0.0:
@@ -140,7 +141,7 @@ def _drive_voltage(pl, cmd, width):
     return min(max(cmd, pl[14]), pl[15])
 
 
-@njit(cache=True)
+@compiled()
 def run(pl, codes, P, s0, va0, u, k0, Ts, h, X, Vout):
     """Simulate voltage commands u[k0:] (V, one per period Ts) from state s0.
 

@@ -32,9 +32,10 @@ Plant vector (``plant`` arrays): M, m, l, I, g, rail length (m, 0 = no end stops
 """
 import math
 
-from numba import njit, prange
+from numba import prange
 import numpy as np
 
+from .jit import compiled
 from .effects.friction import coulomb_kinetic, quadratic_drag_law, stribeck_kinetic, viscous_law
 
 NPLANT = 8
@@ -47,7 +48,7 @@ CART_BIAS, MOTOR_BACK_EMF = 8, 9
 PWM_DEADBAND, ACTUATOR_LAG, INPUT_DELAY = 20, 21, 22
 
 
-@njit(cache=True)
+@compiled()
 def _smooth(codes, P, v, om):
     """Smooth generalised forces: (cart N, pole N*m)."""
     qx = 0.0
@@ -65,7 +66,7 @@ def _smooth(codes, P, v, om):
     return qx, qt
 
 
-@njit(cache=True)
+@compiled()
 def _dry(codes, P, v, om):
     """Dry-friction magnitudes (cart N, pole N*m) at the given rates; at zero rate the breakaway."""
     kx = 0.0
@@ -83,7 +84,7 @@ def _dry(codes, P, v, om):
     return kx, kt
 
 
-@njit(cache=True)
+@compiled()
 def _accel(pl, codes, P, x, v, th, om, F, cart_stuck, pole_stuck, sx, st):
     """Accelerations and the drives on stuck bodies: (xdd, thdd, cart drive N, pole drive N*m)."""
     M = pl[0]
@@ -117,12 +118,12 @@ def _accel(pl, codes, P, x, v, th, om, F, cart_stuck, pole_stuck, sx, st):
     return (a22 * r1 - a12 * r2) / det, (a11 * r2 - a12 * r1) / det, 0.0, 0.0
 
 
-@njit(cache=True)
+@compiled()
 def _sign(a):
     return 1.0 if a > 0.0 else (-1.0 if a < 0.0 else 0.0)
 
 
-@njit(cache=True)
+@compiled()
 def _modes(pl, codes, P, s, F):
     """Stick test at state s: (cart stuck, pole stuck, cart friction sign, pole friction sign,
     cart breakaway N, pole breakaway N*m)."""
@@ -150,7 +151,7 @@ def _modes(pl, codes, P, s, F):
     return cs, ps, sx, st, bx, bt
 
 
-@njit(cache=True)
+@compiled()
 def _rk4(pl, codes, P, s, F, h, cs, ps, sx, st, out):
     """One classical RK4 step of length h from s into out, the stick modes and friction signs
     frozen."""
@@ -176,7 +177,7 @@ MAX_EVENTS = 3
 """Rate reversals located inside one step (more are ended at the step's end)."""
 
 
-@njit(cache=True)
+@compiled()
 def _step(pl, codes, P, s, F, h, out):
     """One step of length h from state s (modified in place) under constant force F.
 
@@ -227,7 +228,7 @@ def _step(pl, codes, P, s, F, h, out):
             s[1] = 0.0
 
 
-@njit(cache=True)
+@compiled()
 def _input_params(codes, P):
     width = 0.0
     tau = 0.0
@@ -242,7 +243,7 @@ def _input_params(codes, P):
     return width, tau, delay
 
 
-@njit(cache=True)
+@compiled()
 def delayed_switch(k, i, Ts, h, delay):
     """The commands in force over integration step i of period k under an input delay: (index at
     the step's start, index at its end, fraction of the step after the switch: 0 when none), the
@@ -256,7 +257,7 @@ def delayed_switch(k, i, Ts, h, delay):
     return ka, ka, 0.0
 
 
-@njit(cache=True)
+@compiled()
 def _drive_force(pl, cmd, width):
     """Force (N) of one command (% PWM) through the dead band, the saturation and the gain."""
     if width > 0.0:
@@ -269,7 +270,7 @@ def _drive_force(pl, cmd, width):
     return pl[6] * cmd
 
 
-@njit(cache=True)
+@compiled()
 def run(pl, codes, P, s0, fa0, u, k0, Ts, h, X, Fout):
     """Simulate commands u[k0:] (% PWM, one per period Ts) from state s0.
 
@@ -312,7 +313,7 @@ def run(pl, codes, P, s0, fa0, u, k0, Ts, h, X, Fout):
     return fa
 
 
-@njit(cache=True, parallel=True)
+@compiled(parallel=True)
 def run_batch(pl, codes, P, s0, fa0, u, k0, Ts, h, X, Fout):
     """Simulate N runs at once: plant rows pl[n], effect parameters P[n], states s0[n], initial
     actuator-lag forces fa0[n], commands u[n].

@@ -11,31 +11,31 @@ friction is frozen over each integration step, so there is no chattering around 
 """
 import math
 
-from numba import njit
+from ..jit import compiled
 
 from .base import Effect, Param
 
 
-@njit(cache=True)
+@compiled()
 def viscous_law(rate, p):
     """Viscous resistance b*rate (p[0] = b)."""
     return p[0] * rate
 
 
-@njit(cache=True)
+@compiled()
 def coulomb_kinetic(rate, p):
     """Coulomb sliding resistance magnitude (p[0] = b_c): independent of speed."""
     return p[0]
 
 
-@njit(cache=True)
+@compiled()
 def stribeck_kinetic(rate, p):
     """Stribeck excess magnitude b_s exp(-(rate/eta_s)^2) (p[0] = b_s, p[1] = eta_s)."""
     r = rate / p[1]
     return p[0] * math.exp(-r * r)
 
 
-@njit(cache=True)
+@compiled()
 def quadratic_drag_law(rate, p):
     """Quadratic drag c*rate*|rate| (p[0] = c)."""
     return p[0] * rate * abs(rate)
