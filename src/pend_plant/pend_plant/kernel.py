@@ -48,7 +48,7 @@ CART_BIAS, MOTOR_BACK_EMF = 8, 9
 PWM_DEADBAND, ACTUATOR_LAG, INPUT_DELAY = 20, 21, 22
 
 
-@compiled()
+@compiled(inline='always')
 def _smooth(codes, P, v, om):
     """Smooth generalised forces: (cart N, pole N*m)."""
     qx = 0.0
@@ -66,7 +66,7 @@ def _smooth(codes, P, v, om):
     return qx, qt
 
 
-@compiled()
+@compiled(inline='always')
 def _dry(codes, P, v, om):
     """Dry-friction magnitudes (cart N, pole N*m) at the given rates; at zero rate the breakaway."""
     kx = 0.0
@@ -84,7 +84,7 @@ def _dry(codes, P, v, om):
     return kx, kt
 
 
-@compiled()
+@compiled(inline='always')
 def _accel(pl, codes, P, x, v, th, om, F, cart_stuck, pole_stuck, sx, st):
     """Accelerations and the drives on stuck bodies: (xdd, thdd, cart drive N, pole drive N*m)."""
     M = pl[0]
@@ -118,12 +118,12 @@ def _accel(pl, codes, P, x, v, th, om, F, cart_stuck, pole_stuck, sx, st):
     return (a22 * r1 - a12 * r2) / det, (a11 * r2 - a12 * r1) / det, 0.0, 0.0
 
 
-@compiled()
+@compiled(inline='always')
 def _sign(a):
     return 1.0 if a > 0.0 else (-1.0 if a < 0.0 else 0.0)
 
 
-@compiled()
+@compiled(inline='always')
 def _modes(pl, codes, P, s, F):
     """Stick test at state s: (cart stuck, pole stuck, cart friction sign, pole friction sign,
     cart breakaway N, pole breakaway N*m)."""

@@ -16,26 +16,26 @@ from ..jit import compiled
 from .base import Effect, Param
 
 
-@compiled()
+@compiled(inline='always')
 def viscous_law(rate, p):
     """Viscous resistance b*rate (p[0] = b)."""
     return p[0] * rate
 
 
-@compiled()
+@compiled(inline='always')
 def coulomb_kinetic(rate, p):
     """Coulomb sliding resistance magnitude (p[0] = b_c): independent of speed."""
     return p[0]
 
 
-@compiled()
+@compiled(inline='always')
 def stribeck_kinetic(rate, p):
     """Stribeck excess magnitude b_s exp(-(rate/eta_s)^2) (p[0] = b_s, p[1] = eta_s)."""
     r = rate / p[1]
     return p[0] * math.exp(-r * r)
 
 
-@compiled()
+@compiled(inline='always')
 def quadratic_drag_law(rate, p):
     """Quadratic drag c*rate*|rate| (p[0] = c)."""
     return p[0] * rate * abs(rate)
