@@ -30,9 +30,8 @@ import threading
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
@@ -84,7 +83,7 @@ class Identifier(Node):
         self.create_service(Trigger, '~/diagnose', lambda q, r: self._reply(r, *self.core.job(
             'diagnose', 'diagnosis', self._diagnose)))
         self.add_on_set_parameters_callback(self._on_params)
-        self.create_timer(WATCH, lambda: self.core.watch(self._now()), callback_group=MutuallyExclusiveCallbackGroup())
+        self.create_timer(WATCH, lambda: self.core.watch(self._now()))
         self.create_timer(1.0, self._heartbeat)
         self.get_logger().info(f'identifier ready ({self.p("mode")}, {self.p("excitation")}); '
                                'call ~/start to run an experiment')
@@ -179,7 +178,12 @@ def main(args=None):
         rclpy.logging.get_logger(NAME).fatal(str(err))
         rclpy.try_shutdown()
         raise SystemExit(2)
-    executor = MultiThreadedExecutor(num_threads=3)
+    # One thread: every callback is short (the bag is written by its own thread, fit and diagnose
+    # run in theirs). A MultiThreadedExecutor busy-waited here: while one subscription callback ran,
+    # the others of its (mutually exclusive) group were ready but not runnable, so its wait returned
+    # at once, again and again, and took the interpreter from the callbacks, the bag writer and
+    # the jobs (100 % of a core; a 15 s lockstep experiment took 2.5 minutes).
+    executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
         while not stop.is_set() and rclpy.ok():
