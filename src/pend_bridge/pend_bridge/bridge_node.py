@@ -25,13 +25,15 @@ The logic lives in :class:`pend_bridge.bridge.Bridge` (no ROS); this node maps i
 services and parameters. See docs/bridge.md.
 """
 import signal
+import threading
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import SetBool, Trigger
@@ -84,7 +86,7 @@ class SerialBridge(Node):
         self.create_subscription(Float64, 'pwm_cmd', lambda m: self.core.command(m.data), 10)
         self.create_subscription(Float64, 'setpoint', lambda m: self.core.setpoint(m.data), 10)
         self.create_subscription(Float64, 'cart_goto', lambda m: self.core.goto(m.data), 10)
-        services = MutuallyExclusiveCallbackGroup()   # they wait for the firmware; timers go on
+        services = MutuallyExclusiveCallbackGroup()   # one at a time (each waits for the firmware)
         for srv, name, call in ((Trigger, 'reference', lambda r: self.core.reference()),
                                 (SetBool, 'enable', lambda r: self.core.enable(r.data)),
                                 (SetBool, 'onboard_control', lambda r: self.core.onboard(r.data)),
@@ -106,8 +108,18 @@ class SerialBridge(Node):
         self._pub_pwm.publish(Float64(data=reading.pwm_pct))
 
     def _service(self, call):
-        def handle(request, response):
-            response.success, response.message = call(request)
+        async def handle(request, response):
+            # The firmware's confirmation is waited for in a thread of its own, so the executor's
+            # one thread goes on forwarding pwm_cmd and running the watchdog meanwhile.
+            done = Future()
+
+            def wait():
+                try:
+                    done.set_result(call(request))
+                except Exception as exc:       # noqa: BLE001 - raised again below, in the executor
+                    done.set_exception(exc)
+            threading.Thread(target=wait, name='bridge-service', daemon=True).start()
+            response.success, response.message = await done
             self.get_logger().info(response.message)
             self._publish_diagnostics()
             return response
@@ -146,7 +158,10 @@ def main(args=None):
     signal.signal(signal.SIGTERM, _interrupt)
     node = SerialBridge()
     try:
-        rclpy.spin(node, executor=MultiThreadedExecutor(num_threads=2))
+        # One thread (the services wait for the firmware in theirs): rclpy 7.1.6's MultiThreadedExecutor
+        # busy-waited here, took the interpreter from the serial reader and answered 470 of 6000
+        # INFO frames within their period (bench/bridge_latency.py; docs/bridge.md).
+        rclpy.spin(node, executor=SingleThreadedExecutor())
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

@@ -179,10 +179,10 @@ def main(args=None):
         rclpy.try_shutdown()
         raise SystemExit(2)
     # One thread: every callback is short (the bag is written by its own thread, fit and diagnose
-    # run in theirs). A MultiThreadedExecutor busy-waited here: while one subscription callback ran,
-    # the others of its (mutually exclusive) group were ready but not runnable, so its wait returned
-    # at once, again and again, and took the interpreter from the callbacks, the bag writer and
-    # the jobs (100 % of a core; a 15 s lockstep experiment took 2.5 minutes).
+    # run in theirs). rclpy 7.1.6's MultiThreadedExecutor busy-waited here: its wait offers again
+    # every task still queued in its thread pool, so it returns at once while one is (ros2/rclpy
+    # issue 1452, fixed upstream after 7.1.6): 100 % of a core, a 15 s lockstep experiment took
+    # 2.5 minutes.
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
