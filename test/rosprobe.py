@@ -33,9 +33,25 @@ class Probe:
             self.executor.spin_once(timeout_sec=0.01)
         return condition()
 
+    SETTLE = 0.5
+    """Seconds a new client spins after it first sees its service, before its first request."""
+
     def call(self, srv_type, name, request, timeout=20.0):
-        client = self.node.create_client(srv_type, name)
-        if not client.wait_for_service(timeout_sec=timeout):
+        # One client per service, kept: with rmw_fastrtps a server that has not yet matched a new
+        # client's response reader drops the response ("failed to send response (timeout): client
+        # will not receive response"), although wait_for_service already says the service is there;
+        # the client then waits in vain. A client per call met that race on every call; a kept client
+        # meets it once, and the settle after discovery lets the server's side match first.
+        clients = self.__dict__.setdefault('_clients', {})
+        client = clients.get((srv_type, name))
+        if client is None:
+            client = self.node.create_client(srv_type, name)
+            if not client.wait_for_service(timeout_sec=timeout):
+                self.node.destroy_client(client)
+                raise TimeoutError(f'service {name} not available')
+            self.spin_for(self.SETTLE)
+            clients[(srv_type, name)] = client
+        elif not client.wait_for_service(timeout_sec=timeout):
             raise TimeoutError(f'service {name} not available')
         future = client.call_async(request)
         self.spin_until(future.done, timeout)
