@@ -33,8 +33,9 @@ class Probe:
             self.executor.spin_once(timeout_sec=0.01)
         return condition()
 
-    SETTLE = 0.5
-    """Seconds a new client spins after it first sees its service, before its first request."""
+    SETTLE = 0.1
+    """Seconds a new client spins after it first sees its service, before its first request: short,
+    since tests call right after feeding states that go stale within 0.5 s (state_timeout)."""
 
     def call(self, srv_type, name, request, timeout=20.0):
         # One client per service, kept: with rmw_fastrtps a server that has not yet matched a new

@@ -107,7 +107,7 @@ def _call(node, executor, srv_type, name, request, timeout):
     # rmw_fastrtps drops the response to a client whose response reader the server has not matched
     # yet ("failed to send response (timeout)"), though wait_for_service is already true: let the
     # discovery finish on the server's side before the first request
-    _wait(executor, lambda: False, 0.5)
+    _wait(executor, lambda: False, 0.1)
     future = client.call_async(request)
     if not _wait(executor, future.done, timeout):
         raise RuntimeError(f'service {name} did not answer in {timeout} s')
