@@ -132,7 +132,9 @@ def test_real_plant_path_records_bags_the_tools_accept(launch, probe, tmp_path):
     probe.spin_for(1.0)      # take in what queued while compare and diagnose ran (not spun)
     n_applied, n_pwm, n_states = len(applied), len(pwm), len(states)
     replay = launch('pend_id', 'replay', {'bag': str(bag), 'rate': 4.0, 'delay': 0.5})
-    replayed = probe.collect(JointState, '/replay/joint_states')
+    # 400 states/s at rate 4: a queue of 50 overflowed while the probe's one thread also took the
+    # live topics (61 of 958 arrived once), so the probe keeps all of them
+    replayed = probe.collect(JointState, '/replay/joint_states', qos=2000)
     assert probe.spin_until(lambda: replay.proc.poll() is not None, 30), replay.output()
     assert replay.proc.returncode == 0 and len(replayed) > 100, replay.output()
     assert probe.node.count_publishers('/pwm_cmd') == 1                # the controller only
