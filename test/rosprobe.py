@@ -14,6 +14,7 @@ class Probe:
         self.node = Node(name, context=self.context)
         self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
+        self._clients = {}
 
     def collect(self, msg_type, topic, qos=50):
         bucket = []
@@ -43,17 +44,17 @@ class Probe:
         # will not receive response"), although wait_for_service already says the service is there;
         # the client then waits in vain. A client per call met that race on every call; a kept client
         # meets it once, and the settle after discovery lets the server's side match first.
-        clients = self.__dict__.setdefault('_clients', {})
-        client = clients.get((srv_type, name))
-        if client is None:
-            client = self.node.create_client(srv_type, name)
-            if not client.wait_for_service(timeout_sec=timeout):
-                self.node.destroy_client(client)
-                raise TimeoutError(f'service {name} not available')
-            self.spin_for(self.SETTLE)
-            clients[(srv_type, name)] = client
-        elif not client.wait_for_service(timeout_sec=timeout):
+        key = (srv_type, name)
+        fresh = key not in self._clients
+        if fresh:
+            self._clients[key] = self.node.create_client(srv_type, name)
+        client = self._clients[key]
+        if not client.wait_for_service(timeout_sec=timeout):
+            if fresh:
+                self.node.destroy_client(self._clients.pop(key))
             raise TimeoutError(f'service {name} not available')
+        if fresh:
+            self.spin_for(self.SETTLE)
         future = client.call_async(request)
         self.spin_until(future.done, timeout)
         if not future.done():
