@@ -24,20 +24,17 @@ node keeps retrying every ``reconnect_period`` s and reports the reason as ERROR
 The logic lives in :class:`pend_bridge.bridge.Bridge` (no ROS); this node maps it onto topics,
 services and parameters. See docs/bridge.md.
 """
-import signal
 import threading
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import SetBool, Trigger
 
+from pend_plant import ros_run
 from pend_plant.model import load_model
 from pend_plant.ros_params import describe, set_result
 
@@ -147,27 +144,12 @@ class SerialBridge(Node):
         self._pub_diag.publish(arr)
 
 
-def _interrupt(signum, frame):
-    raise KeyboardInterrupt
-
-
 def main(args=None):
-    # Python's own Ctrl-C handling keeps the context valid until PWM 0 and STOP are sent
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    signal.signal(signal.SIGINT, signal.default_int_handler)   # even if started with SIGINT ignored
-    signal.signal(signal.SIGTERM, _interrupt)
-    node = SerialBridge()
-    try:
-        # One thread (the services wait for the firmware in theirs): rclpy 7.1.6's MultiThreadedExecutor
-        # busy-waited here, took the interpreter from the serial reader and answered 470 of 6000
-        # INFO frames within their period (bench/bridge_latency.py; docs/bridge.md).
-        rclpy.spin(node, executor=SingleThreadedExecutor())
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.core.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
+    # One thread (the services wait for the firmware in theirs): rclpy 7.1.6's MultiThreadedExecutor
+    # busy-waited here, took the interpreter from the serial reader and answered 470 of 6000
+    # INFO frames within their period (bench/bridge_latency.py; docs/bridge.md). On a signal the
+    # context stays valid until PWM 0 and STOP are sent (pend_plant.ros_run).
+    ros_run.run(SerialBridge, lambda node: node.core.shutdown(), args=args, name='serial_bridge')
 
 
 if __name__ == '__main__':

@@ -8,20 +8,17 @@ nothing, the controllers' and the bridge's watchdogs keep the motor safe.
 """
 from concurrent.futures import ProcessPoolExecutor
 import multiprocessing
-import signal
-import threading
 import time
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterEvent
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
-from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
+from pend_plant import ros_run
 from pend_plant.ros_params import describe
 
 from .core import CommandError, State
@@ -140,24 +137,7 @@ def _executor():
 
 
 def main(args=None):
-    # our own signal handling: the events executor does not return on rclpy's SIGINT handler
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
-    node = Console()
-    executor = _executor()
-    executor.add_node(node)
-    try:
-        while not stop.is_set() and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.close()
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
+    ros_run.run(Console, lambda node: node.close(), args=args, name='console', executor=_executor())
 
 
 if __name__ == '__main__':

@@ -21,21 +21,18 @@ the controller's own (see each node) plus ``u_max`` (% PWM), ``state_timeout`` (
 the firmware's checkLimits()), and the read-only ``model``.
 """
 import math
-import signal
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterType, SetParametersResult
 from rclpy.duration import Duration
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data, QoSProfile
-from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import SetBool, Trigger
 
 from pend_plant.limits import OperatingLimits
+from pend_plant import ros_run
 from pend_plant.model import load_model
 from pend_plant.ros_params import describe
 
@@ -270,27 +267,10 @@ def _qos_fields(profile):
     return {k: getattr(profile, k) for k in ('history', 'reliability', 'durability')}
 
 
-def _interrupt(signum, frame):
-    raise KeyboardInterrupt
-
-
 def run(node_class, args=None):
-    """Spin a controller node; SIGINT/SIGTERM end it with a final 0 % on ``pwm_cmd``.
-
-    rclpy's own signal handler would shut the context down before that last message could be
-    sent, so Python handles the signals and the context stays valid until ``stop_motor`` ran."""
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    signal.signal(signal.SIGINT, signal.default_int_handler)   # even if started with SIGINT ignored
-    signal.signal(signal.SIGTERM, _interrupt)
-    node = node_class()
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.stop_motor()
-        node.destroy_node()
-        rclpy.try_shutdown()
+    """Spin a controller node; SIGINT/SIGTERM end it with a final 0 % on ``pwm_cmd``
+    (:func:`pend_plant.ros_run.run`: the context stays valid until ``stop_motor`` ran)."""
+    ros_run.run(node_class, lambda node: node.stop_motor(), args=args, name=node_class.__name__)
 
 
 __all__ = ['ControllerNode', 'Spec', 'run']

@@ -32,14 +32,13 @@ import math
 import time
 
 import numpy as np
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
+from . import ros_run
 from .effect_spec import parse_effect
 from .model import load_model
 from .ros_params import Param, declare, set_result
@@ -227,15 +226,7 @@ class PlantSim(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = PlantSim()
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    ros_run.run(PlantSim, args=args, name='plant_sim')
 
 
 if __name__ == '__main__':

@@ -147,6 +147,16 @@ class IdentifierCore:
                 except BagError as err:
                     self.warn_once('bag', f'recording error: {err}')
 
+    def on_joint_state(self, now, stamp, names, positions):
+        """A ``joint_states`` message (names, positions m/rad, stamp ns): checked, then :meth:`on_joints`."""
+        names = list(names)
+        if 'cart' not in names or 'pole' not in names or len(positions) < len(names):
+            return self.warn_once('joints', f'joint_states without positions of cart and pole ({names})')
+        x, theta = positions[names.index('cart')], positions[names.index('pole')]
+        if not (math.isfinite(x) and math.isfinite(theta)):
+            return self.warn_once('nan', 'joint_states with NaN/inf positions ignored')
+        self.on_joints(now, stamp, x, theta)
+
     def on_joints(self, now, stamp, x, theta):
         with self.lock:
             self.joint = (now, stamp, x, theta)
@@ -325,6 +335,13 @@ class IdentifierCore:
             if self.state != 'running':
                 return None
             return 0.0 if self._t0 is None else (self.joint[1] - self._t0) * 1e-9
+
+    def heartbeat(self):
+        """The experiment's status line for /diagnostics: (text, key-values)."""
+        t = self.progress()
+        if t is not None:
+            return f'running: {t:.1f} of {self.exp.duration:g} s', {'bag': self.last_bag}
+        return ('idle', {'last_bag': self.last_bag or ''}) if self.state == 'idle' else None
 
     def shutdown(self):
         """Motor to 0 %, bag closed, jobs left to end (they are daemon threads)."""

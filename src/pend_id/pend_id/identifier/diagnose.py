@@ -34,3 +34,10 @@ def diagnose_recording(bag, model='utfpr2022', progress=None, max_steps=4, inclu
         values[f'step {i}'] = f'{s["effect"]}: held-out fit {_fit(s)}'
     text = f'diagnosis of {bag} from {model}: {result["summary"]}; report {result["report"]}'
     return text, values
+
+
+def diagnose_job(bag, params, progress=None):
+    """The identifier's ``diagnose`` service: :func:`diagnose_recording` with the node's
+    ``diagnose.*`` parameters (``params``, a dict)."""
+    return diagnose_recording(bag, params['diagnose.model'], progress=progress,
+                              max_steps=params['diagnose.max_steps'], include=params['diagnose.include'])

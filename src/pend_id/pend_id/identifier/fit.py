@@ -111,3 +111,11 @@ def fit_message(result, path):
             f'{pct("x_theta.fit_1step_pct")} (1-step), {pct("x_theta.fit_sim_pct")} (simulation); '
             f'theta/u poles {values["theta_u.poles"]}')
     return text, values
+
+
+def fit_job(bag, params, progress=None):
+    """The identifier's ``fit`` service: :func:`fit_recording` with the node's ``fit.*`` parameters
+    (``params``, a dict), ``model.json`` written into the bag; returns ``(text, {key: str})``."""
+    result = fit_recording(bag, params['fit.orders_theta_u'], params['fit.orders_x_theta'],
+                           params['fit.angle_limit_pct'], progress=progress)
+    return fit_message(result, write_model(result, bag))

@@ -7,7 +7,7 @@ from pend_plant.ros_params import (Param, declare, describe, nonempty, number_in
                                    refusal, set_result, validate)
 
 __all__ = ['Param', 'declare', 'describe', 'nonempty', 'number_in', 'one_of', 'refusal', 'set_result',
-           'validate', 'message_class', 'offered_qos', 'status']
+           'validate', 'log_at', 'message_class', 'offered_qos', 'status']
 
 LEVELS = {'ok': DiagnosticStatus.OK, 'warn': DiagnosticStatus.WARN, 'error': DiagnosticStatus.ERROR}
 
@@ -34,3 +34,14 @@ def status(name, level, message, values=None):
     """A DiagnosticStatus (level 'ok' | 'warn' | 'error') with key-values as strings."""
     return DiagnosticStatus(level=LEVELS[level], name=name, message=message, hardware_id='pend',
                             values=[KeyValue(key=str(k), value=str(v)) for k, v in (values or {}).items()])
+
+
+def log_at(logger, level, text):
+    """Log ``text`` at 'ok' (info) | 'warn' | 'error'. One call site per severity: rclpy refuses to
+    log from one call site at two severities."""
+    if level == 'error':
+        logger.error(text)
+    elif level == 'warn':
+        logger.warn(text)
+    else:
+        logger.info(text)

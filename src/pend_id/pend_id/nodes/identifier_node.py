@@ -24,26 +24,21 @@ done | failed) and /diagnostics (``identifier: job``, then ``identifier: model``
 
 Ctrl-C / SIGTERM: 0 % PWM is published, the bag closed, then the node exits.
 """
-import math
-import signal
-import threading
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
-from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
+from pend_plant import ros_run
+
 from ..bagfile import typestore
 from ..identifier.core import PARAMS, IdentifierCore, check_params
-from ..identifier.diagnose import diagnose_recording
-from ..identifier.fit import fit_message, fit_recording, write_model
-from .common import declare, offered_qos, refusal, set_result, status
+from ..identifier.diagnose import diagnose_job
+from ..identifier.fit import fit_job
+from .common import declare, log_at, offered_qos, refusal, set_result, status
 from .recorder_node import new_bag_path
 
 FLOAT, JOINTS, NAME = 'std_msgs/msg/Float64', 'sensor_msgs/msg/JointState', 'identifier'
@@ -79,9 +74,9 @@ class Identifier(Node):
         self.create_service(Trigger, '~/start', lambda q, r: self._reply(r, *self.core.start(
             self._now(), self._other_cmd_publishers())))
         self.create_service(Trigger, '~/stop', lambda q, r: self._reply(r, *self.core.stop()))
-        self.create_service(Trigger, '~/fit', lambda q, r: self._reply(r, *self.core.job('fit', 'model', self._fit)))
-        self.create_service(Trigger, '~/diagnose', lambda q, r: self._reply(r, *self.core.job(
-            'diagnose', 'diagnosis', self._diagnose)))
+        for name, what, job in (('fit', 'model', fit_job), ('diagnose', 'diagnosis', diagnose_job)):
+            self.create_service(Trigger, f'~/{name}', lambda q, r, n=name, w=what, j=job: self._reply(
+                r, *self.core.job(n, w, lambda bag, progress: j(bag, self.params(), progress))))
         self.add_on_set_parameters_callback(self._on_params)
         self.create_timer(WATCH, lambda: self.core.watch(self._now()))
         self.create_timer(1.0, self._heartbeat)
@@ -111,13 +106,8 @@ class Identifier(Node):
     def _on_joints(self, data):
         now, msg = self._now(), deserialize_message(data, JointState)
         self.core.record(self._topic_joints, JOINTS, data, now)
-        names = list(msg.name)
-        if 'cart' not in names or 'pole' not in names or len(msg.position) < len(names):
-            return self.core.warn_once('joints', f'joint_states without positions of cart and pole ({names})')
-        x, theta = msg.position[names.index('cart')], msg.position[names.index('pole')]
-        if not (math.isfinite(x) and math.isfinite(theta)):
-            return self.core.warn_once('nan', 'joint_states with NaN/inf positions ignored')
-        self.core.on_joints(now, msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec or now, x, theta)
+        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        self.core.on_joint_state(now, stamp or now, msg.name, msg.position)
 
     def _on_ctrl(self, data):
         now = self._now()
@@ -134,14 +124,8 @@ class Identifier(Node):
             self._topic_cmd) if (i.node_name, i.node_namespace) != me]
 
     def _report(self, what, level, text, values, log=True):
-        log = log and not (what == 'job' and (values or {}).get('state') in ('done', 'failed'))  # logged once
-        # one call site per severity: rclpy refuses to change the severity of a call site
-        if log and level == 'error':
-            self.get_logger().error(text)
-        elif log and level == 'warn':
-            self.get_logger().warn(text)
-        elif log:
-            self.get_logger().info(text)
+        if log and not (what == 'job' and (values or {}).get('state') in ('done', 'failed')):  # logged once
+            log_at(self.get_logger(), level, text)
         if what == 'log':
             return
         msg = DiagnosticArray(status=[status(f'{NAME}: {what}', level, text, values)])
@@ -151,50 +135,15 @@ class Identifier(Node):
         self._pub_diag.publish(msg)
 
     def _heartbeat(self):
-        t, bag = self.core.progress(), self.core.last_bag
-        if t is not None:
-            self._report('experiment', 'ok', f'running: {t:.1f} of {self.core.exp.duration:g} s', {'bag': bag}, False)
-        elif self.core.state == 'idle':
-            self._report('experiment', 'ok', 'idle', {'last_bag': bag or ''}, False)
-
-    def _fit(self, bag, progress):
-        result = fit_recording(bag, self.p('fit.orders_theta_u'), self.p('fit.orders_x_theta'),
-                               self.p('fit.angle_limit_pct'), progress=progress)
-        return fit_message(result, write_model(result, bag))
-
-    def _diagnose(self, bag, progress):
-        return diagnose_recording(bag, self.p('diagnose.model'), progress=progress,
-                                  max_steps=self.p('diagnose.max_steps'), include=self.p('diagnose.include'))
+        beat = self.core.heartbeat()
+        if beat is not None:
+            self._report('experiment', 'ok', *beat, log=False)
 
 
 def main(args=None):
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
-    try:
-        node = Identifier()
-    except (ValueError, ParameterException) as err:
-        rclpy.logging.get_logger(NAME).fatal(str(err))
-        rclpy.try_shutdown()
-        raise SystemExit(2)
     # One thread: every callback is short (the bag is written by its own thread, fit and diagnose
-    # run in theirs). rclpy 7.1.6's MultiThreadedExecutor busy-waited here: its wait offers again
-    # every task still queued in its thread pool, so it returns at once while one is (ros2/rclpy
-    # issue 1452, fixed upstream after 7.1.6): 100 % of a core, a 15 s lockstep experiment took
-    # 2.5 minutes.
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
-        while not stop.is_set() and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.core.shutdown()
-        executor.shutdown(timeout_sec=1.0)
-        node.destroy_node()
-        rclpy.try_shutdown()
+    # run in theirs); on a signal 0 % is published and the bag closed before the context goes.
+    ros_run.run(Identifier, lambda node: node.core.shutdown(), args=args, name=NAME)
 
 
 if __name__ == '__main__':

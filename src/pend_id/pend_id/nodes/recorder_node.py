@@ -14,11 +14,10 @@ import datetime
 import os
 from pathlib import Path
 
-import rclpy
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+from pend_plant import ros_run
 
 from ..bagfile import STORAGES, BagError, BagRecorder
 from .common import describe, message_class, number_in, offered_qos, one_of, validate
@@ -134,21 +133,7 @@ class Recorder(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    try:
-        node = Recorder()
-    except (ValueError, ParameterException) as err:
-        rclpy.logging.get_logger('recorder').fatal(str(err))
-        rclpy.try_shutdown()
-        raise SystemExit(2)
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.close()
-        node.destroy_node()
-        rclpy.try_shutdown()
+    ros_run.run(Recorder, lambda node: node.close(), args=args, name='recorder')
 
 
 if __name__ == '__main__':

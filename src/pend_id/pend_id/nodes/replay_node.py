@@ -25,11 +25,11 @@ import time
 from pathlib import Path
 
 import rclpy
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
+
+from pend_plant import ros_run
 
 from ..bagfile import BagError, bag_info, iter_raw
 from .common import describe, message_class, number_in, set_result, validate
@@ -218,22 +218,13 @@ class Replay(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    try:
-        node = Replay()
-    except (ValueError, BagError, ParameterException) as err:
-        rclpy.logging.get_logger('replay').fatal(str(err))
-        rclpy.try_shutdown()
-        raise SystemExit(2)
-    try:
-        while rclpy.ok() and not node.done.is_set():
-            rclpy.spin_once(node, timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.stop()
-        node.destroy_node()
-        rclpy.try_shutdown()
+    node = []
+
+    def make():
+        node.append(Replay())
+        return node[0]
+    ros_run.run(make, lambda n: n.stop(), args=args, name='replay', until=lambda: node[0].done.is_set(),
+                refused=(ValueError, BagError))
 
 
 if __name__ == '__main__':

@@ -1,0 +1,52 @@
+"""Running a pend node until Ctrl-C or SIGTERM: the one ``main`` loop every pend node uses.
+
+rclpy's own signal handler shuts the context down the moment a signal arrives, before a node's
+last words could leave: a controller's final 0 % on ``pwm_cmd``, the bridge's ``<PWM#0>`` and
+``STOP``, the identifier's 0 % and the close of its bag. So rclpy starts without it; SIGINT and
+SIGTERM only set a flag, the spin loop (``spin_once`` with a 0.1 s timeout, so a quiet graph still
+sees the flag) ends after the callback in progress, and ``on_exit(node)`` runs with the context
+still valid. Nothing is raised inside a callback: no callback is left half done (rclpy's
+EventsExecutor would also swallow such an exception, see pend_console).
+"""
+import signal
+import threading
+
+import rclpy
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.signals import SignalHandlerOptions
+
+SPIN_TIMEOUT = 0.1
+"""s: the longest a signal waits for the spin loop on a graph where nothing happens."""
+
+
+def run(make_node, on_exit=None, *, args=None, name='pend', executor=None, until=None, refused=(ValueError,)):
+    """Create the node with ``make_node()``, spin it until a signal, a shutdown or ``until()``,
+    then call ``on_exit(node)`` (the context still valid) and destroy it.
+
+    A node whose start-up parameters are refused (``refused`` exceptions or ParameterException)
+    logs the reason and exits with status 2. ``executor``: default a SingleThreadedExecutor
+    (rclpy 7.1.6's MultiThreadedExecutor busy-waits: ros2/rclpy issue 1452)."""
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):     # SIGINT even if started with it ignored
+        signal.signal(sig, lambda *_: stop.set())
+    try:
+        node = make_node()
+    except tuple(refused) + (ParameterException,) as err:
+        rclpy.logging.get_logger(name).fatal(str(err))
+        rclpy.try_shutdown()
+        raise SystemExit(2)
+    executor = executor or SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        while not stop.is_set() and rclpy.ok() and not (until and until()):
+            executor.spin_once(timeout_sec=SPIN_TIMEOUT)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if on_exit is not None:
+            on_exit(node)
+        executor.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+        rclpy.try_shutdown()
