@@ -412,3 +412,47 @@ def test_recorder_survives_sigkill_except_the_last_second(launch, probe, tmp_pat
     assert values == [float(k) for k in range(len(values))]          # a clean prefix
     assert n - len(values) <= 100                                    # at most the last second is lost
     assert len(values) >= 100
+
+
+@pytest.mark.timeout(1200)   # lockstep on simulated time: slow on a loaded machine, never different
+def test_a_paused_start_makes_the_closed_loop_experiment_the_same_every_run(launch, probe, tmp_path):
+    """The demo's recipe (pend_id.demo): the plant paused while it is reset, the lqr armed and the
+    experiment started, then the time runs. Lockstep on simulated time, the controller's commands
+    paired with the excitation by their stamps, the set-point stepped by the identifier: two runs
+    record the same samples bit for bit, the end of the recording included."""
+    from pend_id.demo import LIVE_PARAMS
+    from std_srvs.srv import SetBool
+    launch('pend_plant', 'plant_sim', {**LIVE_PARAMS['plant_sim'], 'effects': ['cart_coulomb:b_c=0.8'],
+                                       'initial_state': [0.33, 0.0, 0.0, 0.0], 'lockstep': True})
+    launch('pend_control', 'lqr', LIVE_PARAMS['lqr'],
+           args=['--ros-args', '-r', 'pwm_cmd:=pwm_ctrl', '-r', 'pwm_cmd_stamped:=pwm_ctrl_stamped'])
+    launch('pend_id', 'identifier', {**LIVE_PARAMS['identifier'], 'mode': 'on_controller', 'duration': 3.0,
+                                     'setpoint.levels': [0.33, 0.53], 'setpoint.period': 1.0,
+                                     'bag_folder': str(tmp_path)})
+    diags = probe.collect(DiagnosticArray, '/diagnostics')
+    states = probe.collect(JointState, 'joint_states', 1000)
+    assert probe.spin_until(lambda: len(states) > 5, 60)
+
+    def pause(on):
+        req = SetParams.Request(parameters=[Parameter('paused', value=on).to_parameter_msg()])
+        assert probe.call(SetParams, '/plant_sim/set_parameters', req).results[0].successful
+
+    runs = []
+    for k in range(2):
+        pause(True)
+        assert probe.call(Trigger, '/plant_sim/reset', Trigger.Request()).success
+        assert probe.call(Trigger, '/lqr/reset', Trigger.Request()).success
+        reply = probe.call(SetBool, '/lqr/enable', SetBool.Request(data=True))
+        assert reply.success, reply.message
+        reply = probe.call(Trigger, '/identifier/start', Trigger.Request())
+        assert reply.success, reply.message
+        pause(False)
+        last = ended(probe, diags, timeout=600.0, before=k)
+        assert 'duration of 3 s reached' in last.message, last.message
+        bag = {v.key: v.value for v in last.values}['bag']
+        runs.append(load_runs(bag)[0])
+    a, b = runs
+    assert len(a.t) > 300 and len(a.t) == len(b.t)
+    assert max(a.x) - min(a.x) > 0.1                  # the set-point steps moved the cart
+    for name in ('u', 'x', 'theta'):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name

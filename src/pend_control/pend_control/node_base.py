@@ -2,8 +2,11 @@
 
 Topics: subscribes ``joint_states`` (sensor_msgs/JointState, joints ``cart`` m and ``pole`` rad,
 velocities from ``velocity``; sensor-data QoS, depth 1: only the newest state counts) and ``setpoint`` (std_msgs/Float64, cart position in m); publishes
-``pwm_cmd`` (std_msgs/Float64, % PWM) once per state message, and ``/diagnostics``
-(diagnostic_msgs/DiagnosticArray) at 2 Hz and on every change of state.
+``pwm_cmd`` (std_msgs/Float64, % PWM) once per state message, the same command as
+``pwm_cmd_stamped`` (sensor_msgs/JointState, joint ``cart``, effort = % PWM, header stamp = the stamp of
+the state it answers; the last state's for a 0 % sent on a trip or disable: what the identifier
+pairs it with), and ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) at 2 Hz and on every change of
+state.
 
 Services: ``~/enable`` (std_srvs/SetBool) starts or stops control; ``~/reset`` (std_srvs/Trigger)
 clears the controller's memory and a trip. The node starts disabled and publishes 0 % until
@@ -106,11 +109,16 @@ class ControllerNode(Node):
         self.rejected_states = 0
         self.add_on_set_parameters_callback(self._on_params)
         self._pub = self.create_publisher(Float64, 'pwm_cmd', 10)
+        self._pub_stamped = self.create_publisher(JointState, 'pwm_cmd_stamped', 10)
+        self._stamp = None       # header stamp of the last state received
         self._diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        # Created first: when a set-point and a state wait together, the executor takes them in
+        # this order, so the state is answered with the set-point sent before it (the identifier
+        # sends each one a sample ahead): the same command every run.
+        self.create_subscription(Float64, 'setpoint', self._on_setpoint, 10)
         # only the newest state matters to a controller: a queue would feed it old states late
         self.create_subscription(JointState, 'joint_states', self._on_state,
                                  QoSProfile(**{**_qos_fields(qos_profile_sensor_data), 'depth': 1}))
-        self.create_subscription(Float64, 'setpoint', self._on_setpoint, 10)
         self.create_service(SetBool, '~/enable', self._on_enable)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self.create_timer(0.01, self._watchdog)
@@ -167,6 +175,7 @@ class ControllerNode(Node):
                                    throttle_duration_sec=2.0)
             return
         now = self._now()
+        self._stamp = msg.header.stamp
         lag = now - (msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
         if self.supervisor.running and not abs(lag - self._lag) <= self.max_state_age:
             # A state whose stamp jumps away from the stream's: a replayed bag or a second
@@ -188,7 +197,13 @@ class ControllerNode(Node):
         if self.supervisor.running:
             sp = self.setpoint if self.setpoint is not None else self._enable_x
             u = self.supervisor.command(self.controller.step(meas, sp))
+        self._send(u)
+
+    def _send(self, u):
         self._pub.publish(Float64(data=u))
+        cmd = JointState(name=['cart'], effort=[float(u)])
+        cmd.header.stamp = self._stamp if self._stamp is not None else self.get_clock().now().to_msg()
+        self._pub_stamped.publish(cmd)
 
     def _on_setpoint(self, msg):
         x = msg.data
@@ -207,7 +222,7 @@ class ControllerNode(Node):
                 self._enable_x = self.supervisor.last_measurement[0]
         else:
             ok, message = self.supervisor.disable()
-            self._pub.publish(Float64(data=0.0))
+            self._send(0.0)
         if ok:
             self.get_logger().info(message)
         else:
@@ -231,7 +246,7 @@ class ControllerNode(Node):
             self._tripped(why)
 
     def _tripped(self, why):
-        self._pub.publish(Float64(data=0.0))
+        self._send(0.0)
         self.get_logger().error(f'control stopped: {why}')
         self._publish_diagnostics()
 
@@ -256,7 +271,7 @@ class ControllerNode(Node):
         motor must not be lost in the shutdown."""
         self.supervisor.disable('node shutting down')
         try:
-            self._pub.publish(Float64(data=0.0))
+            self._send(0.0)
             self._pub.wait_for_all_acked(Duration(seconds=0.5))
             self.get_logger().info('shutting down: published pwm_cmd 0 %')
         except Exception as exc:   # never hide it: the bridge's command_timeout is the fallback

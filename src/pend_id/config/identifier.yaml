@@ -2,7 +2,7 @@
 # The identifier's parameters with their defaults (see nodes/identifier_node.py, docs/experiments.md).
 /**:
   ros__parameters:
-    mode: open_loop             # open_loop | on_controller (controller remapped pwm_cmd:=pwm_ctrl)
+    mode: open_loop             # open_loop | on_controller (controller remapped pwm_cmd:=pwm_ctrl, pwm_cmd_stamped:=pwm_ctrl_stamped)
     excitation: conditioned     # conditioned | prmls
     levels: 8
     min_hold: 0.1               # s
@@ -17,6 +17,8 @@
     limits.theta_max: 0.6283    # rad (36 deg)
     sensor_timeout: 0.2         # s
     command_timeout: 0.2        # s
+    setpoint.levels: [0.433]    # m: cart set-points stepped through during an experiment
+    setpoint.period: 0.0        # s each is held; 0: the identifier publishes no set-point
     tail: 0.2                   # s
     bag_folder: bags
     storage: mcap               # mcap | sqlite3

@@ -33,7 +33,7 @@ def _nodes(context):
              parameters=[share('pend_plant', 'plant_sim.yaml'), *extra, {'lockstep': lockstep}]),
         Node(package='pend_control', executable=controller, output='screen',
              parameters=[share('pend_control', CONTROLLER_FILES[controller]), *extra],
-             remappings=[('pwm_cmd', 'pwm_ctrl')]),
+             remappings=[('pwm_cmd', 'pwm_ctrl'), ('pwm_cmd_stamped', 'pwm_ctrl_stamped')]),
         Node(package='pend_id', executable='identifier', output='screen',
              parameters=[share('pend_id', 'identifier.yaml'), *extra, {'mode': 'on_controller'}]),
     ]

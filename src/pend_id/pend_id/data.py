@@ -385,7 +385,12 @@ def _load_bag(path):
         # the grid's stamps, exact where a state was received: a stamped command pairs by stamp
         t_full = t_ns[0] + np.rint(grid_s * 1e9).astype(np.int64)
         t_full[slots] = t_ns
-        u = _by_stamp(u, t_full, stamped)
+        u, paired = _by_stamp(u, t_full, stamped)
+        # the states after the last one with its stamped command: what drove them is not in the
+        # recording (it ended before their command's message came): left out, not guessed
+        if paired.size:
+            a, b = bounds[-1]
+            bounds[-1] = (a, max(a + 1, min(b, int(paired.max()) + 1)))
     setpoint = _hold(path, 'setpoint', sp, ends) if sp else None
     name = path.stem if path.is_file() else path.name
     runs = []
@@ -441,7 +446,8 @@ def _stamped_sample(msg):
 def _by_stamp(u, t_ns, stamped):
     """The stamped applied commands (``pwm_applied_stamped``: header stamp = the state the step
     starts from) replace ``u[k]`` where the stamp is exactly that of state k: paired by stamp, not
-    by the order the topics arrived in. States without one keep what the other topics gave."""
+    by the order the topics arrived in. States without one keep what the other topics gave.
+    Returns (u, indices of the paired states)."""
     st = np.array([s[0] for s in stamped], dtype=np.int64)
     val = np.array([s[1] for s in stamped])
     k = np.searchsorted(t_ns, st)
@@ -449,7 +455,7 @@ def _by_stamp(u, t_ns, stamped):
     ok[ok] &= t_ns[k[ok]] == st[ok]
     out = u.copy()
     out[k[ok]] = val[ok]
-    return out
+    return out, k[ok]
 
 
 def _hold(path, topic, samples, ends_ns):

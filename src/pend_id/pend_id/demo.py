@@ -127,10 +127,10 @@ LIVE_PARAMS = {
     'lqr': {'q_x': 200.0, 'q_xdot': 1.0, 'q_theta': 100.0, 'q_thetadot': 1.0, 'r': 0.05 / 0.262 ** 2,
             'discrete': 0.0, 'u_max': 70.0, 'use_sim_time': True},
     'identifier': {'excitation': 'prmls', 'amplitude': 12.0, 'min_hold': 0.08, 'levels': 7, 'seed': 0,
-                   'sensor_timeout': 1.0, 'command_timeout': 1.0, 'use_sim_time': True},
+                   'sensor_timeout': 1.0, 'command_timeout': 1.0, 'use_sim_time': True,
+                   # the cart set-point steps between two positions every 5 s of the experiment
+                   'setpoint.levels': [0.33, 0.53], 'setpoint.period': 5.0},
 }
-SETPOINTS, STEP_PERIOD = (0.33, 0.53), 5.0
-"""Cart set-points, m, switched every STEP_PERIOD s of simulated time from the experiment's start."""
 
 
 def _table(rows):
@@ -143,13 +143,14 @@ def live_section(out, quick):
     import yaml
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
     from sensor_msgs.msg import JointState
-    from std_msgs.msg import Float64
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
     from std_srvs.srv import SetBool, Trigger
 
     from .graph import Running, resolve
     duration = 10.0 if quick else 15.0
     params = {k: dict(v) for k, v in LIVE_PARAMS.items()}
-    params['plant_sim']['initial_state'] = [SETPOINTS[0], 0.0, 0.0, 0.0]
+    params['plant_sim']['initial_state'] = [params['identifier']['setpoint.levels'][0], 0.0, 0.0, 0.0]
     params['identifier'].update(bag_folder=out, duration=duration)
     overlay = os.path.join(out, 'demo_params.yaml')
     with open(overlay, 'w') as f:
@@ -171,16 +172,14 @@ def live_section(out, quick):
             status[s.name] = s
     node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, 50)
     node.create_subscription(DiagnosticStatus, '/identifier/job', jobs.append, 50)
-    setpoint_pub = node.create_publisher(Float64, 'setpoint', 10)
-    t_exp = [None]
+    node.create_subscription(JointState, 'joint_states', states.append, 1000)
 
-    def on_state(msg):
-        states.append(msg)
-        # the set-point follows the plant's simulated time (its stamps), not the wall clock
-        t_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        t = 0.0 if t_exp[0] is None else (t_ns - t_exp[0]) * 1e-9
-        setpoint_pub.publish(Float64(data=SETPOINTS[int(max(t, 0.0) // STEP_PERIOD) % len(SETPOINTS)]))
-    node.create_subscription(JointState, 'joint_states', on_state, 1000)
+    def pause(on):
+        value = ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=on)
+        reply = _call(node, executor, SetParameters, '/plant_sim/set_parameters',
+                      SetParameters.Request(parameters=[Parameter(name='paused', value=value)]), 30)
+        if not reply.results[0].successful:
+            raise RuntimeError(f'plant_sim refused paused={on}: {reply.results[0].reason}')
 
     def sim_seconds():
         s = states[-1].header.stamp
@@ -205,19 +204,21 @@ def live_section(out, quick):
     try:
         if not _wait(executor, lambda: len(states) > 10, 120):
             raise RuntimeError('no joint_states from plant_sim')
+        # The plant's time stands still while the loop is armed and the experiment started, so
+        # all of it begins at one simulated instant from the same state and noise seed: in
+        # lockstep the run is then the same every time, however the calls are timed.
+        pause(True)
         _call(node, executor, Trigger, '/plant_sim/reset', Trigger.Request(), 30)
         _call(node, executor, Trigger, '/lqr/reset', Trigger.Request(), 30)
-        reply = _call(node, executor, SetBool, '/lqr/enable', SetBool.Request(data=True), 30)
-        t_on = sim_seconds()
-        _wait(executor, lambda: sim_seconds() - t_on >= 2.0, 120)     # 2 s of balancing first
+        _call(node, executor, SetBool, '/lqr/enable', SetBool.Request(data=True), 30)
         reply = _call(node, executor, Trigger, '/identifier/start', Trigger.Request(), 30)
-        _say('live', f'lqr balancing (pole at {math.degrees(states[-1].position[1]):.1f} deg); '
-                     f'identifier start: {reply.message}')
+        _say('live', f'plant reset, lqr armed (plant paused); identifier start: {reply.message}')
+        n_before = len(states)
+        pause(False)
         if not reply.success:
             _say('live', 'no experiment could be started: skipping the fit and the diagnosis')
             return
-        s = states[-1].header.stamp
-        t_exp[0] = s.sec * 1_000_000_000 + s.nanosec
+        _wait(executor, lambda: len(states) > n_before, 60)
         t_start, last = sim_seconds(), -1
         while 'ended' not in getattr(status.get('identifier: experiment'), 'message', ''):
             executor.spin_once(timeout_sec=0.1)

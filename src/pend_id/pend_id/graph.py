@@ -52,7 +52,7 @@ GRAPHS = {
     'identification': (('pend_id', 'identification.launch.py'), [
         NodeSpec('pend_plant', 'plant_sim', [('pend_plant', 'plant_sim.yaml')], {'lockstep': '{lockstep}'}),
         NodeSpec('pend_control', '{controller}', [('pend_control', '{controller_file}')],
-                 remap=[('pwm_cmd', 'pwm_ctrl')]),
+                 remap=[('pwm_cmd', 'pwm_ctrl'), ('pwm_cmd_stamped', 'pwm_ctrl_stamped')]),
         NodeSpec('pend_id', 'identifier', [('pend_id', 'identifier.yaml')], {'mode': 'on_controller'}),
     ]),
     'real': (('pend_control', 'real.launch.py'), [

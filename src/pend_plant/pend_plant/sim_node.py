@@ -18,7 +18,13 @@ published (at most ``watchdog_timeout`` s of wall time, then the step runs with 
 then has exactly one period of delay however loaded the machine is, and runs the same every time
 (unless a wait times out: the late answer then acts over the next step, pwm_cmd carrying no stamp).
 
-Service ``~/reset`` (std_srvs/Trigger) puts the plant back to ``initial_state``. Parameter changes
+``paused`` (settable live): while true nothing steps or is published, so a script can reset the plant,
+arm a controller and start an experiment at one simulated instant, then let the time run: with
+``lockstep`` the run is then the same every time.
+
+Service ``~/reset`` (std_srvs/Trigger) puts the plant back to ``initial_state``, its command to 0 %
+until the first state after it is published (a command still on its way answers the plant before
+the reset: dropped). Parameter changes
 to the model, effects, noise or initial state rebuild the simulator and reset it.
 
 The helicopter arm (``-p model:=cefetmg2024``, any model file with ``kind: arm``): one joint
@@ -96,6 +102,7 @@ PARAMS = {
                              '(at most watchdog_timeout s): deterministic closed loops', read_only=True),
     'publish_clock': Param(False, 'publish the simulated time on /clock (for use_sim_time nodes)',
                            read_only=True),
+    'paused': Param(False, 'while true the plant neither steps nor publishes: simulated time stands still'),
 }
 
 
@@ -110,6 +117,7 @@ class PlantSim(Node):
         self._starved = False
         self._answered = True         # lockstep: a pwm_cmd came after the last state
         self._waiting_since = None    # lockstep: wall time the wait for that command began
+        self._reset_pending = False   # reset, no state published since: commands answer the old plant
         self._stamp = 0
         self._pub = self.create_publisher(JointState, 'joint_states', 100)  # slow readers catch up
         self._kind = self._sim.model.kind
@@ -177,6 +185,8 @@ class PlantSim(Node):
         if not math.isfinite(msg.data):
             self.get_logger().warn(f'ignored non-finite {self._cmd_topic} {msg.data}')
             return
+        if self._reset_pending:
+            return                    # it answers a state from before the reset
         self._cmd = msg.data
         self._last_cmd_time = time.monotonic()
         self._answered = True
@@ -186,7 +196,10 @@ class PlantSim(Node):
 
     def _on_reset(self, request, response):
         self._sim.reset(np.array(self._sim_x0()))
-        self._cmd = 0.0
+        # the first step starts from the reset state with 0 %; a command still on its way answers
+        # the plant before the reset and is dropped (in lockstep the run is then the same whenever
+        # it lands)
+        self._cmd, self._answered, self._reset_pending = 0.0, True, True
         self._restart_clock()
         response.success = True
         response.message = f'plant reset to {self._sim_x0()}'
@@ -197,6 +210,8 @@ class PlantSim(Node):
                                                  self.get_parameter('initial_state').value)]
 
     def _tick(self):
+        if self.get_parameter('paused').value:
+            return
         now = time.monotonic()
         timeout = self.get_parameter('watchdog_timeout').value
         if self._lockstep and not self._answered and now - self._waiting_since <= timeout:
@@ -221,7 +236,7 @@ class PlantSim(Node):
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(self._stamp, 1_000_000_000)
         if self._pub_clock is not None:
             self._pub_clock.publish(Clock(clock=msg.header.stamp))
-        self._answered, self._waiting_since = False, time.monotonic()
+        self._answered, self._waiting_since, self._reset_pending = False, time.monotonic(), False
         self._pub.publish(msg)
 
 

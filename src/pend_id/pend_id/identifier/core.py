@@ -31,7 +31,7 @@ FIRMWARE_PWM_LIMIT = 70.0
 """% PWM the thesis firmware never exceeded (the controllers' default ``u_max``)."""
 
 RECORDED_KEYS = ('mode', 'excitation', 'levels', 'min_hold', 'amplitude', 'duration', 'sample_time',
-                 'seed', 'deadband', 'pwm_limit')
+                 'seed', 'deadband', 'pwm_limit', 'setpoint.levels', 'setpoint.period')
 """Parameters written into the bag's custom data."""
 
 
@@ -41,6 +41,14 @@ def _orders(v):
         return f'must be 4 integers [na, nb, nc, nk], got {vals}'
     if vals[0] < 1 or vals[1] < 1 or vals[2] < 0 or vals[3] < 0 or max(vals) > 20:
         return f'must be [na >= 1, nb >= 1, nc >= 0, nk >= 0], each <= 20, got {vals}'
+    return None
+
+
+def _levels(v):
+    vals = list(v)
+    if not vals or any(isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x)
+                       for x in vals):
+        return f'must be one or more finite positions in m, got {vals}'
     return None
 
 
@@ -75,6 +83,10 @@ PARAMS = {
     'limits.theta_max': _n(math.radians(36.0), 'operating limit: largest |theta|, rad', 0.0, math.pi, 'rad', True),
     'sensor_timeout': _n(0.2, 's without joint_states that stops the experiment', 0.01, 5.0, 's'),
     'command_timeout': _n(0.2, 'on_controller: s without pwm_ctrl that stops the experiment', 0.01, 5.0, 's'),
+    'setpoint.levels': Param([0.433], 'cart set-points, m, stepped through while an experiment runs '
+                             '(published on setpoint for the controller)', _levels),
+    'setpoint.period': _n(0.0, 's each set-point is held; 0: the identifier publishes no set-point', 0.0, 600.0,
+                          's'),
     'tail': _n(0.2, 's recorded after the excitation stops (counted in joint_states samples)', 0.0, 5.0, 's'),
     'bag_folder': Param('bags', 'folder for new bags (id_<UTC time>)', nonempty),
     'storage': Param('mcap', 'rosbag2 storage: mcap or sqlite3', one_of(*STORAGES)),
@@ -94,6 +106,11 @@ def check_params(values):
     if values['limits.cart_min'] >= values['limits.cart_max']:
         return (f'limits.cart_min ({values["limits.cart_min"]:g} m) must be below '
                 f'limits.cart_max ({values["limits.cart_max"]:g} m)')
+    if values['setpoint.period'] > 0:
+        out = [x for x in values['setpoint.levels'] if not values['limits.cart_min'] < x < values['limits.cart_max']]
+        if out:
+            return (f'setpoint.levels {out} m outside the operating limits ({values["limits.cart_min"]:g}, '
+                    f'{values["limits.cart_max"]:g}) m')
     return None
 
 
@@ -102,8 +119,9 @@ class IdentifierCore:
     ``new_bag(folder)`` the path of a new bag folder, ``clock()`` the time in ns, ``qos(topic)`` the
     QoS the topic's publisher offers (recorded in the bag)."""
 
-    def __init__(self, params, publish, report, new_bag, clock, watch_period, qos=None):
+    def __init__(self, params, publish, report, new_bag, clock, watch_period, qos=None, publish_setpoint=None):
         self.params, self._publish_cb, self._report, self._new_bag = params, publish, report, new_bag
+        self._publish_sp = publish_setpoint    # m -> None: the set-point schedule (setpoint.*)
         self._clock = clock          # () -> ns, the node's clock (wall or simulated time)
         self._qos = qos              # topic -> offered QoS dict or None (recorded in the bag)
         self.watch_period = watch_period
@@ -119,6 +137,10 @@ class IdentifierCore:
         self._stop = None            # (reason, level, wall ns the tail ends at the latest)
         self._tail_states = 0
         self._warned = set()
+        self._stamped_at = None      # receive ns of the last stamped controller command
+        self._held = None            # (% PWM, stamp ns): a stamped command ahead of its state
+        self._applied_seen = False   # the plant stamps its applied commands (this experiment)
+        self._closing_at = None      # tail over: the bag closes once this state's command is recorded
         self._last_watch = None
         self._deferred = False
         self._threads = []
@@ -137,6 +159,16 @@ class IdentifierCore:
 
     def _publish(self, u, e):
         self._publish_cb(float(u), float(e))
+
+    def _setpoint(self, k):
+        """Publish the set-point in force at sample ``k`` of the experiment. Sent with the command
+        that answers sample k - 1, just before it: the controller has answered k - 1 already, and
+        the set-point reaches it before state k can (the plant steps on that command), so in
+        lockstep each state is answered with the same set-point every run."""
+        p = self.params()
+        if p['setpoint.period'] > 0 and self._publish_sp is not None:
+            levels = p['setpoint.levels']
+            self._publish_sp(float(levels[int(k * p['sample_time'] / p['setpoint.period'] + 1e-9) % len(levels)]))
 
     # ------------------------------------------------------------------ inputs
     def record(self, topic, msgtype, data, now):
@@ -166,6 +198,17 @@ class IdentifierCore:
                 self._tail_states -= 1
                 if self.p('mode') == 'open_loop':
                     self._publish(0.0, 0.0)
+                if self._tail_states < 0 and self._closing_at is None:
+                    # at this state, not at the next watch: the same length every run; where the
+                    # plant stamps its applied commands, once the one of this state is recorded too
+                    if self._applied_seen:
+                        self._closing_at = stamp
+                    else:
+                        self._close_bag()
+            if self._held is not None and self._held[1] <= stamp:
+                value, held_stamp = self._held
+                self._held = None
+                self._forward(now, value, held_stamp)
 
     def _step_running(self, stamp, x, theta):
         if self._t0 is None:
@@ -177,25 +220,52 @@ class IdentifierCore:
         if self.exp.finished(t):
             return self.finish(f'duration of {self.exp.duration:g} s reached', 'ok')
         if self.p('mode') == 'open_loop':
+            self._setpoint(self.exp.index(t) + 1)
             self._publish(*self.exp.command(t, theta))
 
-    def on_ctrl(self, now, value):
+    def on_applied(self, stamp):
+        """A stamped applied command (``pwm_applied_stamped``, stamp ns) has been recorded."""
+        with self.lock:
+            self._applied_seen = True
+            if self.state == 'tail' and self._closing_at is not None and stamp >= self._closing_at:
+                self._close_bag()
+
+    def on_ctrl(self, now, value, stamp=None):
+        """A controller command, % PWM (on_controller). ``stamp`` (ns): the stamp of the state it
+        answers (``pwm_ctrl_stamped``). While a controller sends stamped commands (one within
+        ``command_timeout``) its plain ``pwm_ctrl`` copies are not forwarded again, and a stamped
+        command is paired with the excitation of its own state: one that arrives before that state
+        (two topics from two nodes: no order between them) waits for it. Plain commands go with the
+        last state received."""
         with self.lock:
             if self.p('mode') != 'on_controller':
                 self.warn_once('ctrl', 'pwm_ctrl received but mode is open_loop: ignored')
                 return
+            if stamp is not None:
+                self._stamped_at = now
+            elif self._stamped_at is not None and (now - self._stamped_at) * 1e-9 <= self.p('command_timeout'):
+                return                # its stamped copy is forwarded
             if not math.isfinite(value):
                 self.warn_once('ctrl_nan', f'non-finite pwm_ctrl {value} replaced by 0 %')
                 value = 0.0
             self.ctrl = (now, value)
-            if self.state == 'running' and self._t0 is not None:
-                _, stamp, _, theta = self.joint
-                self._publish(*self.exp.command((stamp - self._t0) * 1e-9, theta, base=value))
-            elif self._safe_to_forward(now):
-                limit = self.p('pwm_limit')
-                self._publish(min(max(value, -limit), limit), 0.0)
-            else:
-                self._publish(0.0, 0.0)
+            self._forward(now, value, stamp)
+
+    def _forward(self, now, value, stamp):
+        if self.state == 'running':
+            if stamp is not None and self.joint is not None and stamp > self.joint[1]:
+                self._held = (value, stamp)       # sent when its state arrives (on_joints)
+                return
+            if self._t0 is not None:
+                _, s, _, theta = self.joint
+                t = (s - self._t0) * 1e-9
+                self._setpoint(self.exp.index(t) + 1)
+                return self._publish(*self.exp.command(t, theta, base=value))
+        if self._safe_to_forward(now):
+            limit = self.p('pwm_limit')
+            self._publish(min(max(value, -limit), limit), 0.0)
+        else:
+            self._publish(0.0, 0.0)
 
     def _safe_to_forward(self, now):
         if self.joint is None or (now - self.joint[0]) * 1e-9 > self.p('sensor_timeout'):
@@ -255,6 +325,8 @@ class IdentifierCore:
                                qos=self._qos)
         self.last_bag = path
         self._t0, self._stop, self.state = None, None, 'running'
+        self._held, self._applied_seen, self._closing_at = None, False, None
+        self._setpoint(0)
         text = (f'experiment started: {p["excitation"]} PRMLS, {p["levels"]} levels, +-{p["amplitude"]:g} %, '
                 f'hold >= {p["min_hold"]:g} s, {p["duration"]:g} s, seed {p["seed"]}, {p["mode"]}; '
                 f'recording to {path}')
@@ -279,6 +351,8 @@ class IdentifierCore:
             return
         if halt or self.p('mode') == 'open_loop':
             self._publish(0.0, 0.0)
+        if halt:
+            self._held = None
         self.state = 'tail'
         # the tail ends after `tail` s worth of states (a stalled machine delays them, it does not
         # drop them), or after tail + sensor_timeout s of wall time if the states stopped
@@ -326,7 +400,8 @@ class IdentifierCore:
                     self.finish(f'no joint_states for {age:.2f} s', 'error', halt=True)
                 elif self.p('mode') == 'on_controller' and (now - self.ctrl[0]) * 1e-9 > self.p('command_timeout'):
                     self.finish(f'no pwm_ctrl for {(now - self.ctrl[0]) * 1e-9:.2f} s', 'error', halt=True)
-            if self.state == 'tail' and (self._tail_states < 0 or now >= self._stop[2]):
+            tail_done = self._tail_states < 0 and self._closing_at is None
+            if self.state == 'tail' and (tail_done or now >= self._stop[2]):
                 self._close_bag()
 
     def progress(self):

@@ -4,16 +4,18 @@ Excitation: a PRMLS or conditioned PRMLS (:mod:`pend_id.excitation`, SPEC §3) g
 
 * ``mode: open_loop``: on every ``joint_states`` the node publishes ``pwm_cmd`` = the excitation
   (nothing else may publish ``pwm_cmd``).
-* ``mode: on_controller``: the controller runs with its output remapped to ``pwm_ctrl``
-  (``--ros-args -r pwm_cmd:=pwm_ctrl``); the node forwards every ``pwm_ctrl`` to ``pwm_cmd``, adding the
+* ``mode: on_controller``: the controller runs with its output remapped to ``pwm_ctrl`` (``--ros-args -r
+  pwm_cmd:=pwm_ctrl -r pwm_cmd_stamped:=pwm_ctrl_stamped``); the node forwards every command to ``pwm_cmd``
+  (the stamped one when the controller sends it: paired with the excitation of the state it answers), adding the
   excitation while an experiment runs (clipped to ``+-pwm_limit``). Outside the operating limits or without
-  fresh joint_states it publishes 0 % instead of forwarding.
+  fresh joint_states it publishes 0 % instead of forwarding. With ``setpoint.period`` > 0 the experiment
+  also steps the controller's ``setpoint`` (m) through ``setpoint.levels``, by the states' stamps.
 
 The experiment, its stops and the recording's tail: :class:`pend_id.identifier.core.IdentifierCore`
 (no ROS), which this node maps onto topics, parameters and services.
 
 Recorded (raw CDR, receive time stamps, :class:`pend_id.bagfile.BagRecorder`): joint_states, pwm_cmd, pwm_applied,
-pwm_applied_stamped, setpoint, excitation, pwm_ctrl, in ``<bag_folder>/id_<UTC time>/``.
+pwm_applied_stamped, setpoint, excitation, pwm_ctrl, pwm_ctrl_stamped, in ``<bag_folder>/id_<UTC time>/``.
 
 Services (std_srvs/Trigger), under the node's name: ``~/start``, ``~/stop``, ``~/fit`` (ARMAX theta/u and
 x/theta on the last recording -> ``<bag>/model.json``, summary on /diagnostics), ``~/diagnose`` (the
@@ -24,6 +26,7 @@ done | failed) and /diagnostics (``identifier: job``, then ``identifier: model``
 
 Ctrl-C / SIGTERM: 0 % PWM is published, the bag closed, then the node exits.
 """
+from functools import partial
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
@@ -42,10 +45,15 @@ from .common import declare, log_at, offered_qos, refusal, set_result, status
 from .recorder_node import new_bag_path
 
 FLOAT, JOINTS, NAME = 'std_msgs/msg/Float64', 'sensor_msgs/msg/JointState', 'identifier'
+TYPES = {FLOAT: Float64, JOINTS: JointState}
 DEPTH = 100
 """Subscription queue depth: a stalled node catches up instead of losing samples of the recording."""
 WATCH = 0.05
 """Period of the timeout watch, s."""
+
+
+def _ns(stamp):
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
 class Identifier(Node):
@@ -56,21 +64,22 @@ class Identifier(Node):
             raise ValueError(reason)
         typestore()                   # built once now, not in the first start (a stall of the loop)
         self._pub = self.create_publisher(Float64, 'pwm_cmd', 10)
-        self._pub_exc = self.create_publisher(Float64, 'excitation', 10)
+        self._pub_exc, pub_sp = (self.create_publisher(Float64, t, 10) for t in ('excitation', 'setpoint'))
         self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._pub_job = self.create_publisher(DiagnosticStatus, '~/job', 10)
         self.core = IdentifierCore(self.params, self._publish, self._report, lambda f: new_bag_path(f, 'id'),
-                                   self._now, WATCH, qos=lambda topic: offered_qos(self, topic))
-        self.create_subscription(JointState, 'joint_states', self._on_joints, DEPTH, raw=True)
-        self.create_subscription(Float64, 'pwm_ctrl', self._on_ctrl, DEPTH, raw=True)
+                                   self._now, WATCH, qos=lambda topic: offered_qos(self, topic),
+                                   publish_setpoint=lambda x: pub_sp.publish(Float64(data=x)))
         self._topic_cmd = self.resolve_topic_name('pwm_cmd')
-        self._topic_joints = self.resolve_topic_name('joint_states')
-        self._topic_ctrl = self.resolve_topic_name('pwm_ctrl')
-        for topic, kind in (('pwm_cmd', FLOAT), ('pwm_applied', FLOAT), ('setpoint', FLOAT),
-                            ('excitation', FLOAT), ('pwm_applied_stamped', JOINTS)):
-            name, msg = self.resolve_topic_name(topic), JointState if kind == JOINTS else Float64
-            self.create_subscription(msg, topic, lambda d, n=name, k=kind: self.core.record(n, k, d, self._now()),
-                                     DEPTH, raw=True)
+        # every topic is recorded as it arrives (raw CDR); these four also feed the core
+        feeds = {'joint_states': self._feed_joints, 'pwm_ctrl': lambda now, m: self.core.on_ctrl(now, m.data),
+                 'pwm_ctrl_stamped': self._feed_ctrl_stamped,
+                 'pwm_applied_stamped': lambda now, m: self.core.on_applied(_ns(m.header.stamp))}
+        for topic, kind in (('joint_states', JOINTS), ('pwm_ctrl', FLOAT), ('pwm_ctrl_stamped', JOINTS),
+                            ('pwm_cmd', FLOAT), ('pwm_applied', FLOAT), ('pwm_applied_stamped', JOINTS),
+                            ('setpoint', FLOAT), ('excitation', FLOAT)):
+            self.create_subscription(TYPES[kind], topic, partial(
+                self._on_message, self.resolve_topic_name(topic), kind, feeds.get(topic)), DEPTH, raw=True)
         self.create_service(Trigger, '~/start', lambda q, r: self._reply(r, *self.core.start(
             self._now(), self._other_cmd_publishers())))
         self.create_service(Trigger, '~/stop', lambda q, r: self._reply(r, *self.core.stop()))
@@ -103,16 +112,18 @@ class Identifier(Node):
         response.success, response.message = ok, message
         return response
 
-    def _on_joints(self, data):
-        now, msg = self._now(), deserialize_message(data, JointState)
-        self.core.record(self._topic_joints, JOINTS, data, now)
-        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        self.core.on_joint_state(now, stamp or now, msg.name, msg.position)
-
-    def _on_ctrl(self, data):
+    def _on_message(self, topic, kind, feed, data):
         now = self._now()
-        self.core.record(self._topic_ctrl, FLOAT, data, now)
-        self.core.on_ctrl(now, deserialize_message(data, Float64).data)
+        self.core.record(topic, kind, data, now)
+        if feed is not None:
+            feed(now, deserialize_message(data, TYPES[kind]))
+
+    def _feed_joints(self, now, msg):
+        self.core.on_joint_state(now, _ns(msg.header.stamp) or now, msg.name, msg.position)
+
+    def _feed_ctrl_stamped(self, now, msg):
+        if msg.effort:
+            self.core.on_ctrl(now, msg.effort[0], _ns(msg.header.stamp))
 
     def _publish(self, u, e):
         self._pub.publish(Float64(data=u))
