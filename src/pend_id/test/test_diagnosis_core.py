@@ -196,3 +196,24 @@ def test_a_best_candidate_under_the_margin_is_reported_with_the_experiment_that_
     assert cand.below_margin([dict(c, worth_adding=True)]) is None
     assert cand.below_margin([dict(c, cv_gain=None, heldout_gain=0.07)])['gain'] == 0.07
     assert cand.below_margin([]) is None
+
+
+def _cand(effect, cv_gain, delta_bic, n_params):
+    return {'effect': effect, 'refined': True, 'cv_gain': cv_gain, 'heldout_gain': cv_gain,
+            'delta_bic': delta_bic, 'params': {f'{effect}.p{i}': 1.0 for i in range(n_params)}}
+
+
+def test_ranking_prefers_the_simpler_law_unless_the_extra_parameter_predicts_better():
+    from pend_id.diagnosis.candidates import _order
+    # the numbers of a PyBullet recording with pivot Coulomb friction (slice case bullet 8001):
+    # Stribeck fits the estimation runs better (BIC), Coulomb predicts the held-out runs better
+    coulomb, stribeck = _cand('pole_coulomb', 0.991, -8835, 1), _cand('pole_stribeck', 0.983, -9015, 2)
+    assert [c['effect'] for c in _order([stribeck, coulomb])] == ['pole_coulomb', 'pole_stribeck']
+    # the extra parameter predicts better: the BIC breaks the tie as before
+    coulomb, stribeck = _cand('pole_coulomb', 0.983, -8835, 1), _cand('pole_stribeck', 0.991, -9015, 2)
+    assert [c['effect'] for c in _order([coulomb, stribeck])] == ['pole_stribeck', 'pole_coulomb']
+    # same number of parameters: within the tie the BIC decides
+    coulomb, viscous = _cand('pole_coulomb', 0.991, -8835, 1), _cand('pole_viscous', 0.989, -9100, 1)
+    assert [c['effect'] for c in _order([coulomb, viscous])] == ['pole_viscous', 'pole_coulomb']
+    # beyond the tie the held-out gain decides
+    assert _order([_cand('a', 0.95, -9000, 1), _cand('b', 0.99, -100, 2)])[0]['effect'] == 'b'

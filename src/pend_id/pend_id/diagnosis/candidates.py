@@ -350,7 +350,10 @@ def _best_predicting(screen, base_s, screened):
 
 
 CV_TIE = 0.02
-"""Candidates whose cross-validated held-out gains differ by less than this are ordered by BIC."""
+"""Candidates whose cross-validated held-out gains differ by less than this are ordered by BIC,
+except that a candidate with more parameters never goes ahead of a simpler one that predicts the
+held-out runs at least as well (parsimony: its extra parameter buys nothing out of sample; e.g. a
+Stribeck law whose Stribeck speed runs to the top of its search is Coulomb friction to the data)."""
 CV_ITER = 8
 
 
@@ -378,9 +381,10 @@ def _cross_validate(session, base_fit, cands, base_val, folds, scales):
     session.absorb(folds)
 
 
-def _order(cands):
+def _order(cands, parsimony=True):
     """Refined candidates first, by cross-validated held-out gain (else the main split's held-out
-    gain, else BIC); neighbours within CV_TIE of each other are ordered by BIC."""
+    gain, else BIC); neighbours within CV_TIE of each other are ordered by BIC (see CV_TIE;
+    ``parsimony`` False: by BIC alone, the rule before it, for bench/ranking_rules.py)."""
     def gain(c):
         g = c['cv_gain'] if c['cv_gain'] is not None else c['heldout_gain']
         return -c['delta_bic'] * 1e-9 if g is None else g
@@ -389,7 +393,8 @@ def _order(cands):
         swapped = False
         for i in range(len(refined) - 1):
             a, b = refined[i], refined[i + 1]
-            if gain(a) - gain(b) < CV_TIE and b['delta_bic'] < a['delta_bic']:
+            simpler_and_better = parsimony and len(a['params']) < len(b['params']) and gain(a) >= gain(b)
+            if gain(a) - gain(b) < CV_TIE and b['delta_bic'] < a['delta_bic'] and not simpler_and_better:
                 refined[i], refined[i + 1] = b, a
                 swapped = True
         if not swapped:
