@@ -7,7 +7,8 @@ from pend_plant.ros_params import (Param, declare, describe, nonempty, number_in
                                    refusal, set_result, validate)
 
 __all__ = ['Param', 'declare', 'describe', 'nonempty', 'number_in', 'one_of', 'refusal', 'set_result',
-           'validate', 'log_at', 'message_class', 'offered_qos', 'status']
+           'validate', 'log_at', 'message_class', 'offered_qos', 'other_publishers', 'reply', 'stamp_ns',
+           'status']
 
 LEVELS = {'ok': DiagnosticStatus.OK, 'warn': DiagnosticStatus.WARN, 'error': DiagnosticStatus.ERROR}
 
@@ -45,3 +46,21 @@ def log_at(logger, level, text):
         logger.warn(text)
     else:
         logger.info(text)
+
+
+def other_publishers(node, topic):
+    """The nodes other than ``node`` that publish ``topic`` (fully qualified names)."""
+    me = (node.get_name(), node.get_namespace())
+    return [f'{i.node_namespace.rstrip("/")}/{i.node_name}' for i in node.get_publishers_info_by_topic(topic)
+            if (i.node_name, i.node_namespace) != me]
+
+
+def reply(response, ok, message):
+    """Fill a std_srvs/Trigger response: ``success``, ``message``."""
+    response.success, response.message = ok, message
+    return response
+
+
+def stamp_ns(stamp):
+    """A builtin_interfaces/Time as integer ns."""
+    return stamp.sec * 1_000_000_000 + stamp.nanosec

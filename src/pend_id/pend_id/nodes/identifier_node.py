@@ -41,7 +41,7 @@ from ..bagfile import typestore
 from ..identifier.core import PARAMS, IdentifierCore, check_params
 from ..identifier.diagnose import diagnose_job
 from ..identifier.fit import fit_job
-from .common import declare, log_at, offered_qos, refusal, set_result, status
+from .common import declare, log_at, offered_qos, other_publishers, refusal, reply, set_result, stamp_ns, status
 from .recorder_node import new_bag_path
 
 FLOAT, JOINTS, NAME = 'std_msgs/msg/Float64', 'sensor_msgs/msg/JointState', 'identifier'
@@ -50,10 +50,6 @@ DEPTH = 100
 """Subscription queue depth: a stalled node catches up instead of losing samples of the recording."""
 WATCH = 0.05
 """Period of the timeout watch, s."""
-
-
-def _ns(stamp):
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
 class Identifier(Node):
@@ -74,17 +70,17 @@ class Identifier(Node):
         # every topic is recorded as it arrives (raw CDR); these four also feed the core
         feeds = {'joint_states': self._feed_joints, 'pwm_ctrl': lambda now, m: self.core.on_ctrl(now, m.data),
                  'pwm_ctrl_stamped': self._feed_ctrl_stamped,
-                 'pwm_applied_stamped': lambda now, m: self.core.on_applied(_ns(m.header.stamp))}
+                 'pwm_applied_stamped': lambda now, m: self.core.on_applied(stamp_ns(m.header.stamp))}
         for topic, kind in (('joint_states', JOINTS), ('pwm_ctrl', FLOAT), ('pwm_ctrl_stamped', JOINTS),
                             ('pwm_cmd', FLOAT), ('pwm_applied', FLOAT), ('pwm_applied_stamped', JOINTS),
                             ('setpoint', FLOAT), ('excitation', FLOAT)):
             self.create_subscription(TYPES[kind], topic, partial(
                 self._on_message, self.resolve_topic_name(topic), kind, feeds.get(topic)), DEPTH, raw=True)
-        self.create_service(Trigger, '~/start', lambda q, r: self._reply(r, *self.core.start(
-            self._now(), self._other_cmd_publishers())))
-        self.create_service(Trigger, '~/stop', lambda q, r: self._reply(r, *self.core.stop()))
+        self.create_service(Trigger, '~/start', lambda q, r: reply(r, *self.core.start(
+            self._now(), other_publishers(self, self._topic_cmd))))
+        self.create_service(Trigger, '~/stop', lambda q, r: reply(r, *self.core.stop()))
         for name, what, job in (('fit', 'model', fit_job), ('diagnose', 'diagnosis', diagnose_job)):
-            self.create_service(Trigger, f'~/{name}', lambda q, r, n=name, w=what, j=job: self._reply(
+            self.create_service(Trigger, f'~/{name}', lambda q, r, n=name, w=what, j=job: reply(
                 r, *self.core.job(n, w, lambda bag, progress: j(bag, self.params(), progress))))
         self.add_on_set_parameters_callback(self._on_params)
         self.create_timer(WATCH, lambda: self.core.watch(self._now()))
@@ -107,11 +103,6 @@ class Identifier(Node):
     def _now(self):
         return self.get_clock().now().nanoseconds
 
-    @staticmethod
-    def _reply(response, ok, message):
-        response.success, response.message = ok, message
-        return response
-
     def _on_message(self, topic, kind, feed, data):
         now = self._now()
         self.core.record(topic, kind, data, now)
@@ -119,20 +110,15 @@ class Identifier(Node):
             feed(now, deserialize_message(data, TYPES[kind]))
 
     def _feed_joints(self, now, msg):
-        self.core.on_joint_state(now, _ns(msg.header.stamp) or now, msg.name, msg.position)
+        self.core.on_joint_state(now, stamp_ns(msg.header.stamp) or now, msg.name, msg.position)
 
     def _feed_ctrl_stamped(self, now, msg):
         if msg.effort:
-            self.core.on_ctrl(now, msg.effort[0], _ns(msg.header.stamp))
+            self.core.on_ctrl(now, msg.effort[0], stamp_ns(msg.header.stamp))
 
     def _publish(self, u, e):
         self._pub.publish(Float64(data=u))
         self._pub_exc.publish(Float64(data=e))
-
-    def _other_cmd_publishers(self):
-        me = (self.get_name(), self.get_namespace())
-        return [f'{i.node_namespace.rstrip("/")}/{i.node_name}' for i in self.get_publishers_info_by_topic(
-            self._topic_cmd) if (i.node_name, i.node_namespace) != me]
 
     def _report(self, what, level, text, values, log=True):
         if log and not (what == 'job' and (values or {}).get('state') in ('done', 'failed')):  # logged once
