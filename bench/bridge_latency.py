@@ -154,7 +154,12 @@ def through_the_bridge(seconds):
         for p in procs:
             p.send_signal(signal.SIGINT)
         for p in procs:
-            p.wait(timeout=10)
+            try:
+                p.wait(timeout=15)
+            except subprocess.TimeoutExpired:     # never leave one spinning behind the bench
+                print(f'{os.path.basename(p.args[0])} did not exit within 15 s of SIGINT: killed', flush=True)
+                p.kill()
+                p.wait()
         emu.close()
     sent = [(k, t) for k, t in emu.sent_times if t0 <= t <= t1]
     received = [(t, f) for t, f in emu.timestamps if f.command == 'PWM' and t0 <= t <= t1 + 0.01]

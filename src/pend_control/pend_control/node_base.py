@@ -201,6 +201,8 @@ class ControllerNode(Node):
 
     def _send(self, u):
         self._pub.publish(Float64(data=u))
+        if not self._pub_stamped.get_subscription_count():
+            return               # nobody listens (e.g. on the real plant): no second message per cycle
         cmd = JointState(name=['cart'], effort=[float(u)])
         cmd.header.stamp = self._stamp if self._stamp is not None else self.get_clock().now().to_msg()
         self._pub_stamped.publish(cmd)

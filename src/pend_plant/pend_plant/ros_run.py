@@ -7,7 +7,15 @@ SIGTERM only set a flag, the spin loop (``spin_once`` with a 0.1 s timeout, so a
 sees the flag) ends after the callback in progress, and ``on_exit(node)`` runs with the context
 still valid. Nothing is raised inside a callback: no callback is left half done (rclpy's
 EventsExecutor would also swallow such an exception, see pend_console).
+
+The teardown after that has a deadline: once in about fifteen runs of bench/bridge_latency.py (every
+node of the graph stopped at once) the bridge never returned from ``destroy_node``: rmw_fastrtps'
+``destroy_participant`` spun in ``DomainParticipant::set_listener`` with the interpreter lock held,
+at 100 % of a core. Its last words were out by then; a process that cannot end is still wrong (a
+launch file waits for it, a test hangs), so past ``TEARDOWN_S`` faulthandler (a C thread: it needs
+no interpreter lock) prints where every thread is and ends the process with status 1.
 """
+import faulthandler
 import signal
 import threading
 
@@ -18,6 +26,8 @@ from rclpy.signals import SignalHandlerOptions
 
 SPIN_TIMEOUT = 0.1
 """s: the longest a signal waits for the spin loop on a graph where nothing happens."""
+TEARDOWN_S = 10.0
+"""s the teardown (executor, node, context) may take after ``on_exit`` before the process is ended."""
 
 
 def run(make_node, on_exit=None, *, args=None, name='pend', executor=None, until=None, refused=(ValueError,)):
@@ -47,6 +57,8 @@ def run(make_node, on_exit=None, *, args=None, name='pend', executor=None, until
     finally:
         if on_exit is not None:
             on_exit(node)
+        faulthandler.dump_traceback_later(TEARDOWN_S, exit=True)
         executor.shutdown(timeout_sec=1.0)
         node.destroy_node()
         rclpy.try_shutdown()
+        faulthandler.cancel_dump_traceback_later()
