@@ -25,7 +25,7 @@ install/.built: $(STAMP) colcon.meta $(PKG_SOURCES)
 demo: build
 	$(ACTIVATE) && pend-demo --out demo_out
 
-test: build
+test: build lint
 	.ci/install-browser
 	$(ACTIVATE) && python -m pytest
 
@@ -33,7 +33,7 @@ test-campaign: build
 	$(ACTIVATE) && python -m pytest -m campaign test/test_diagnosis_campaign.py
 
 lint: $(STAMP)
-	$(VENV)/bin/python -m pyflakes src test bench
+	$(VENV)/bin/python -m pyflakes src test bench labsim
 
 bench: build
 	$(ACTIVATE) && for b in bench/*.py; do python $$b || exit 1; done

@@ -164,7 +164,6 @@ def estimate(args, data, structure):
 
 
 def _finish(args, runs, model, comparisons=(), residuals=None, command=''):
-    from .metrics import Comparison  # noqa: F401  (documented types)
     for c in comparisons:
         label = 'simulation' if c.horizon is None else f'{c.horizon}-step'
         print(f'{label:>12s} fit: pooled {c.pooled_fit:7.2f} %   mean {c.mean_fit:7.2f} %   '

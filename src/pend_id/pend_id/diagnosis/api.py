@@ -13,9 +13,9 @@ from pend_plant.effects import CATALOG, make_effect
 from pend_plant.model import load_model
 
 from . import candidates as cand
-from . import consistency, nominal, smoothing
+from . import consistency, smoothing
 from .regimes import regime_table, worst_windows
-from .session import HORIZON_S, HORIZONS_S, Session, split_runs
+from .session import HORIZON_S, HORIZONS_S, Session
 
 
 def screen_runs(runs, model, exclude_inconsistent=False):

@@ -28,5 +28,8 @@ def make_effect(effect_id, **values):
     return cls(**values)
 
 
-__all__ = ['CATALOG', 'Effect', 'EffectError', 'Param', 'make_effect'] + [
-    c.__name__ for c in CATALOG.values()]
+__all__ = ['CATALOG', 'Effect', 'EffectError', 'Param', 'make_effect',
+           'ActuatorLag', 'InputDelay', 'PWMDeadband', 'CartBiasForce', 'CartCoulombFriction',
+           'CartStribeckFriction', 'CartViscousFriction', 'MotorBackEMF', 'PoleAirDrag',
+           'PoleCoulombFriction', 'PoleStribeckFriction', 'PoleViscousFriction', 'BeltBacklash',
+           'EncoderQuantization']
