@@ -11,3 +11,4 @@
     watchdog_timeout: 0.1       # s without pwm_cmd before the command is zeroed
     lockstep: false             # true: each step waits for the command answering the last state
     publish_clock: false        # true: the simulated time on /clock (for use_sim_time nodes)
+    paused: false               # true: nothing steps or is published (arm and start at one simulated instant)
