@@ -143,8 +143,8 @@ def live_section(out, quick):
     import yaml
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
     from sensor_msgs.msg import JointState
-    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
     from std_srvs.srv import SetBool, Trigger
 
     from .graph import Running, resolve
@@ -175,9 +175,8 @@ def live_section(out, quick):
     node.create_subscription(JointState, 'joint_states', states.append, 1000)
 
     def pause(on):
-        value = ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=on)
         reply = _call(node, executor, SetParameters, '/plant_sim/set_parameters',
-                      SetParameters.Request(parameters=[Parameter(name='paused', value=value)]), 30)
+                      SetParameters.Request(parameters=[Parameter('paused', value=on).to_parameter_msg()]), 30)
         if not reply.results[0].successful:
             raise RuntimeError(f'plant_sim refused paused={on}: {reply.results[0].reason}')
 

@@ -31,7 +31,7 @@ TEARDOWN_S = 10.0
 
 
 def run(make_node, on_exit=None, *, args=None, name='pend', executor=None, until=None, refused=(ValueError,)):
-    """Create the node with ``make_node()``, spin it until a signal, a shutdown or ``until()``,
+    """Create the node with ``make_node()``, spin it until a signal, a shutdown or ``until(node)``,
     then call ``on_exit(node)`` (the context still valid) and destroy it.
 
     A node whose start-up parameters are refused (``refused`` exceptions or ParameterException)
@@ -50,7 +50,7 @@ def run(make_node, on_exit=None, *, args=None, name='pend', executor=None, until
     executor = executor or SingleThreadedExecutor()
     executor.add_node(node)
     try:
-        while not stop.is_set() and rclpy.ok() and not (until and until()):
+        while not stop.is_set() and rclpy.ok() and not (until and until(node)):
             executor.spin_once(timeout_sec=SPIN_TIMEOUT)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

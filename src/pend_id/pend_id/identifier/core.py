@@ -141,6 +141,7 @@ class IdentifierCore:
         self._held = None            # (% PWM, stamp ns): a stamped command ahead of its state
         self._applied_seen = False   # the plant stamps its applied commands (this experiment)
         self._closing_at = None      # tail over: the bag closes once this state's command is recorded
+        self._schedule = None        # (set-points m, samples per level) of the running experiment
         self._last_watch = None
         self._deferred = False
         self._threads = []
@@ -165,10 +166,9 @@ class IdentifierCore:
         that answers sample k - 1, just before it: the controller has answered k - 1 already, and
         the set-point reaches it before state k can (the plant steps on that command), so in
         lockstep each state is answered with the same set-point every run."""
-        p = self.params()
-        if p['setpoint.period'] > 0 and self._publish_sp is not None:
-            levels = p['setpoint.levels']
-            self._publish_sp(float(levels[int(k * p['sample_time'] / p['setpoint.period'] + 1e-9) % len(levels)]))
+        if self._schedule is not None:
+            levels, samples_per_level = self._schedule
+            self._publish_sp(levels[int(k / samples_per_level + 1e-9) % len(levels)])
 
     # ------------------------------------------------------------------ inputs
     def record(self, topic, msgtype, data, now):
@@ -326,6 +326,10 @@ class IdentifierCore:
         self.last_bag = path
         self._t0, self._stop, self.state = None, None, 'running'
         self._held, self._applied_seen, self._closing_at = None, False, None
+        # the set-point schedule (levels m, samples per level), fixed for the experiment like its
+        # parameters: no parameter lookup per sample
+        self._schedule = ((tuple(float(x) for x in p['setpoint.levels']), p['setpoint.period'] / p['sample_time'])
+                          if p['setpoint.period'] > 0 and self._publish_sp is not None else None)
         self._setpoint(0)
         text = (f'experiment started: {p["excitation"]} PRMLS, {p["levels"]} levels, +-{p["amplitude"]:g} %, '
                 f'hold >= {p["min_hold"]:g} s, {p["duration"]:g} s, seed {p["seed"]}, {p["mode"]}; '

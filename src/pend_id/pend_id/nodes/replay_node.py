@@ -218,12 +218,7 @@ class Replay(Node):
 
 
 def main(args=None):
-    node = []
-
-    def make():
-        node.append(Replay())
-        return node[0]
-    ros_run.run(make, lambda n: n.stop(), args=args, name='replay', until=lambda: node[0].done.is_set(),
+    ros_run.run(Replay, lambda node: node.stop(), args=args, name='replay', until=lambda node: node.done.is_set(),
                 refused=(ValueError, BagError))
 
 
