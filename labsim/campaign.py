@@ -237,6 +237,41 @@ def table(summary):
     return '\n'.join(lines)
 
 
+def run_pool(task, tasks, jobs, out, config, summarise, line):
+    """Run ``task`` over ``tasks`` on ``jobs`` worker processes, writing the results JSON (config,
+    summary, records) to ``out`` after every record and printing one progress ``line(rec)`` per
+    record (a record with ``error`` prints the error). Returns the final results dict."""
+    if jobs > 1:     # one core per worker: numba's own threads would only fight over the 2 cores
+        os.environ.setdefault('NUMBA_NUM_THREADS', '1')
+    t0 = time.perf_counter()
+    records = []
+
+    def save():
+        res = {'config': config, 'elapsed_s': time.perf_counter() - t0, 'done': len(records),
+               'planned': len(tasks), 'summary': summarise(records), 'records': records}
+        tmp = Path(out + '.tmp')
+        tmp.write_text(json.dumps(res, indent=1, default=float))
+        os.replace(tmp, out)
+        return res
+
+    if jobs > 1:
+        pool = mp.get_context('fork').Pool(jobs, maxtasksperchild=4)
+        it = pool.imap_unordered(task, tasks)
+    else:
+        pool, it = None, map(task, tasks)
+    try:
+        for rec in it:
+            records.append(rec)
+            save()
+            what = ('ERROR ' + rec['error']) if 'error' in rec else line(rec)
+            print(f'[{len(records)}/{len(tasks)} {time.perf_counter() - t0:7.0f} s] {rec["effect"]:20s} '
+                  f'{rec["generator"]:6s} seed {rec["seed"]}: {what}', flush=True)
+    finally:
+        if pool is not None:
+            pool.terminate()
+    return save()
+
+
 def parser():
     p = argparse.ArgumentParser(description=__doc__.split('\n\n')[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -272,51 +307,23 @@ def main(argv=None):
         return _add_visibility(a.add_visibility)
     if a.redo_errors:
         return _redo_errors(a.redo_errors, a.redo or ())
-    if a.jobs > 1:     # one core per worker: numba's own threads would only fight over the 2 cores
-        os.environ.setdefault('NUMBA_NUM_THREADS', '1')
     tasks = [(e, s, g, a.cache, not a.no_fit) for e, s, g in plan(a.effects, a.n, a.seed)]
-    t0 = time.perf_counter()
-    records = []
     config = {'n': a.n, 'effects': a.effects, 'seed': a.seed, 'jobs': a.jobs, 'model': MODEL,
               'fit': not a.no_fit, 'cache': a.cache, 'cache_version': CACHE_VERSION}
-
-    def save():
-        res = {'config': config, 'elapsed_s': time.perf_counter() - t0, 'done': len(records),
-               'planned': len(tasks), 'summary': summarise(records), 'records': records}
-        tmp = Path(a.out + '.tmp')
-        tmp.write_text(json.dumps(res, indent=1, default=float))
-        os.replace(tmp, a.out)
-        return res
-
     print(f'campaign: {len(tasks)} realisations ({a.n} x {len(a.effects)} cases), {a.jobs} jobs, '
           f'cache {a.cache}', flush=True)
-    if a.jobs > 1:
-        pool = mp.get_context('fork').Pool(a.jobs, maxtasksperchild=4)
-        it = pool.imap_unordered(_task, tasks)
-    else:
-        pool, it = None, map(_task, tasks)
-    try:
-        for rec in it:
-            records.append(rec)
-            save()
-            if 'error' in rec:
-                what = 'ERROR ' + rec['error']
-            elif rec['effect'] == 'none':
-                what = f'needed={rec["needed"]} best={rec["best"]}'
-            else:
-                se = '-' if rec.get('size_err') is None else f'{100 * rec["size_err"]:.0f}%'
-                what = f'top1={rec["top1"]} best={rec["best"]} size err {se}'
-            print(f'[{len(records)}/{len(tasks)} {time.perf_counter() - t0:7.0f} s] {rec["effect"]:20s} '
-                  f'{rec["generator"]:6s} seed {rec["seed"]}: {what}', flush=True)
-    finally:
-        if pool is not None:
-            pool.terminate()
-    res = save()
+
+    def line(rec):
+        if rec['effect'] == 'none':
+            return f'needed={rec["needed"]} best={rec["best"]}'
+        se = '-' if rec.get('size_err') is None else f'{100 * rec["size_err"]:.0f}%'
+        return f'top1={rec["top1"]} best={rec["best"]} size err {se}'
+    res = run_pool(_task, tasks, a.jobs, a.out, config, summarise, line)
     print(table(res['summary']))
     rd = sum(s['redraws'] for s in res['summary'].values())
     nd = sum(s['n'] for s in res['summary'].values())
     print(f'lab re-draws: {rd} over {nd} realisations ({100 * rd / max(rd + nd, 1):.1f} % of draws failed)')
-    print(f'campaign run time {res["elapsed_s"]:.0f} s ({res["elapsed_s"] / max(len(records), 1):.0f} s per '
+    print(f'campaign run time {res["elapsed_s"]:.0f} s ({res["elapsed_s"] / max(res["done"], 1):.0f} s per '
           f'realisation); results in {a.out}')
     return 0
 

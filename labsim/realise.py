@@ -84,22 +84,38 @@ def _draw(rng, law, lo, hi, fdrive):
     raise ValueError(law)
 
 
+def parts(effect):
+    """The hidden effects of a case name: () for 'none', ('a',) or, for a combination 'a+b',
+    ('a', 'b') (each a catalog effect, none twice)."""
+    if effect in (None, 'none'):
+        return ()
+    out = tuple(effect.split('+'))
+    bad = [e for e in out if e not in RANGES]
+    if bad or len(set(out)) != len(out):
+        raise ValueError(f'unknown or repeated effect(s) in {effect!r}; known: {", ".join(EFFECTS)}')
+    return out
+
+
 def draw(effect, seed, generator=None):
     """The random draw of realisation (effect, seed): a dict with everything the lab needs and
-    the truth (``effect`` None or 'none' for no hidden effect)."""
-    effect = None if effect in (None, 'none') else effect
-    if effect is not None and effect not in RANGES:
-        raise ValueError(f'unknown effect {effect!r}; known: {", ".join(EFFECTS)}')
-    rng = np.random.default_rng([seed, 0 if effect is None else 1 + EFFECTS.index(effect)])
+    the truth (``effect`` None or 'none' for no hidden effect; 'a+b' hides a and b together, each
+    drawn over its own range). A single effect's draw does not depend on the combinations."""
+    hidden = parts(effect)
+    if len(hidden) <= 1:
+        key = 0 if not hidden else 1 + EFFECTS.index(hidden[0])
+    else:       # a stream of its own per combination (single effects keep theirs)
+        key = 1000 + sum((1 + EFFECTS.index(e)) * 16 ** i for i, e in enumerate(hidden))
+    rng = np.random.default_rng([seed, key])
     gen = generator or GENERATORS[int(rng.integers(len(GENERATORS)))]
     gain = float(rng.uniform(0.08, 0.3))
     exc_rms = float(rng.uniform(*EXC_RMS))
-    params = {}
-    if effect is not None:
-        for name, (law, lo, hi) in RANGES[effect].items():
-            params[name] = _draw(rng, law, lo, hi, gain * exc_rms)
-    return {
-        'generator': gen, 'effect': effect or 'none', 'params': params, 'gain': gain,
+    sizes = {}
+    for eff in hidden:
+        sizes[eff] = {name: _draw(rng, law, lo, hi, gain * exc_rms) for name, (law, lo, hi) in RANGES[eff].items()}
+    d = {
+        'generator': gen, 'effect': '+'.join(hidden) or 'none',
+        'params': sizes[hidden[0]] if len(hidden) == 1 else {f'{e}.{k}': v for e in hidden for k, v in sizes[e].items()},
+        'gain': gain,
         'lab_gain_belief': float(gain * rng.uniform(0.8, 1.25)),
         'q': [float(math.exp(rng.uniform(math.log(a), math.log(b))))
               for a, b in ((50, 500), (0.5, 5), (30, 300), (0.3, 3))],
@@ -110,6 +126,20 @@ def draw(effect, seed, generator=None):
         'step_period_s': float(rng.uniform(3.0, 6.0)),
         'seed': int(seed),
     }
+    return d
+
+
+def hidden_of(d):
+    """``{effect: {param: value}}`` of a draw (its ``params`` are per parameter for one effect,
+    ``effect.param`` for a combination)."""
+    effs = parts(d['effect'])
+    if len(effs) == 1:
+        return {effs[0]: dict(d['params'])}
+    out = {e: {} for e in effs}
+    for k, v in d['params'].items():
+        e, name = k.split('.', 1)
+        out[e][name] = v
+    return out
 
 
 def _setpoints(rng, n, period):
@@ -128,8 +158,7 @@ def experiment(d, run_index, sub_seed=0):
     K = lab.lqr_gain(d['q'], d['r_force'] * gb ** 2, gain=gb)
     exc = (lab.multisine if d['excitation'] == 'multisine' else lab.prmls)(n, d['excitation_rms_pct'], rng)
     sp = _setpoints(rng, n, d['step_period_s'])
-    hidden = {d['effect']: d['params']} if d['effect'] != 'none' else {}
-    return lab.run_experiment(fac, hidden, gain=d['gain'], K=K, excitation=exc, setpoints=sp,
+    return lab.run_experiment(fac, hidden_of(d), gain=d['gain'], K=K, excitation=exc, setpoints=sp,
                               x0=float(sp[0]), duration=DURATION, lowpass=d['lowpass'],
                               noise=tuple(d['noise']), rng=rng,
                               encoder_phase=(float(rng.random()), float(rng.random())))
@@ -166,8 +195,7 @@ def realise(effect, seed, folder, generator=None):
         folder.mkdir(parents=True, exist_ok=True)
         for i, r in enumerate(runs):
             write_csv(folder / f'run{i + 1}.csv', r)
-        eid = d['effect']
-        truth = dict(d, params={f'{eid}.{k}': v for k, v in d['params'].items()},
+        truth = dict(d, params={f'{e}.{k}': v for e, ps in hidden_of(d).items() for k, v in ps.items()},
                      redraws=redraw, failures=failures, n_runs=N_RUNS, duration_s=DURATION,
                      units={'gain': 'N/%', 'excitation_rms_pct': '% PWM', 'q': 'x m, xdot m/s, theta rad, thetadot rad/s',
                             'r_force': 'per N^2', 'noise': 'm, rad'})

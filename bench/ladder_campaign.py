@@ -1,0 +1,51 @@
+"""Benchmark: two hidden effects at once, the whole loop (``pend-id ladder``) on data from other
+engines (labsim: hybrid solve_ivp or PyBullet, 3 closed-loop runs of 20 s each, random sizes,
+gain, weights, excitation, noise). Prints per pair how often the ladder added both hidden effects
+and nothing else, the size errors, the effects it added wrongly, and its own run time as a ratio
+to a baseline measured in the same process (``compare`` of the nominal model on the first
+realisation). Goal (written before the first run): per pair, both added and nothing else in
+>= 90 % of realisations, every hidden effect sized within 25 % in >= 90 % of those.
+
+    python bench/ladder_campaign.py --n 6 --jobs 2 --out ladder_campaign.json
+    python bench/ladder_campaign.py --n 2 --pairs cart_coulomb+pwm_deadband
+
+Generated data are cached in .labsim_cache/ (keyed by seed): re-runs only re-run the ladder.
+"""
+import os
+import sys
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.join(HERE, '..'))
+for pkg in ('pend_plant', 'pend_id', 'pend_control'):
+    sys.path.insert(0, os.path.join(HERE, '..', 'src', pkg))
+
+from labsim import campaign, combined, realise  # noqa: E402
+
+
+def baseline(cache, folder_args):
+    """Seconds of one ``compare`` of the nominal model on the first realisation of the run."""
+    from pend_id.data import load_runs, select
+    from pend_id.diagnosis import api
+    folder = campaign.folder_of(cache, *folder_args)
+    realise.realise(*folder_args[:2], folder, folder_args[2])
+    runs = select(load_runs(folder))
+    api.compare(runs, campaign.MODEL)       # warm-up (numba compilation)
+    t0 = time.perf_counter()
+    api.compare(runs, campaign.MODEL)
+    return time.perf_counter() - t0
+
+
+if __name__ == '__main__':
+    argv = sys.argv[1:]
+    t0 = time.perf_counter()
+    rc = combined.main(argv)
+    wall = time.perf_counter() - t0
+    a = combined.parser().parse_args(argv)
+    import json
+    res = json.load(open(a.out))
+    base = baseline(res['config']['cache'], campaign.plan(a.pairs, 1, a.seed)[0])
+    per = wall / max(res['done'], 1)
+    print(f'baseline (compare, nominal model, one realisation): {base:.2f} s; campaign {per:.1f} s per '
+          f'realisation = {per / base:.0f} x baseline (wall {wall:.0f} s, {res["config"]["jobs"]} jobs)')
+    sys.exit(rc)
