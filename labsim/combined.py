@@ -68,6 +68,7 @@ def evaluate(folder, truth, progress=None):
     """The ladder on the realisation in ``folder``; the record of scores."""
     from pend_id.data import THESIS_ANGLE_LIMIT_PCT, load_runs, select
     from pend_id.diagnosis import api
+    from pend_plant.effects import CATALOG
 
     runs = select(load_runs(folder), THESIS_ANGLE_LIMIT_PCT)
     t0 = time.perf_counter()
@@ -78,11 +79,12 @@ def evaluate(folder, truth, progress=None):
     found = {e: next((a for a in added if a in c), None) for e, c in zip(hidden, classes)}
     extra = [a for a in added if not any(a in c for c in classes)]
     fp = lad['final_params']
+    final = lad['_model']         # every parameter of the added effects, free or held (the delay)
     size_err = {}
     for e, named in found.items():
         sp = campaign.size_param(e)
-        est = fp.get(f'{named}.{sp.split(".", 1)[1]}') if named == e else (
-            next((v for k, v in fp.items() if k.startswith(f'{named}.')), None) if named else None)
+        # the one-law twin's coefficient is the hidden one's (cart_viscous.b_v <-> motor_back_emf.k_e)
+        est = None if named is None else final.get(f'{named}.{CATALOG[named].params[0].name}')
         size_err[e] = None if est is None else campaign._rel(est, truth['params'][sp])
     gain = fp.get('actuator.gain')
     rec = {'effect': truth['effect'], 'generator': truth['generator'], 'seed': truth['seed'],
