@@ -14,9 +14,11 @@ on the estimation windows. Evidence per candidate:
   the catalog whose score is close, or candidates whose correction of the residual is nearly the
   same, cosine > 0.9), with the experiment that tells them apart.
 
-Ranking is by ``delta_bic`` on the user's data. A candidate is worth adding (``needed``) when it
-lowers the BIC by more than :data:`BIC_MARGIN` AND removes more than :data:`HELDOUT_MARGIN` (20 %)
-of the held-out error (or, without held-out data, more than :data:`SCORE_MARGIN` of the residual).
+Ranking is by the held-out error across folds (``cv_gain``), ``delta_bic`` the tie-breaker. A
+candidate is worth adding (``needed``) when it removes more than :data:`HELDOUT_MARGIN` (20 %) of
+the held-out error across the folds (see :func:`worth`; without folds, the single split's held-out
+gain and a BIC lowered by more than :data:`BIC_MARGIN`; without held-out data, more than
+:data:`SCORE_MARGIN` of the residual).
 The held-out margin is large on purpose: with dry friction the state fitted at each prediction
 origin has local minima, and the held-out error of one model moves by about 10 % under tiny
 parameter changes; an effect worth adding must stand out of that.
@@ -480,9 +482,22 @@ def below_margin(ranked):
 
 
 def worth(c):
+    """Worth adding: removes more than HELDOUT_MARGIN of the held-out error across the folds.
+    Where the runs were not cross-validated, the single split's held-out gain must clear the
+    margin and the BIC must fall by BIC_MARGIN as well; without held-out data, the BIC and the
+    score. Why the cross-validated gain alone, with the BIC only as the ranking's tie-breaker:
+    the estimation cost lets every window's origin move, and after a first effect is added a
+    second one's true law can cost more on the estimation windows than the model without it
+    while it predicts every held-out fold far better (ladder campaign, cart_bias_force +
+    pole_stribeck: cv_gain 66 %, the size right, BIC +815). On the 312 stored single-effect
+    diagnoses of the campaigns the BIC condition never refused a candidate whose cv_gain cleared
+    the margin, so nothing there changes."""
+    g = c['cv_gain']
+    if g is not None:
+        return g > HELDOUT_MARGIN
     if c['delta_bic'] > -BIC_MARGIN:
         return False
-    g = c['cv_gain'] if c['cv_gain'] is not None else c['heldout_gain']
+    g = c['heldout_gain']
     if g is None:
         return c['score'] > SCORE_MARGIN
     return g > HELDOUT_MARGIN
