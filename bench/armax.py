@@ -10,7 +10,7 @@ at u(t-1)), so nk = 1 is ``theta = 0``, and nk = 0 (x/theta) is fitted as ``thet
 advanced by one sample (``y[:-1]``, ``u[1:]``), which is the same model. Both models are scored with
 the same function: our one-step-ahead ``compare`` (initial conditions estimated) on the original data.
 
-Our ARMAX runs its Levenberg-Marquardt loop in numba-compiled kernels (``pend_id._kernels``); the
+Our ARMAX runs its Levenberg-Marquardt loop in numba-compiled kernels (``pend_id.identification.armax_kernels``); the
 warm-up call before timing loads them from numba's on-disk cache (the very first run compiles them,
 about 10 s).
 
@@ -26,11 +26,11 @@ from pathlib import Path
 
 import numpy as np
 
-from pend_id.armax import armax
+from pend_id.identification.armax import armax
 from pend_id.data import load_runs
-from pend_id.metrics import compare
-from pend_id.polynomial import PolynomialModel
-from pend_id.thesis import segments
+from pend_id.identification.metrics import compare
+from pend_id.identification.polynomial import PolynomialModel
+from pend_id.identification.thesis import segments
 
 REPO = Path(__file__).resolve().parents[1]
 MODELS = (('theta/U', (3, 3, 2, 1), 0, 2), ('x/theta', (3, 3, 2, 0), 2, 1))

@@ -34,7 +34,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import SetBool, Trigger
 
-from pend_id.bagfile import bag_info
+from pend_id.data.bagfile import bag_info
 from pend_id.data import load_runs
 
 pytestmark = pytest.mark.ros

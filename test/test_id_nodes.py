@@ -23,9 +23,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
-from pend_id.bagfile import bag_info, mcap_chunks, read_messages, read_raw
+from pend_id.data.bagfile import bag_info, mcap_chunks, read_messages, read_raw
 from pend_id.data import load_runs
-from pend_id.excitation import prmls
+from pend_id.identification.excitation import prmls
 
 pytestmark = pytest.mark.ros
 

@@ -147,8 +147,8 @@ def _progress(it, cost, step, lam):
 
 
 def estimate(args, data, structure):
-    from .armax import armax
-    from .arx import arx
+    from .identification.armax import armax
+    from .identification.arx import arx
     na, nb, nc, nk = parse_orders(args, structure == 'armax')
     if structure == 'arx':
         model = arx(data, na, nb, nk)
@@ -206,7 +206,7 @@ def _prepare(args):
 
 def _run_estimate(structure):
     def run(args):
-        from .metrics import compare
+        from .identification.metrics import compare
         runs, data = _prepare(args)
         model = estimate(args, data, structure)
         return _finish(args, runs, model, [compare(model, data, h) for h in horizons(args)],
@@ -231,7 +231,7 @@ def _add_compare(p):
 
 
 def load_model(path):
-    from .polynomial import PolynomialModel
+    from .identification.polynomial import PolynomialModel
     d = json.loads(Path(path).read_text())
     return PolynomialModel.from_dict(d.get('model', d))
 
@@ -249,7 +249,7 @@ def _model_for(args, data):
 
 
 def _run_compare(args):
-    from .metrics import compare
+    from .identification.metrics import compare
     runs, data = _prepare(args)
     model = _model_for(args, data)
     for r, c in zip(runs, compare(model, data, 1).fits):
@@ -263,7 +263,7 @@ def _add_resid(p):
 
 
 def _run_resid(args):
-    from .metrics import resid
+    from .identification.metrics import resid
     runs, data = _prepare(args)
     model = _model_for(args, data)
     return _finish(args, runs, model, [], resid(model, data, args.maxlag), command='resid')
@@ -277,7 +277,7 @@ def _add_thesis(p):
 
 
 def _run_thesis(args):
-    from . import thesis
+    from .identification import thesis
     res = thesis.reproduce(args.data, matlab_quirks=not args.clean)
     print(thesis.report(res))
     if args.json:
@@ -322,7 +322,7 @@ def _arm_model(spec):
 def main(argv=None):
     """Entry point of ``pend-id``; returns the exit code."""
     from .data import DataError
-    from .polynomial import IdentificationError
+    from .identification.polynomial import IdentificationError
     args = build_parser().parse_args(argv)
     if (args.command in ('compare', 'diagnose', 'fit', 'ladder') and getattr(args, 'model', None)
             and _arm_model(args.model)):

@@ -252,7 +252,7 @@ def live_section(out, quick):
 
 
 def thesis_section(out, quick):
-    from .thesis import report, reproduce
+    from .identification.thesis import report, reproduce
     results = reproduce(_real_data())
     _say('thesis', 'the thesis protocol on its 28 real runs (SPEC section 3):')
     for line in report(results).splitlines():

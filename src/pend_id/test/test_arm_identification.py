@@ -9,12 +9,12 @@ import math
 import numpy as np
 import pytest
 
-from pend_id.armax import armax
-from pend_id.arx import arx
+from pend_id.identification.armax import armax
+from pend_id.identification.arx import arx
 from pend_id.data import DataError, Run, load_runs, select
-from pend_id.excitation import prmls
-from pend_id.metrics import fit_pct
-from pend_id.predict import simulate
+from pend_id.identification.excitation import prmls
+from pend_id.identification.metrics import fit_pct
+from pend_id.identification.predict import simulate
 from pend_plant import arm
 
 DOC_DEN = [1, -2.397, 2.118, -0.6756]
@@ -123,7 +123,7 @@ def test_armax_of_the_arm_matches_the_documents_gz(prbs_runs):
 
 def test_arm_bags_load_as_arm_runs(tmp_path):
     """A bag as plant_sim + recorder write it for the arm: joint ``arm``, ``voltage_cmd`` (V)."""
-    from pend_id.bagfile import BagRecorder, serialize, typestore
+    from pend_id.data.bagfile import BagRecorder, serialize, typestore
     ts = typestore()
     Time, Header = ts.types['builtin_interfaces/msg/Time'], ts.types['std_msgs/msg/Header']
     t0 = 1_700_000_000 * 10**9

@@ -3,9 +3,9 @@ import numpy as np
 import pytest
 from scipy.signal import lfilter
 
-from pend_id.armax import armax
-from pend_id.arx import arx
-from pend_id.polynomial import IdentificationError, PolynomialModel
+from pend_id.identification.armax import armax
+from pend_id.identification.arx import arx
+from pend_id.identification.polynomial import IdentificationError, PolynomialModel
 
 A = [1.0, -1.5, 0.7]
 B = [0.0, 1.0, 0.5]          # nk = 1, nb = 2
@@ -125,7 +125,7 @@ def test_model_transfer_functions():
 
 
 def test_compiled_and_numpy_paths_agree(monkeypatch):
-    import pend_id.armax as armax_mod
+    import pend_id.identification.armax as armax_mod
     data = coloured_data(7, runs=3, n=120)
     fast = armax(data, 2, 2, 2, 1)
     traced = armax(data, 2, 2, 2, 1, progress=lambda *a: None)     # the Python loop, same kernels

@@ -1,4 +1,4 @@
-"""Crash-safe rosbag2 recording (pend_id.bagfile): round trip, both storages, SIGKILL, the loader."""
+"""Crash-safe rosbag2 recording (pend_id.data.bagfile): round trip, both storages, SIGKILL, the loader."""
 import math
 import os
 import signal
@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
 
-from pend_id.bagfile import (BagError, BagRecorder, bag_info, mcap_chunks, read_messages, read_raw,
+from pend_id.data.bagfile import (BagError, BagRecorder, bag_info, mcap_chunks, read_messages, read_raw,
                              serialize, typestore)
 from pend_id.data import load_runs
 
@@ -91,7 +91,7 @@ def test_loader_reads_a_recorded_run(tmp_path):
 
 CRASHER = textwrap.dedent('''
     import os, signal, sys
-    from pend_id.bagfile import BagRecorder, serialize, typestore
+    from pend_id.data.bagfile import BagRecorder, serialize, typestore
     ts = typestore()
     bag = BagRecorder(sys.argv[1], sys.argv[2], chunk_duration=0.5)
     for k in range(10_000):
@@ -227,7 +227,7 @@ def test_threaded_writer_reports_errors_on_the_next_call(tmp_path):
 
 
 def test_offered_qos_profiles_are_stored_for_bag_play(tmp_path):
-    from pend_id.bagfile import qos_dict
+    from pend_id.data.bagfile import qos_dict
     from rclpy.serialization import serialize_message
     from std_msgs.msg import Float64
     offered = {'/pwm_cmd': qos_dict(depth=1, reliability='best_effort'), '/setpoint': None}

@@ -67,7 +67,7 @@ def test_register_extends_the_parser(capsys):
 
 
 def test_compare_model_provider(tmp_path):
-    from pend_id.polynomial import PolynomialModel
+    from pend_id.identification.polynomial import PolynomialModel
     cli.register_model_provider(lambda spec, args, data: PolynomialModel([1, -1], [[0, 0.001]], [1], [1])
                                 if spec == 'integrator' else None)
     out = tmp_path / 'c.json'

@@ -124,7 +124,7 @@ def test_runs_too_short_to_check_are_undetermined():
     from pend_plant.effects import make_effect
     from pend_plant.simulate import forced_response
     from pend_id.data import Run
-    from pend_id.excitation import prmls
+    from pend_id.identification.excitation import prmls
     plant = TRUE.with_effects(make_effect('encoder_quantization'))
     runs = []
     for seed in range(4):

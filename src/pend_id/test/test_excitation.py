@@ -1,10 +1,10 @@
-"""PRMLS and conditioned PRMLS (pend_id.excitation): levels, hold times, seeds, conditioning sign."""
+"""PRMLS and conditioned PRMLS (pend_id.identification.excitation): levels, hold times, seeds, conditioning sign."""
 import math
 
 import numpy as np
 import pytest
 
-from pend_id.excitation import condition_on_angle, hold_lengths, prmls, prmls_levels
+from pend_id.identification.excitation import condition_on_angle, hold_lengths, prmls, prmls_levels
 
 
 def test_levels_are_evenly_spaced_and_all_used():
@@ -94,7 +94,7 @@ def test_bad_conditioning_input_is_refused():
 
 
 def test_experiment_commands_follow_the_sequence_and_stop():
-    from pend_id.excitation import Experiment
+    from pend_id.identification.excitation import Experiment
     from pend_plant.limits import OperatingLimits
     seq = prmls(1.0, 0.01, 4, 0.05, 60.0, seed=5)
     exp = Experiment(seq, 0.01, conditioned=False, limits=OperatingLimits.for_rail(0.866))
@@ -109,7 +109,7 @@ def test_experiment_commands_follow_the_sequence_and_stop():
 
 
 def test_experiment_on_a_controller_adds_and_clips():
-    from pend_id.excitation import Experiment
+    from pend_id.identification.excitation import Experiment
     exp = Experiment([40.0, -40.0], 0.01, conditioned=True, pwm_limit=70.0)
     assert exp.command(0.0, 0.05, base=20.0) == (60.0, 40.0)
     assert exp.command(0.0, -0.05, base=20.0) == (-20.0, -40.0)

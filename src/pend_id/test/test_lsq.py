@@ -1,7 +1,7 @@
-"""The one least-squares engine (pend_id.lsq): behaviour a fit relies on when data misbehave."""
+"""The one least-squares engine (pend_id.identification.lsq): behaviour a fit relies on when data misbehave."""
 import numpy as np
 
-from pend_id.lsq import covariance, levenberg_marquardt
+from pend_id.identification.lsq import covariance, levenberg_marquardt
 
 
 def _fun(x):

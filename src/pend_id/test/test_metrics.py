@@ -3,11 +3,11 @@ import numpy as np
 import pytest
 from scipy.signal import lfilter
 
-from pend_id.armax import armax
-from pend_id.arx import arx
-from pend_id.metrics import compare, fit_pct, nrmse, resid
-from pend_id.polynomial import PolynomialModel
-from pend_id.predict import predict
+from pend_id.identification.armax import armax
+from pend_id.identification.arx import arx
+from pend_id.identification.metrics import compare, fit_pct, nrmse, resid
+from pend_id.identification.polynomial import PolynomialModel
+from pend_id.identification.predict import predict
 
 
 def test_nrmse_and_fit_definition():

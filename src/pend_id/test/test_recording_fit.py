@@ -5,9 +5,9 @@ import json
 import numpy as np
 import pytest
 
-from pend_id.bagfile import BagRecorder, serialize, typestore
+from pend_id.data.bagfile import BagRecorder, serialize, typestore
 from pend_id.cli import load_model
-from pend_id.excitation import Experiment, prmls
+from pend_id.identification.excitation import Experiment, prmls
 from pend_id.identifier.fit import fit_recording, summary, write_model
 from pend_plant.limits import OperatingLimits
 from pend_plant.linearize import discrete_model

@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pend_id import thesis
+from pend_id.identification import thesis
 from pend_id.data import load_runs
-from pend_id.metrics import compare
-from pend_id.polynomial import PolynomialModel
+from pend_id.identification.metrics import compare
+from pend_id.identification.polynomial import PolynomialModel
 
 REPO = Path(__file__).resolve().parents[3]
 DATA = REPO / 'data' / 'tcc_identification'

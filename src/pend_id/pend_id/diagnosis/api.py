@@ -338,7 +338,7 @@ def compare_closed_loop(runs, model, controller, *, dt=1e-3, design_model=None):
     (LQR, sliding mode) on ``design_model`` (default ``model``): to compare two models against the
     same recording, give both the same design model, the one the controller was designed on."""
     from pend_plant.simulate import closed_loop
-    from ..metrics import fit_pct
+    from ..identification.metrics import fit_pct
     model = load_model(model)
     design = model if design_model is None else load_model(design_model)
     ys = {'x': ([], []), 'theta': ([], [])}

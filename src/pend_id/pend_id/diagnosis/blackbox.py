@@ -8,12 +8,12 @@ black box on the same estimation runs and scores it on the same samples with the
 Choice of black box (same inputs and outputs as the grey box: x and theta from the PWM u):
 
 * one ARMAX per output, input u only, ``A(q) y = B(q) u + C(q) e``
-  (:func:`pend_id.armax.armax`, prediction-error fit, initial conditions estimated per run):
+  (:func:`pend_id.identification.armax.armax`, prediction-error fit, initial conditions estimated per run):
   theta/u with the thesis' ARMAX(3, 3, 2, 1) (SPEC section 3), x/u with ARMAX(4, 4, 2, 1), the
   order of the white-box x/u transfer function (4 poles, SPEC section 1). The thesis' x model
   takes theta as its input; here theta is an output to be predicted, so feeding the measured theta
   would hand the black box information the physical model does not get.
-* the output's own past enters through the k-step predictor of :mod:`pend_id.predict`
+* the output's own past enters through the k-step predictor of :mod:`pend_id.identification.predict`
   (``y_hat(t | t - k)`` uses y up to ``t - k`` and u up to t, as the physical model's window uses
   the recorded command over the horizon and measurements up to the origin).
 
@@ -23,7 +23,7 @@ windows (:func:`.prediction.make_windows`, stride ``horizon_s``; by default as `
 today: origins at smoothed measured states, no lookback, the origin itself not scored; or the
 ``windows`` given). A sample ``j`` steps after a window's origin is predicted by the j-step
 predictor, so every window is predicted 1..H steps ahead from what was measured up to its origin;
-fit % = (1 - NRMSE) * 100 (:func:`pend_id.metrics.fit_pct`) pooled over the evaluated samples of
+fit % = (1 - NRMSE) * 100 (:func:`pend_id.identification.metrics.fit_pct`) pooled over the evaluated samples of
 all windows, per signal. The predictors' initial filter states are fitted by least squares over
 each held-out record (``ic='estimate'``, Matlab ``compare``): they only shape the first samples of
 a record. (The physical model's smoothed origin states use a centred 0.11 s span, i.e. the 5
@@ -35,9 +35,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..armax import armax
-from ..metrics import fit_pct
-from ..predict import predict
+from ..identification.armax import armax
+from ..identification.metrics import fit_pct
+from ..identification.predict import predict
 from .prediction import make_windows
 from .session import LOOKBACK_S
 

@@ -429,8 +429,8 @@ def solve(prob, p_init=None, s0_init=None, *, max_iter=20, tol=1e-3, lam=1e-3, p
 def _solve_fixed_origins(prob, p_init, s0_init, *, max_iter, tol, progress):
     """Window origins fixed (smoothed and corrected by :func:`_project`, or measured): a plain
     least-squares problem in the parameters, solved by the project's one engine
-    (:func:`pend_id.lsq.levenberg_marquardt`) in scaled units."""
-    from ..lsq import covariance, levenberg_marquardt
+    (:func:`pend_id.identification.lsq.levenberg_marquardt`) in scaled units."""
+    from ..identification.lsq import covariance, levenberg_marquardt
     W = prob.W
     s0 = _initial_s0(W, False) if s0_init is None else np.array(s0_init, float)
     p = np.clip(np.asarray(prob.p0 if p_init is None else p_init, float), prob.lower, prob.upper)

@@ -8,7 +8,7 @@
   with the window initial states as nuisance unknowns (:mod:`.estimate`).
 * **Prediction fits** (:meth:`Session.prediction`): the state at each window origin is fitted on
   the ``lookback_s`` seconds before it, then the model predicts ``horizon_s`` ahead; the fit in %
-  ((1 - NRMSE) * 100, :func:`pend_id.metrics.fit_pct`) is computed on these unseen samples.
+  ((1 - NRMSE) * 100, :func:`pend_id.identification.metrics.fit_pct`) is computed on these unseen samples.
 * **Weights**: the x and theta residuals are divided by the RMS residual of the first model fitted
   in the session (so both signals weigh alike and costs of all candidates are comparable).
 """
@@ -19,7 +19,7 @@ import numpy as np
 
 from pend_plant.model import load_model
 
-from ..metrics import fit_pct
+from ..identification.metrics import fit_pct
 from .estimate import Problem, corrected_states, initial_states, solve, solve_states
 from .prediction import Predictor, make_windows
 

@@ -15,7 +15,7 @@ from pend_plant.model import load_model
 from pend_plant.simulate import closed_loop, upright
 
 from ..data import Run
-from ..excitation import prmls
+from ..identification.excitation import prmls
 
 GEN_DT = 2.5e-4
 """Integration step of the generated data, s."""

@@ -24,8 +24,8 @@ import threading
 from pend_plant.limits import OperatingLimits
 from pend_plant.params import Param, nonempty, number_in, one_of
 
-from ..bagfile import STORAGES, BagError, BagRecorder
-from ..excitation import Experiment, prmls
+from ..data.bagfile import STORAGES, BagError, BagRecorder
+from ..identification.excitation import Experiment, prmls
 
 FIRMWARE_PWM_LIMIT = 70.0
 """% PWM the thesis firmware never exceeded (the controllers' default ``u_max``)."""

@@ -3,7 +3,7 @@
 :func:`fit_recording` loads a bag (:func:`pend_id.data.load_runs`), cuts it before the first
 |theta| > ``angle_limit_pct`` (:func:`pend_id.data.select`, the thesis' 18.64 % of 180 deg) and fits,
 like the thesis (SPEC §3), two ARMAX models in SI units: theta/u (rad per % PWM) and x/theta (m per rad).
-Each gets its 1-step and free-run simulation fits (:func:`pend_id.metrics.compare`).
+Each gets its 1-step and free-run simulation fits (:func:`pend_id.identification.metrics.compare`).
 
 ``model.json`` (written next to the bag's files, inside the bag folder) extends the ``pend-id --json``
 schema (:mod:`pend_id.cli`), so ``pend-id compare DATA --load model.json`` reads its theta/u model::
@@ -20,9 +20,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from ..armax import armax
+from ..identification.armax import armax
 from ..data import load_runs, select
-from ..metrics import compare
+from ..identification.metrics import compare
 
 MODELS = (('theta_u', 'u', 'theta'), ('x_theta', 'theta', 'x'))
 """Key, input, output of the two models (the thesis' cascade: theta from PWM, x from theta)."""

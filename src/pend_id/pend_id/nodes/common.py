@@ -14,8 +14,8 @@ LEVELS = {'ok': DiagnosticStatus.OK, 'warn': DiagnosticStatus.WARN, 'error': Dia
 
 
 def offered_qos(node, topic):
-    """The QoS the first publisher of ``topic`` offers, as :func:`pend_id.bagfile.qos_dict`, or None."""
-    from ..bagfile import qos_dict
+    """The QoS the first publisher of ``topic`` offers, as :func:`pend_id.data.bagfile.qos_dict`, or None."""
+    from ..data.bagfile import qos_dict
     for info in node.get_publishers_info_by_topic(topic):
         q = info.qos_profile
         return qos_dict(q.history.name.lower(), q.depth, q.reliability.name.lower(), q.durability.name.lower())

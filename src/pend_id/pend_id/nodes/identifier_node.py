@@ -1,6 +1,6 @@
 """``identifier``: run an identification experiment on the plant, record it, fit ARMAX, diagnose.
 
-Excitation: a PRMLS or conditioned PRMLS (:mod:`pend_id.excitation`, SPEC §3) generated at ``start``.
+Excitation: a PRMLS or conditioned PRMLS (:mod:`pend_id.identification.excitation`, SPEC §3) generated at ``start``.
 
 * ``mode: open_loop``: on every ``joint_states`` the node publishes ``pwm_cmd`` = the excitation
   (nothing else may publish ``pwm_cmd``).
@@ -14,7 +14,7 @@ Excitation: a PRMLS or conditioned PRMLS (:mod:`pend_id.excitation`, SPEC §3) g
 The experiment, its stops and the recording's tail: :class:`pend_id.identifier.core.IdentifierCore`
 (no ROS), which this node maps onto topics, parameters and services.
 
-Recorded (raw CDR, receive time stamps, :class:`pend_id.bagfile.BagRecorder`): joint_states, pwm_cmd, pwm_applied,
+Recorded (raw CDR, receive time stamps, :class:`pend_id.data.bagfile.BagRecorder`): joint_states, pwm_cmd, pwm_applied,
 pwm_applied_stamped, setpoint, excitation, pwm_ctrl, pwm_ctrl_stamped, in ``<bag_folder>/id_<UTC time>/``.
 
 Services (std_srvs/Trigger), under the node's name: ``~/start``, ``~/stop``, ``~/fit`` (ARMAX theta/u and
@@ -37,7 +37,7 @@ from std_srvs.srv import Trigger
 
 from pend_plant import ros_run
 
-from ..bagfile import typestore
+from ..data.bagfile import typestore
 from ..identifier.core import PARAMS, IdentifierCore, check_params
 from ..identifier.diagnose import diagnose_job
 from ..identifier.fit import fit_job

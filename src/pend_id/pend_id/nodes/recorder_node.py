@@ -3,7 +3,7 @@
 Each topic is subscribed as soon as a publisher makes its type known, with ``raw=True``: the bag holds
 the serialized messages exactly as they came off the wire, stamped with their receive time. The bag is
 one MCAP file flushed every ``chunk_duration`` s (a file per chunk with sqlite3;
-:class:`pend_id.bagfile.BagRecorder`): Ctrl-C or SIGTERM closes it cleanly; after a SIGKILL the readers
+:class:`pend_id.data.bagfile.BagRecorder`): Ctrl-C or SIGTERM closes it cleanly; after a SIGKILL the readers
 salvage all but the last ``chunk_duration`` (+0.1) s.
 
 Parameters (read-only, set at start): ``topics`` (string[]), ``bag`` (output folder; empty: a new
@@ -19,7 +19,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from pend_plant import ros_run
 
-from ..bagfile import STORAGES, BagError, BagRecorder
+from ..data.bagfile import STORAGES, BagError, BagRecorder
 from .common import describe, message_class, number_in, offered_qos, one_of, validate
 
 RULES = {'storage': one_of(*STORAGES), 'chunk_duration': number_in(0.05, 60.0, 's')}

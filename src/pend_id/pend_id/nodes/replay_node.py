@@ -31,7 +31,7 @@ from rosgraph_msgs.msg import Clock
 
 from pend_plant import ros_run
 
-from ..bagfile import BagError, bag_info, iter_raw
+from ..data.bagfile import BagError, bag_info, iter_raw
 from .common import describe, message_class, number_in, set_result, validate
 
 LIVE_TOPICS = ('pwm_cmd', 'joint_states', 'pwm_applied', 'setpoint', 'cart_goto')

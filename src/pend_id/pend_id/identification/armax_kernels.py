@@ -1,6 +1,6 @@
 """Compiled (numba) kernels of the ARMAX prediction error and its Jacobian.
 
-Same arithmetic as the numpy reference in :mod:`pend_id.armax` (``_errors_np``, ``_jacobian_np``), with
+Same arithmetic as the numpy reference in :mod:`pend_id.identification.armax` (``_errors_np``, ``_jacobian_np``), with
 the loops written out so one call costs microseconds instead of the numpy call overhead that dominates
 the small problems of this project (runs of 25-400 samples, 9 parameters). Used when numba imports;
 ``ENABLED`` says whether it did.

@@ -2,7 +2,7 @@
 
 Multi-experiment data: each experiment contributes the rows whose regressors lie inside it (its first
 ``max(na, nk_i + nb_i - 1)`` samples only serve as initial conditions), as Matlab's ``arx`` on a merged
-``iddata``. Units: whatever the data carry (see :mod:`pend_id.polynomial`).
+``iddata``. Units: whatever the data carry (see :mod:`pend_id.identification.polynomial`).
 """
 from __future__ import annotations
 

@@ -1,6 +1,6 @@
 """The project's one nonlinear least-squares engine: Levenberg-Marquardt with bounds.
 
-Used by ARMAX (:mod:`pend_id.armax`: one-step prediction errors, analytic Jacobian, C kept
+Used by ARMAX (:mod:`pend_id.identification.armax`: one-step prediction errors, analytic Jacobian, C kept
 minimum phase through ``feasible``) and by the grey-box fits of the diagnosis
 (:mod:`pend_id.diagnosis.estimate`: k-step prediction errors of the physical model,
 forward-difference Jacobian from one batched simulation).

@@ -31,7 +31,7 @@ from pend_plant.units import angle_pct_to_rad, angle_rad_to_pct, cart_m_to_pct, 
 
 from .armax import armax
 from .arx import arx
-from .data import THESIS_ANGLE_LIMIT_PCT, load_runs, select
+from ..data import THESIS_ANGLE_LIMIT_PCT, load_runs, select
 from .metrics import compare
 
 KEEP_FIT_PCT = 50.0

@@ -3,7 +3,7 @@
 The one-step prediction error of a candidate model is ``e = (A y - sum B_i u_i) / C``; its gradient
 is the regressor vector filtered by 1/C (Ljung, System Identification, 2nd ed., sec. 10.2):
 ``de/da_k = y(t-k)/C``, ``de/db_ik = -u_i(t-nk_i-k)/C``, ``de/dc_k = -e(t-k)/C``. The mean squared
-error is minimised by Levenberg-Marquardt (:mod:`pend_id.lsq`, the project's one least-squares
+error is minimised by Levenberg-Marquardt (:mod:`pend_id.identification.lsq`, the project's one least-squares
 engine: Marquardt scaling, Nielsen's damping update) from a
 Hannan-Rissanen estimate (long ARX for the innovations, then least squares with them as regressors),
 until the expected relative improvement of a Gauss-Newton step is below ``tol`` (Matlab's stopping
@@ -18,7 +18,7 @@ least squares for each candidate, Kaufman's projected Jacobian) - the criterion 
 fit with estimated initial conditions that ``compare`` reports and that Matlab's ``armax`` minimises.
 ``ic='zero'`` starts each error filter at rest.
 
-The error/Jacobian evaluations run in numba-compiled kernels (:mod:`pend_id._kernels`);
+The error/Jacobian evaluations run in numba-compiled kernels (:mod:`pend_id.identification.armax_kernels`);
 ``USE_KERNELS = False`` selects the numpy reference implementation.
 """
 from __future__ import annotations
@@ -26,15 +26,15 @@ from __future__ import annotations
 import numpy as np
 from scipy.signal import lfilter
 
-from . import _kernels
+from . import armax_kernels
 from .arx import from_theta, solve_ls, stacked_regressors
 from .lsq import REASONS, levenberg_marquardt
 from .polynomial import (IdentificationError, check_data, experiments, first_sample, per_input,
                          regressors)
 
 
-USE_KERNELS = _kernels.ENABLED
-"""Use the compiled kernels of :mod:`pend_id._kernels` (numba); False selects the numpy reference."""
+USE_KERNELS = armax_kernels.ENABLED
+"""Use the compiled kernels of :mod:`pend_id.identification.armax_kernels` (numba); False selects the numpy reference."""
 
 
 class _Stack:
@@ -70,7 +70,7 @@ def _errors(stack, theta):
     if not USE_KERNELS:
         return _errors_np(stack, theta)
     P, nc = stack.p_ab, stack.nc
-    e, eps, h, G = _kernels.errors(stack.y, stack.phi, stack.lengths, np.ascontiguousarray(theta[:P]),
+    e, eps, h, G = armax_kernels.errors(stack.y, stack.phi, stack.lengths, np.ascontiguousarray(theta[:P]),
                                    np.ascontiguousarray(theta[P:P + nc]), stack.ic)
     if stack.ic:
         stack.eps, stack.h, stack.G = eps, h, G
@@ -85,7 +85,7 @@ def _jacobian(stack, e, theta):
     eps = stack.eps if stack.ic else np.zeros((len(stack.lengths), nc))
     h = stack.h if stack.ic else np.zeros((nc, e.shape[1]))
     G = stack.G if stack.ic else np.zeros((len(stack.lengths), nc, nc))
-    return _kernels.jacobian(stack.phi, e, eps, h, G, stack.lengths,
+    return armax_kernels.jacobian(stack.phi, e, eps, h, G, stack.lengths,
                              np.ascontiguousarray(theta[P:P + nc]), stack.ic)
 
 
@@ -214,7 +214,7 @@ def _restore(stack, saved):
 
 
 def _minimize(stack, theta, tol, max_iter, progress=None):
-    """Levenberg-Marquardt (:func:`pend_id.lsq.levenberg_marquardt`, the project's one engine) on
+    """Levenberg-Marquardt (:func:`pend_id.identification.lsq.levenberg_marquardt`, the project's one engine) on
     the squared one-step prediction errors; returns theta, mean squared error, iterations,
     converged, stop reason. C is kept minimum phase: a step that leaves the unit circle is refused.
     """

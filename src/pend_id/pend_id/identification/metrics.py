@@ -59,7 +59,7 @@ class Comparison:
 def compare(model, data, horizon=1, *, input=None, output=None, ic='estimate'):
     """Fit of the model's ``horizon``-step prediction (None = free-run simulation) on each experiment.
 
-    ``data`` as for :func:`pend_id.arx.arx`; signal names default to the model's.
+    ``data`` as for :func:`pend_id.identification.arx.arx`; signal names default to the model's.
     """
     exps, _ = experiments(data, input=input or model.input_names or 'u', output=output or model.output_name
                           or 'theta')
