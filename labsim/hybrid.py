@@ -169,8 +169,10 @@ class HybridEngine:
                 events += 1
                 self.n_events += 1
                 if events > MAX_EVENTS:
-                    raise RuntimeError(f'hybrid integration: more than {MAX_EVENTS} mode changes in '
-                                       f'one sample at t = {self.t:.4f} s')
+                    # chattering stick-slip (a Zeno point) the event method cannot pass: this draw's
+                    # experiment cannot be made, like a lost pole; the realisation is re-drawn
+                    raise lab.LabFailure(f'hybrid integration: more than {MAX_EVENTS} mode changes in '
+                                         f'one sample at t = {self.t:.4f} s')
                 if play is not None:
                     play(self.y[0])
             else:

@@ -40,7 +40,9 @@ ANGLE_LIMIT = math.acos(1.0 / 1.2)
 
 
 class LabFailure(RuntimeError):
-    """The controller lost the pole or the cart reached a rail end: the realisation is re-drawn."""
+    """The controller lost the pole, the cart reached a rail end, or the engine could not integrate
+    the draw (the hybrid engine at a Zeno point of chattering stick-slip): the realisation is
+    re-drawn, and the re-draws are counted in ``truth.json``."""
 
 
 # --- linearisation and LQR -------------------------------------------------------------------------

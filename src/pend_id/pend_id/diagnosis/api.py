@@ -169,6 +169,21 @@ def _continuous(eid):
     return [f'{eid}.{p.name}' for p in CATALOG[eid].params if f'{eid}.{p.name}' not in cand.DISCRETE]
 
 
+def _refit(s, model, s0, eid, scales, polish=()):
+    """Refit ``model`` (effect ``eid`` just added, its continuous parameters free) with everything
+    free, and every held input delay refined within one grid step. The added effect's search
+    bounds stay on for the fits of later steps (``s.search_bounds``). Why both: a later step frees
+    the parameters of the effects added before it, and without their bounds a Stribeck speed
+    drifted to 10 m/s, the catalog's bound (ladder campaign: a rail Stribeck law named, with the
+    band wider than every speed, for rail Coulomb friction behind an input delay); and a delay
+    fixed while a first effect was still missing stayed off by a fraction of a step, which the
+    next step took for a 0.6-1.8 ms actuator lag."""
+    s.search_bounds.update(cand.bounds(eid, scales))
+    held = [n for n in cand.DISCRETE if model.has(n.split('.', 1)[0])]
+    return s.fit(model, names=tuple(model.free) + tuple(n for n in held if n not in model.free), s0=s0,
+                 bounds={**cand.bounds(eid, scales), **cand.around(model, held, s.dt)}, polish=polish)
+
+
 def _with_added(model, effect_specs):
     """``model`` plus effects given as ids or 'id:param=value,...' strings, their params free."""
     for spec in effect_specs:
@@ -208,8 +223,7 @@ def fit(runs, model, add=(), *, horizon_s=HORIZON_S, dt=2.5e-3, progress=None, s
             current = s.fit(m, s0=current.s0)
         else:
             f = cand.fit_candidate(s, current, eid, scales)
-            m = f.model.with_free(*_continuous(eid))
-            current = s.fit(m, s0=f.s0, bounds=cand.bounds(eid, scales), polish=cand.NONSMOOTH)
+            current = _refit(s, f.model.with_free(*_continuous(eid)), f.s0, eid, scales, polish=cand.NONSMOOTH)
     after_val = s.prediction(current.model)
     res = {'command': 'fit', 'model': model.name, 'added': list(add), 'horizon_s': horizon_s,
            'before': _summary(s, before, before_val), 'after': _summary(s, current, after_val),
@@ -277,8 +291,7 @@ def ladder(runs, model, *, horizon_s=HORIZON_S, dt=2.5e-3, max_steps=4, include=
             break
         best = ranked[0]
         eid = best['effect']
-        m = best['_fit'].model.with_free(*_continuous(eid))
-        new = s.fit(m, s0=best['_fit'].s0, bounds=cand.bounds(eid, scales))
+        new = _refit(s, best['_fit'].model.with_free(*_continuous(eid)), best['_fit'].s0, eid, scales)
         new_val = s.prediction(new.model)
         gain = 1.0 - new_val['sse'] / val['sse'] if val and val['sse'] > 0 else 0.0
         if gain <= min_gain:

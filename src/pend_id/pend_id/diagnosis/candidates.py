@@ -230,7 +230,7 @@ def fit_candidate(session, base_fit, effect_id, scales, max_iter=20):
         p = pts[int(np.argmin(costs))]
         m = model.with_effects(make_effect(effect_id, **p))
         best = session.fit(m, names=tuple(free + cont + disc), s0=base_fit.s0,
-                           bounds={**bounds(effect_id, scales), **_around(m, disc, session.dt)},
+                           bounds={**bounds(effect_id, scales), **around(m, disc, session.dt)},
                            max_iter=max_iter)
     else:
         first = pts[0]
@@ -242,8 +242,8 @@ def fit_candidate(session, base_fit, effect_id, scales, max_iter=20):
     return best
 
 
-def _around(model, names, dt):
-    """Bounds of a gridded parameter's refinement: one grid step either side of its grid value."""
+def around(model, names, dt):
+    """Bounds of a gridded parameter's refinement: one grid step either side of its value."""
     return {n: (max(model.get(n) - dt, 0.0), model.get(n) + dt) for n in names}
 
 

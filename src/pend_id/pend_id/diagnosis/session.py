@@ -131,6 +131,10 @@ class Session:
         self.est_runs, self.val_runs = split_runs(self.runs, holdout)
         self.W = make_windows(self.est_runs, horizon_s, smoothed=self.smoothed, timing=timing)
         self.weights = None
+        self.search_bounds = {}
+        """Bounds every fit applies to the parameters it frees (a call's own ``bounds`` win):
+        where the search of an added effect's parameters stays once a later step frees them
+        again (:func:`.candidates.bounds`: a Stribeck speed within the speeds the data reach)."""
         self.n_sim = 0
         self._val_windows = {}
         self._s0_cache = None
@@ -204,6 +208,7 @@ class Session:
         names = tuple(model.free if names is None else names)
         if self.weights is None:
             self.set_weights_from(model)
+        bounds = {**self.search_bounds, **(bounds or {})}
         pred = Predictor(model, names, dt=self.dt)
         values = np.array([model.get(n) for n in names], float)
         lo = np.array([model.bounds(n)[0] for n in names], float)
