@@ -30,7 +30,7 @@ test: build lint
 	$(ACTIVATE) && python -m pytest
 
 test-campaign: build
-	$(ACTIVATE) && python -m pytest -m campaign test/test_diagnosis_campaign.py
+	$(ACTIVATE) && python -m pytest -m campaign test/test_diagnosis_campaign.py test/test_ladder_campaign.py
 
 lint: $(STAMP)
 	$(VENV)/bin/python -m pyflakes src test bench labsim
