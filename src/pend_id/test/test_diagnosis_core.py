@@ -217,3 +217,22 @@ def test_ranking_prefers_the_simpler_law_unless_the_extra_parameter_predicts_bet
     assert [c['effect'] for c in _order([coulomb, viscous])] == ['pole_viscous', 'pole_coulomb']
     # beyond the tie the held-out gain decides
     assert _order([_cand('a', 0.95, -9000, 1), _cand('b', 0.99, -100, 2)])[0]['effect'] == 'b'
+
+
+def test_the_backward_step_takes_out_an_effect_the_others_made_redundant():
+    """The ladder's backward elimination (api._backward): a model that carries viscous rail
+    friction beside the rail Coulomb friction the data have (as a forward ladder that took the
+    viscous law first would). Criteria (before the run): the viscous law is taken out, removing
+    under the 20 % margin of the held-out error, and Coulomb friction stays."""
+    from pend_id.diagnosis.session import Session
+    true = NOMINAL.with_effects(make_effect('cart_coulomb', b_c=0.8))
+    runs = synthetic.experiments(true, 2, 15.0, seed=62)
+    s = Session(runs)
+    m = NOMINAL.with_effects(make_effect('cart_viscous', b_v=0.5), make_effect('cart_coulomb', b_c=0.6))
+    current = s.fit(m.with_free('cart_viscous.b_v', 'cart_coulomb.b_c'))
+    val = s.prediction(current.model)
+    added = ['cart_viscous', 'cart_coulomb']
+    out = list(api._backward(s, current, val, added, 0.2))
+    assert [e for e, *_ in out] == ['cart_viscous'] and added == ['cart_coulomb']
+    assert out[0][3] < 0.2
+    assert out[0][1].model.get('cart_coulomb.b_c') == pytest.approx(0.8, rel=0.1)

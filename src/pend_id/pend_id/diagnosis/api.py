@@ -169,19 +169,48 @@ def _continuous(eid):
     return [f'{eid}.{p.name}' for p in CATALOG[eid].params if f'{eid}.{p.name}' not in cand.DISCRETE]
 
 
-def _refit(s, model, s0, eid, scales, polish=()):
-    """Refit ``model`` (effect ``eid`` just added, its continuous parameters free) with everything
-    free, and every held input delay refined within one grid step. The added effect's search
+def _refit(s, model, s0, eid=None, scales=None, polish=()):
+    """Refit ``model`` (effect ``eid`` just added, if any, its continuous parameters free) with
+    everything free, and every held input delay refined within one grid step. The added effect's search
     bounds stay on for the fits of later steps (``s.search_bounds``). Why both: a later step frees
     the parameters of the effects added before it, and without their bounds a Stribeck speed
     drifted to 10 m/s, the catalog's bound (ladder campaign: a rail Stribeck law named, with the
     band wider than every speed, for rail Coulomb friction behind an input delay); and a delay
     fixed while a first effect was still missing stayed off by a fraction of a step, which the
     next step took for a 0.6-1.8 ms actuator lag."""
-    s.search_bounds.update(cand.bounds(eid, scales))
+    new = cand.bounds(eid, scales) if eid else {}
+    s.search_bounds.update(new)
     held = [n for n in cand.DISCRETE if model.has(n.split('.', 1)[0])]
     return s.fit(model, names=tuple(model.free) + tuple(n for n in held if n not in model.free), s0=s0,
-                 bounds={**cand.bounds(eid, scales), **cand.around(model, held, s.dt)}, polish=polish)
+                 bounds={**new, **cand.around(model, held, s.dt)}, polish=polish)
+
+
+def _without(model, eid):
+    """``model`` without effect ``eid``, and without its parameters among the free ones."""
+    from dataclasses import replace
+    return replace(model.without(eid), free=tuple(n for n in model.free if not n.startswith(eid + '.')))
+
+
+def _backward(s, current, val, added, min_gain):
+    """Backward elimination after the forward steps: each added effect (the earliest first: it
+    was chosen while the later ones were still missing) is taken out and the rest refitted; if
+    the held-out error rises by no more than ``min_gain`` of it (the margin an effect must clear to
+    be added), the effect is not worth keeping beside the others and stays out. Yields
+    (effect, the refit without it, its held-out prediction, gain) for each one taken out.
+
+    Why: the forward ladder never revisits a choice. Behind a 23-31 ms input delay a rail
+    Stribeck law was added for rail Coulomb friction, and once Coulomb friction came in as well
+    the Stribeck law removed nothing more (ladder campaign, docs/diagnosis.md)."""
+    for eid in list(added):
+        if len(added) < 2:
+            return
+        f = _refit(s, _without(current.model, eid), current.s0)
+        v = s.prediction(f.model)
+        gain = 1.0 - val['sse'] / v['sse'] if v and v['sse'] > 0 else 1.0
+        if gain <= min_gain:
+            added.remove(eid)
+            current, val = f, v
+            yield eid, f, v, gain
 
 
 def _with_added(model, effect_specs):
@@ -303,13 +332,34 @@ def ladder(runs, model, *, horizon_s=HORIZON_S, dt=2.5e-3, max_steps=4, include=
                       'std': current.std, 'converged': current.converged,
                       'explanation': cand.explanation(eid, current.params, current.model),
                       'alike': best['alike']})
+    added = [st['effect'] for st in steps[1:]]
+    if val is not None:
+        for eid, f, v, gain in _backward(s, current, val, added, min_gain):
+            s.progress(f'ladder: {eid} removes only {100 * gain:.0f} % of the held-out error beside the others: taken out')
+            current, val = f, v
+            steps.append({'effect': eid, 'removed': True, 'fit_pct': val['fit_pct'],
+                          'fit_pct_by_horizon': _fits(s, current.model, HORIZONS_S, 'val'),
+                          'heldout_sse': val['sse'], 'heldout_gain': -gain, 'params': current.params,
+                          'std': current.std, 'converged': current.converged,
+                          'explanation': (f'taken out: beside {", ".join(added)} it removes only '
+                                          f'{100 * gain:.0f} % of the held-out error (an effect must '
+                                          f'remove {100 * min_gain:.0f} % to be added)')})
     return {'command': 'ladder', 'model': model.name, 'horizon_s': horizon_s, 'steps': steps,
-            'added': [st['effect'] for st in steps[1:]], 'final_params': current.params,
+            'added': added, 'removed': [st['effect'] for st in steps if st.get('removed')],
+            'final_params': current.params,
             'final_std': current.std, 'diagnoses': diagnoses, 'consistency': check,
             'blackbox': blackbox_beside(s, current.model, horizon_s),
             'split': {'estimation': [r.name for r in s.est_runs], 'heldout': [r.name for r in s.val_runs]},
             'n_simulations': s.n_sim, 'elapsed_s': time.perf_counter() - t0, '_model': current.model,
             '_session': s}
+
+
+def step_label(step, model_name=None):
+    """How a ladder step reads in tables: ``start (model)``, ``+effect``, or ``-effect`` for one
+    taken out by the backward elimination."""
+    if step['effect'] is None:
+        return f'start ({model_name})' if model_name else 'start'
+    return ('-' if step.get('removed') else '+') + step['effect']
 
 
 def jsonable(obj):

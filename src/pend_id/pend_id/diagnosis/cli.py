@@ -305,7 +305,7 @@ def _run_ladder(args):
     _print_consistency(res)
     print(f'{"step":22s} {"fit x %":>8s} {"fit theta %":>11s}   (held-out, {res["horizon_s"]:g} s ahead)')
     for s in res['steps']:
-        print(f'{(s["effect"] and "+" + s["effect"]) or "start (" + res["model"] + ")":22s} '
+        print(f'{api.step_label(s, res["model"]):22s} '
               f'{s["fit_pct"]["x"]:8.2f} {s["fit_pct"]["theta"]:11.2f}   {s.get("explanation", "")}')
     _print_blackbox(res.get('blackbox'))
     _closed_loop(args, runs, res, args.model, res['_model'])

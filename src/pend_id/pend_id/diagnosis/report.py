@@ -6,6 +6,8 @@ import os
 
 import numpy as np
 
+from .api import step_label
+
 
 def _plt():
     import matplotlib
@@ -88,7 +90,7 @@ def plot_candidates(result, path, n=10):
 def plot_ladder(result, path):
     plt = _plt()
     steps = result['steps']
-    labels = ['start'] + [f'+{s["effect"]}' for s in steps[1:]]
+    labels = [step_label(s) for s in steps]
     fig, ax = plt.subplots(figsize=(7, 3.8))
     for key, mk in (('x', 'o-'), ('theta', 's-')):
         ax.plot(labels, [s['fit_pct'][key] for s in steps], mk, label=f'{key} (held-out)')
@@ -146,7 +148,7 @@ def html_report(path, *, ladder=None, compare=None, runs=None, title='Model agai
                      f'{html.escape(", ".join(ladder["split"]["heldout"]))}.</p>')
         rows = []
         for s in ladder['steps']:
-            rows.append([s['effect'] or '(start)', _f(s['fit_pct']['x']), _f(s['fit_pct']['theta']),
+            rows.append([step_label(s, ladder['model']), _f(s['fit_pct']['x']), _f(s['fit_pct']['theta']),
                          ', '.join(f'{k} = {v:.4g}' for k, v in s['params'].items()),
                          s.get('explanation', '')])
         parts.append(_table(rows, ['step', 'fit x (%)', 'fit theta (%)', 'parameters', 'why']))

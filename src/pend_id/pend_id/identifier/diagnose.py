@@ -20,6 +20,7 @@ def diagnose_recording(bag, model='utfpr2022', progress=None, max_steps=4, inclu
     """Run the ladder on ``bag`` from ``model`` (at most ``max_steps`` effects added, chosen among
     ``include``, effect ids; None: the whole catalog); returns ``(text, {key: str})``."""
     from ..diagnosis import run_ladder
+    from ..diagnosis.api import step_label
 
     runs = select(load_runs(bag))
     out_dir = Path(bag) / 'diagnosis'
@@ -31,7 +32,7 @@ def diagnose_recording(bag, model='utfpr2022', progress=None, max_steps=4, inclu
               'added_effects': ', '.join(result.get('added', [])) or 'none',
               'fit_start': _fit(steps[0]), 'fit_final': _fit(steps[-1])}
     for i, s in enumerate(steps[1:], 1):
-        values[f'step {i}'] = f'{s["effect"]}: held-out fit {_fit(s)}'
+        values[f'step {i}'] = f'{step_label(s)}: held-out fit {_fit(s)}'
     text = f'diagnosis of {bag} from {model}: {result["summary"]}; report {result["report"]}'
     return text, values
 
