@@ -22,21 +22,7 @@ sys.path.insert(0, os.path.join(HERE, '..'))
 for pkg in ('pend_plant', 'pend_id', 'pend_control'):
     sys.path.insert(0, os.path.join(HERE, '..', 'src', pkg))
 
-from labsim import campaign, realise  # noqa: E402
-
-
-def baseline(cache, seed):
-    """Seconds of one ``compare`` of the nominal model on the first 'none' realisation."""
-    eff, rseed, gen = campaign.plan(['none'], 1, seed)[0]
-    folder = campaign.folder_of(cache, eff, rseed, gen)
-    realise.realise(eff, rseed, folder, gen)
-    from pend_id.data import load_runs, select
-    from pend_id.diagnosis import api
-    runs = select(load_runs(folder))
-    api.compare(runs, campaign.MODEL)       # warm-up (numba compilation)
-    t0 = time.perf_counter()
-    api.compare(runs, campaign.MODEL)
-    return time.perf_counter() - t0
+from labsim import campaign  # noqa: E402
 
 
 if __name__ == '__main__':
@@ -49,7 +35,7 @@ if __name__ == '__main__':
         sys.exit(rc)
     import json
     res = json.load(open(a.out))
-    base = baseline(res['config']['cache'], res['config']['seed'])
+    base = campaign.compare_baseline(res['config']['cache'], *campaign.plan(['none'], 1, res['config']['seed'])[0])
     per = wall / max(res['done'], 1)
     print(f'baseline (compare, nominal model, one realisation): {base:.2f} s; campaign {per:.1f} s per '
           f'realisation = {per / base:.0f} x baseline (wall {wall:.0f} s, {res["config"]["jobs"]} jobs)')

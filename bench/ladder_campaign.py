@@ -20,20 +20,7 @@ sys.path.insert(0, os.path.join(HERE, '..'))
 for pkg in ('pend_plant', 'pend_id', 'pend_control'):
     sys.path.insert(0, os.path.join(HERE, '..', 'src', pkg))
 
-from labsim import campaign, combined, realise  # noqa: E402
-
-
-def baseline(cache, folder_args):
-    """Seconds of one ``compare`` of the nominal model on the first realisation of the run."""
-    from pend_id.data import load_runs, select
-    from pend_id.diagnosis import api
-    folder = campaign.folder_of(cache, *folder_args)
-    realise.realise(*folder_args[:2], folder, folder_args[2])
-    runs = select(load_runs(folder))
-    api.compare(runs, campaign.MODEL)       # warm-up (numba compilation)
-    t0 = time.perf_counter()
-    api.compare(runs, campaign.MODEL)
-    return time.perf_counter() - t0
+from labsim import campaign, combined  # noqa: E402
 
 
 if __name__ == '__main__':
@@ -44,7 +31,7 @@ if __name__ == '__main__':
     a = combined.parser().parse_args(argv)
     import json
     res = json.load(open(a.out))
-    base = baseline(res['config']['cache'], campaign.plan(a.pairs, 1, a.seed)[0])
+    base = campaign.compare_baseline(res['config']['cache'], *campaign.plan(a.pairs, 1, a.seed)[0])
     per = wall / max(res['done'], 1)
     print(f'baseline (compare, nominal model, one realisation): {base:.2f} s; campaign {per:.1f} s per '
           f'realisation = {per / base:.0f} x baseline (wall {wall:.0f} s, {res["config"]["jobs"]} jobs)')

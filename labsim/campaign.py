@@ -272,6 +272,20 @@ def run_pool(task, tasks, jobs, out, config, summarise, line):
     return save()
 
 
+def compare_baseline(cache, effect, rseed, generator):
+    """Seconds of one ``compare`` of the nominal model on realisation (effect, rseed, generator),
+    generated if missing: the baseline the campaign benchmarks give their times as ratios to."""
+    from pend_id.data import load_runs, select
+    from pend_id.diagnosis import api
+    folder = folder_of(cache, effect, rseed, generator)
+    realise.realise(effect, rseed, folder, generator)
+    runs = select(load_runs(folder))
+    api.compare(runs, MODEL)       # warm-up (numba compilation)
+    t0 = time.perf_counter()
+    api.compare(runs, MODEL)
+    return time.perf_counter() - t0
+
+
 def parser():
     p = argparse.ArgumentParser(description=__doc__.split('\n\n')[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
