@@ -15,7 +15,6 @@ Generated data are cached in .labsim_cache/ (keyed by seed): re-runs only re-dia
 """
 import os
 import sys
-import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(HERE, '..'))
@@ -26,17 +25,6 @@ from labsim import campaign  # noqa: E402
 
 
 if __name__ == '__main__':
-    argv = sys.argv[1:]
-    t0 = time.perf_counter()
-    rc = campaign.main(argv)
-    wall = time.perf_counter() - t0
-    a = campaign.parser().parse_args(argv)
-    if a.redo_errors or a.add_visibility:     # a results file amended, not a campaign run
-        sys.exit(rc)
-    import json
-    res = json.load(open(a.out))
-    base = campaign.compare_baseline(res['config']['cache'], *campaign.plan(['none'], 1, res['config']['seed'])[0])
-    per = wall / max(res['done'], 1)
-    print(f'baseline (compare, nominal model, one realisation): {base:.2f} s; campaign {per:.1f} s per '
-          f'realisation = {per / base:.0f} x baseline (wall {wall:.0f} s, {res["config"]["jobs"]} jobs)')
-    sys.exit(rc)
+    sys.exit(campaign.bench(campaign.main, campaign.parser,
+                            lambda a, res: campaign.plan(['none'], 1, res['config']['seed'])[0], sys.argv[1:],
+                            amended=lambda a: a.redo_errors or a.add_visibility))

@@ -13,7 +13,6 @@ Generated data are cached in .labsim_cache/ (keyed by seed): re-runs only re-run
 """
 import os
 import sys
-import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(HERE, '..'))
@@ -24,15 +23,5 @@ from labsim import campaign, combined  # noqa: E402
 
 
 if __name__ == '__main__':
-    argv = sys.argv[1:]
-    t0 = time.perf_counter()
-    rc = combined.main(argv)
-    wall = time.perf_counter() - t0
-    a = combined.parser().parse_args(argv)
-    import json
-    res = json.load(open(a.out))
-    base = campaign.compare_baseline(res['config']['cache'], *campaign.plan(a.pairs, 1, a.seed)[0])
-    per = wall / max(res['done'], 1)
-    print(f'baseline (compare, nominal model, one realisation): {base:.2f} s; campaign {per:.1f} s per '
-          f'realisation = {per / base:.0f} x baseline (wall {wall:.0f} s, {res["config"]["jobs"]} jobs)')
-    sys.exit(rc)
+    sys.exit(campaign.bench(combined.main, combined.parser, lambda a, res: campaign.plan(a.pairs, 1, a.seed)[0],
+                            sys.argv[1:]))

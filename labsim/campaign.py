@@ -286,6 +286,25 @@ def compare_baseline(cache, effect, rseed, generator):
     return time.perf_counter() - t0
 
 
+def bench(main, parser, first_case, argv, amended=lambda a: False):
+    """A campaign as a benchmark: run ``main(argv)``, then print its time per realisation as a
+    ratio to :func:`compare_baseline` on ``first_case(args, results)`` (effect, seed, generator),
+    measured in the same process; ``amended(args)``: a results file amended, not a run (no
+    ratio). Returns main's exit code."""
+    t0 = time.perf_counter()
+    rc = main(argv)
+    wall = time.perf_counter() - t0
+    a = parser().parse_args(argv)
+    if amended(a):
+        return rc
+    res = json.loads(Path(a.out).read_text())
+    base = compare_baseline(res['config']['cache'], *first_case(a, res))
+    per = wall / max(res['done'], 1)
+    print(f'baseline (compare, nominal model, one realisation): {base:.2f} s; campaign {per:.1f} s per '
+          f'realisation = {per / base:.0f} x baseline (wall {wall:.0f} s, {res["config"]["jobs"]} jobs)')
+    return rc
+
+
 def parser():
     p = argparse.ArgumentParser(description=__doc__.split('\n\n')[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)

@@ -87,6 +87,7 @@ class SimLoop:
     def __init__(self, params, now_ns, lockstep=False, keep_clock=False):
         self.sim, self.substeps = build_plant(params)
         self.kind = self.sim.model.kind
+        self.topic = TOPICS[self.kind][0]     # named in the log lines
         self.lockstep, self.keep_clock = lockstep, keep_clock
         self.cmd = 0.0
         self.last_cmd_time = None
@@ -120,15 +121,16 @@ class SimLoop:
         self.ticks = 0
 
     def command(self, value, now):
-        """A command arrives (% or V). Returns a log line or None; a refused one changes nothing."""
+        """A command arrives (% or V). Returns (log level, line) or None; a refused one changes
+        nothing."""
         if not math.isfinite(value):
-            return f'ignored non-finite command {value}'
+            return 'warn', f'ignored non-finite {self.topic} {value}'
         if self.reset_pending:
             return None               # it answers a state from before the reset
         self.cmd, self.last_cmd_time, self.answered = float(value), now, True
         if self.starved:
             self.starved = False
-            return 'commands are back'
+            return 'info', f'{self.topic} is back'
         return None
 
     def reset(self, x0_values, now_ns):
@@ -147,7 +149,7 @@ class SimLoop:
         note = None
         if self.last_cmd_time is None or now - self.last_cmd_time > timeout:
             if not self.starved:
-                note = f'no command for {timeout} s: command zeroed'
+                note = f'no {self.topic} for {timeout} s: command zeroed'
                 self.starved = True
             self.cmd = 0.0
         start = self.stamp

@@ -118,7 +118,7 @@ class PlantSim(Node):
     def _on_cmd(self, msg):
         note = self._loop.command(msg.data, time.monotonic())
         if note:
-            self.get_logger().info(f'{self._cmd_topic}: {note}')
+            getattr(self.get_logger(), note[0])(note[1])
 
     def _on_reset(self, request, response):
         x0 = self._loop.reset(self._param('initial_state'), self._now_ns())
@@ -130,7 +130,7 @@ class PlantSim(Node):
             return
         step, note = self._loop.tick(time.monotonic(), self._param('watchdog_timeout'))
         if note:
-            self.get_logger().warn(f'{self._cmd_topic}: {note}')
+            self.get_logger().warn(note)
         if step is None:
             return                    # lockstep: the answer to the last state is not in yet
         # The command in force over the step, sent between the state before it and the state

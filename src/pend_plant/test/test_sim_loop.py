@@ -26,10 +26,10 @@ def test_the_watchdog_zeroes_a_stale_command_and_says_so_once():
     step, note = loop.tick(0.09, 0.1)
     assert step.command == 20.0 and note is None         # within the timeout
     step, note = loop.tick(0.2, 0.1)
-    assert step.command == 0.0 and 'zeroed' in note
+    assert step.command == 0.0 and note == 'no pwm_cmd for 0.1 s: command zeroed'
     step, note = loop.tick(0.21, 0.1)
     assert step.command == 0.0 and note is None          # said once per outage
-    assert loop.command(5.0, 0.22) == 'commands are back'
+    assert loop.command(5.0, 0.22) == ('info', 'pwm_cmd is back')
     assert loop.tick(0.23, 0.1)[0].command == 5.0
 
 
@@ -61,7 +61,7 @@ def test_a_reset_drops_commands_until_the_first_state_after_it():
 def test_refused_values_say_why_and_keep_the_plant():
     loop = SimLoop(PARAMS, T0)
     sim = loop.sim
-    assert 'non-finite' in loop.command(math.nan, 0.0) and loop.cmd == 0.0
+    assert loop.command(math.nan, 0.0) == ('warn', 'ignored non-finite pwm_cmd nan') and loop.cmd == 0.0
     with pytest.raises(ValueError, match='initial_state must be 4 finite numbers'):
         loop.rebuild({**PARAMS, 'initial_state': [0.4, 0.0, math.inf, 0.0]})
     with pytest.raises(ValueError, match='noise_std'):
