@@ -305,17 +305,22 @@ def bench(main, parser, first_case, argv, amended=lambda a: False):
     return rc
 
 
+def common_args(p, out):
+    """The options every campaign takes: --jobs, --seed, --out (default ``out``), --cache."""
+    p.add_argument('--jobs', type=int, default=2, help='worker processes (default 2)')
+    p.add_argument('--seed', type=int, default=1, help='campaign seed (default 1)')
+    p.add_argument('--out', default=out, help='result JSON (written as it goes)')
+    p.add_argument('--cache', default=os.environ.get('LABSIM_CACHE', str(DEFAULT_CACHE)),
+                   help='generated data, one folder per realisation (default .labsim_cache)')
+
+
 def parser():
     p = argparse.ArgumentParser(description=__doc__.split('\n\n')[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument('--n', type=int, default=10, help='realisations per effect (default 10)')
     p.add_argument('--effects', nargs='+', default=list(CASES), metavar='EFFECT',
                    help='effects to hide, "none" for none (default: none and all 14)')
-    p.add_argument('--jobs', type=int, default=2, help='worker processes (default 2)')
-    p.add_argument('--seed', type=int, default=1, help='campaign seed (default 1)')
-    p.add_argument('--out', default='diagnosis_campaign.json', help='result JSON (written as it goes)')
-    p.add_argument('--cache', default=os.environ.get('LABSIM_CACHE', str(DEFAULT_CACHE)),
-                   help='generated data, one folder per realisation (default .labsim_cache)')
+    common_args(p, 'diagnosis_campaign.json')
     p.add_argument('--no-fit', action='store_true', help='sizes from diagnose only (faster)')
     p.add_argument('--add-visibility', metavar='RESULTS',
                    help='only add oracle_gain (see visibility) to the records of a results JSON made '

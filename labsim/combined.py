@@ -22,7 +22,6 @@ Goal, written before the first run (the single-effect goal of issue 8 carried ov
 25 %.
 """
 import argparse
-import os
 import sys
 import time
 
@@ -165,11 +164,7 @@ def parser():
     p.add_argument('--n', type=int, default=6, help='realisations per pair (default 6)')
     p.add_argument('--pairs', nargs='+', default=list(PAIRS), metavar='A+B',
                    help='pairs of catalog effects to hide together (default: PAIRS)')
-    p.add_argument('--jobs', type=int, default=2, help='worker processes (default 2)')
-    p.add_argument('--seed', type=int, default=1, help='campaign seed (default 1)')
-    p.add_argument('--out', default='ladder_campaign.json', help='result JSON (written as it goes)')
-    p.add_argument('--cache', default=os.environ.get('LABSIM_CACHE', str(campaign.DEFAULT_CACHE)),
-                   help='generated data, one folder per realisation (default .labsim_cache)')
+    campaign.common_args(p, 'ladder_campaign.json')
     return p
 
 
