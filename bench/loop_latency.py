@@ -8,9 +8,12 @@ k-th answer belongs to the k-th state, the topics are reliable and ordered). Two
   executor thread of its own (the baseline);
 * ``across processes``: the ``lqr`` executable started as ``ros2 run`` starts it (DDS over loopback).
 
-Each at 100 Hz and 1 kHz for ``--seconds`` s (default 60). Printed: p50, p99 and max latency (ms),
-missed cycles (no answer before the next state was sent, or none at all) and the ratio of each p99
-to the in-process p99 at the same rate. Goal at 100 Hz across processes: p99 < 2 ms, no missed cycle.
+Each with the controller spinning in either executor (``PEND_EXECUTOR``, pend_plant.ros_run: the
+SingleThreadedExecutor, the baseline, and the EventsExecutor, every pend node's default), at 100 Hz
+and 1 kHz for ``--seconds`` s (default 60). The bench's own node always spins in the EventsExecutor.
+Printed: p50, p99 and max latency (ms), missed cycles (no answer before the next state was sent, or
+none at all) and the ratio of each p99 to the baseline's (SingleThreadedExecutor, in-process) at the
+same rate. Goal at 100 Hz across processes: p99 < 2 ms, no missed cycle.
 """
 import argparse
 import math
@@ -22,7 +25,7 @@ import time
 
 import numpy as np
 import rclpy
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import SetBool
@@ -35,7 +38,8 @@ def _spin(executor, stop):
         executor.spin_once(timeout_sec=0.01)
 
 
-def run(rate_hz, seconds, across):
+def run(rate_hz, seconds, across, executor):
+    os.environ['PEND_EXECUTOR'] = executor        # the controller's (a subprocess inherits it)
     rclpy.init(args=None if across else ['--ros-args', *PARAMS])     # in-process: the controller's parameters
     node = rclpy.create_node('loop_latency')
     stop, threads, proc, ctrl = threading.Event(), [], None, None
@@ -45,8 +49,9 @@ def run(rate_hz, seconds, across):
         proc = subprocess.Popen([exe, '--ros-args', *PARAMS], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     else:
         from pend_control.lqr_node import LQRNode
+        from pend_plant.ros_run import make_executor
         ctrl = LQRNode()
-        ex_c = SingleThreadedExecutor()
+        ex_c = make_executor()
         ex_c.add_node(ctrl)
         threads.append(threading.Thread(target=_spin, args=(ex_c, stop), daemon=True))
     got, answered = [], threading.Event()
@@ -56,7 +61,7 @@ def run(rate_hz, seconds, across):
         answered.set()
     node.create_subscription(Float64, 'pwm_cmd', on_cmd, 10000)
     pub = node.create_publisher(JointState, 'joint_states', 10)
-    ex = SingleThreadedExecutor()
+    ex = EventsExecutor()
     ex.add_node(node)
     threads.append(threading.Thread(target=_spin, args=(ex, stop), daemon=True))
     for t in threads:
@@ -119,12 +124,12 @@ def main(argv=None):
           f'load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores')
     for rate in (100.0, 1000.0):
         base = None
-        for across in (False, True):
-            r = run(rate, args.seconds, across)
+        for executor, across in (('single', False), ('single', True), ('events', False), ('events', True)):
+            r = run(rate, args.seconds, across, executor)
             base = base or r['p99']
-            print(f'  {rate:6.0f} Hz {"across processes" if across else "in-process      "}: '
+            print(f'  {rate:6.0f} Hz {executor:6s} {"across processes" if across else "in-process      "}: '
                   f'p50 {r["p50"]:.3f} ms, p99 {r["p99"]:.3f} ms, max {r["max"]:.3f} ms, '
-                  f'missed {r["missed"]} of {r["cycles"]} cycles; p99 x{r["p99"] / base:.2f} of in-process',
+                  f'missed {r["missed"]} of {r["cycles"]} cycles; p99 x{r["p99"] / base:.2f} of single in-process',
                   flush=True)
 
 

@@ -1,11 +1,14 @@
 """The one main loop of every pend node (pend_plant.ros_run): a signal ends the spin, the node's last
-words go out with the context valid, and a teardown that never returns cannot keep the process alive."""
+words go out with the context valid, and a teardown that never returns cannot keep the process alive;
+in either executor ``PEND_EXECUTOR`` names (the EventsExecutor by default)."""
 import os
 import signal
 import subprocess
 import sys
 import textwrap
 import time
+
+import pytest
 
 SCRIPT = textwrap.dedent('''
     import sys, time
@@ -26,9 +29,13 @@ SCRIPT = textwrap.dedent('''
 ''')
 
 
-def _run(mode, ros_domain):
+def _run(mode, ros_domain, executor=None):
+    env = dict(os.environ)
+    env.pop('PEND_EXECUTOR', None)
+    if executor is not None:
+        env['PEND_EXECUTOR'] = executor
     p = subprocess.Popen([sys.executable, '-c', SCRIPT, mode], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                         text=True, env=dict(os.environ))
+                         text=True, env=env)
     assert p.stdout.readline().strip() == 'spinning'
     time.sleep(0.5)
     p.send_signal(signal.SIGTERM)
@@ -37,9 +44,36 @@ def _run(mode, ros_domain):
     return p.returncode, out, time.monotonic() - t0
 
 
-def test_a_signal_ends_the_spin_after_the_last_words(ros_domain):
-    code, out, _ = _run('ok', ros_domain)
+@pytest.mark.parametrize('executor', [None, 'events', 'single'])
+def test_a_signal_ends_the_spin_after_the_last_words(ros_domain, executor):
+    code, out, _ = _run('ok', ros_domain, executor)
     assert code == 0 and out.split() == ['last', 'words', 'exited'], out
+
+
+def test_an_unknown_executor_is_refused_with_the_choices(ros_domain):
+    env = {**os.environ, 'PEND_EXECUTOR': 'multi'}
+    p = subprocess.run([sys.executable, '-c', SCRIPT, 'ok'], capture_output=True, text=True, env=env, timeout=60)
+    assert p.returncode == 2, p.stdout + p.stderr
+    assert "PEND_EXECUTOR='multi': expected one of events, single" in p.stderr, p.stderr
+    assert 'last words' not in p.stdout
+
+
+def test_the_default_executor_is_the_events_executor():
+    from pend_plant import ros_run
+    import rclpy
+    from rclpy.experimental import EventsExecutor
+    rclpy.init()
+    try:
+        old = os.environ.pop('PEND_EXECUTOR', None)
+        ex = ros_run.make_executor()
+        assert type(ex).__name__ == type(EventsExecutor()).__name__ == 'EventsExecutor'
+        os.environ['PEND_EXECUTOR'] = 'single'
+        assert type(ros_run.make_executor()).__name__ == 'SingleThreadedExecutor'
+    finally:
+        os.environ.pop('PEND_EXECUTOR', None)
+        if old is not None:
+            os.environ['PEND_EXECUTOR'] = old
+        rclpy.shutdown()
 
 
 def test_a_teardown_that_never_returns_is_ended_with_the_stacks_printed(ros_domain):

@@ -28,6 +28,7 @@ import threading
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.task import Future
 from sensor_msgs.msg import JointState
@@ -145,11 +146,10 @@ class SerialBridge(Node):
 
 
 def main(args=None):
-    # One thread (the services wait for the firmware in theirs): rclpy 7.1.6's MultiThreadedExecutor
-    # busy-waited here, took the interpreter from the serial reader and answered 470 of 6000
-    # INFO frames within their period (bench/bridge_latency.py; docs/bridge.md). On a signal the
-    # context stays valid until PWM 0 and STOP are sent (pend_plant.ros_run).
-    ros_run.run(SerialBridge, lambda node: node.core.shutdown(), args=args, name='serial_bridge')
+    # SingleThreadedExecutor: the EventsExecutor cannot run the services' coroutines (rclpy 7.1), the
+    # MultiThreadedExecutor busy-waited (docs/bridge.md). Signals: PWM 0 and STOP go out (ros_run).
+    ros_run.run(SerialBridge, lambda node: node.core.shutdown(), args=args, name='serial_bridge',
+                executor=SingleThreadedExecutor)
 
 
 if __name__ == '__main__':

@@ -12,7 +12,6 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterEvent
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
 from sensor_msgs.msg import JointState
@@ -126,18 +125,10 @@ class Console(Node):
         self._pool.shutdown(wait=False, cancel_futures=True)
 
 
-def _executor():
-    # rclpy's events executor (C++) costs a fraction of the Python one per message; the console
-    # hears joint_states, pwm_applied and pwm_cmd at 100 Hz each (bench/console.py)
-    try:
-        from rclpy.experimental import EventsExecutor
-        return EventsExecutor()
-    except ImportError:
-        return SingleThreadedExecutor()
-
-
 def main(args=None):
-    ros_run.run(Console, lambda node: node.close(), args=args, name='console', executor=_executor())
+    # ros_run's default, the events executor, matters most here: the console hears joint_states,
+    # pwm_applied and pwm_cmd at 100 Hz each (bench/console.py)
+    ros_run.run(Console, lambda node: node.close(), args=args, name='console')
 
 
 if __name__ == '__main__':

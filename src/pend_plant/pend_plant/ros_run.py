@@ -14,20 +14,44 @@ node of the graph stopped at once) the bridge never returned from ``destroy_node
 at 100 % of a core. Its last words were out by then; a process that cannot end is still wrong (a
 launch file waits for it, a test hangs), so past ``TEARDOWN_S`` faulthandler (a C thread: it needs
 no interpreter lock) prints where every thread is and ends the process with status 1.
+
+The executor is rclpy's EventsExecutor (its queue of events is C++; an exception raised in a
+callback still ends the spin, as with the SingleThreadedExecutor). Measured with
+bench/loop_latency.py, joint_states to pwm_cmd across processes at 100 Hz: p99 about 1.9 ms against
+2.8 ms with the SingleThreadedExecutor, whose every ``spin_once`` rebuilds its wait set in Python;
+at 1 kHz it misses tens of cycles in 10 000 instead of thousands. ``PEND_EXECUTOR=single`` in the
+environment selects the SingleThreadedExecutor (the baseline of that bench, and a way back should
+the experimental executor misbehave). The EventsExecutor of rclpy 7.1 cannot run a coroutine as a
+service callback (``Service.send_response`` raises TypeError on the coroutine): serial_bridge,
+whose services await the firmware's answer, passes the SingleThreadedExecutor itself.
 """
 import faulthandler
+import os
 import signal
 import threading
 
 import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.signals import SignalHandlerOptions
 
 SPIN_TIMEOUT = 0.1
 """s: the longest a signal waits for the spin loop on a graph where nothing happens."""
 TEARDOWN_S = 10.0
 """s the teardown (executor, node, context) may take after ``on_exit`` before the process is ended."""
+EXECUTORS = {'events': EventsExecutor, 'single': SingleThreadedExecutor}
+"""``PEND_EXECUTOR`` values: the executor a pend node spins in (default ``events``)."""
+
+
+def make_executor():
+    """The executor named by ``PEND_EXECUTOR`` (``events``, the default, or ``single``).
+
+    Call it after ``rclpy.init``: the EventsExecutor binds the default context when created."""
+    name = os.environ.get('PEND_EXECUTOR', 'events') or 'events'
+    if name not in EXECUTORS:
+        raise ValueError(f'PEND_EXECUTOR={name!r}: expected one of {", ".join(EXECUTORS)}')
+    return EXECUTORS[name]()
 
 
 def run(make_node, on_exit=None, *, args=None, name='pend', executor=None, until=None, refused=(ValueError,)):
@@ -35,19 +59,20 @@ def run(make_node, on_exit=None, *, args=None, name='pend', executor=None, until
     then call ``on_exit(node)`` (the context still valid) and destroy it.
 
     A node whose start-up parameters are refused (``refused`` exceptions or ParameterException)
-    logs the reason and exits with status 2. ``executor``: default a SingleThreadedExecutor
+    logs the reason and exits with status 2. ``executor``: a callable making the executor after
+    ``rclpy.init`` (an executor class), default :func:`make_executor`
     (rclpy 7.1.6's MultiThreadedExecutor busy-waits: ros2/rclpy issue 1452)."""
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):     # SIGINT even if started with it ignored
         signal.signal(sig, lambda *_: stop.set())
     try:
+        executor = (executor or make_executor)()
         node = make_node()
-    except tuple(refused) + (ParameterException,) as err:
+    except tuple(refused) + (ValueError, ParameterException) as err:
         rclpy.logging.get_logger(name).fatal(str(err))
         rclpy.try_shutdown()
         raise SystemExit(2)
-    executor = executor or SingleThreadedExecutor()
     executor.add_node(node)
     try:
         while not stop.is_set() and rclpy.ok() and not (until and until(node)):
