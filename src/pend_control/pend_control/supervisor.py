@@ -6,6 +6,7 @@ the reason is kept). A trip latches: :meth:`enable` refuses until :meth:`disable
 ``~/reset``) clears it. Only a running supervisor lets a command through; otherwise
 :meth:`command` returns 0 % PWM. The firmware
 did the same in ``checkLimits()`` (SPEC section 1): cart within 5-95 % of the rail, |theta| <= 36 deg.
+The helicopter arm's nodes use it through :class:`ArmSupervisor` with :class:`ArmLimits`.
 """
 import math
 
@@ -90,3 +91,25 @@ class Supervisor:
         if not self.running or not math.isfinite(u):
             return 0.0
         return float(u)
+
+
+class ArmLimits:
+    """Operating range of the arm angle, rad (the rig's stops are at +-90 deg)."""
+
+    def __init__(self, theta_min, theta_max):
+        self.theta_min, self.theta_max = float(theta_min), float(theta_max)
+
+    def violation(self, theta, _unused=None):
+        if not self.theta_min <= theta <= self.theta_max:
+            return (f'arm at {math.degrees(theta):.1f} deg left [{math.degrees(self.theta_min):.1f}, '
+                    f'{math.degrees(self.theta_max):.1f}] deg')
+        return None
+
+
+class ArmSupervisor(Supervisor):
+    """The cart-pole's supervisor on an arm measurement (theta, thetadot): its limit checks read
+    entries 0 and 2 of a cart-pole measurement, so the arm's is presented as (theta, thetadot,
+    theta, thetadot) and :class:`ArmLimits` checks the angle."""
+
+    def observe(self, now, measurement):
+        return super().observe(now, tuple(measurement) * 2)

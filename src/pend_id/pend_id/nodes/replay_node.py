@@ -18,11 +18,11 @@ playing), ``loop`` (bool, may be changed while playing), ``delay`` (s to wait be
 for subscribers to connect), ``live_control`` (bool, read-only, default false: see above), ``clock``
 (bool, read-only: publish ``/clock`` (rosgraph_msgs/Clock) from the bag's recorded times, for nodes run
 with ``use_sim_time``).
+
+The node maps its parameters and publishers onto its ROS-free core, :mod:`pend_id.data.playback`
+(the bag and topic checks, the safety rules, the player and its timing).
 """
-import os
-import threading
-import time
-from pathlib import Path
+from functools import partial
 
 import rclpy
 from rclpy.node import Node
@@ -31,22 +31,10 @@ from rosgraph_msgs.msg import Clock
 
 from pend_plant import ros_run
 
-from ..data.bagfile import BagError, bag_info, iter_raw
-from .common import describe, message_class, number_in, set_result, validate
-
-LIVE_TOPICS = ('pwm_cmd', 'joint_states', 'pwm_applied', 'setpoint', 'cart_goto')
-"""Topics that move or describe the real plant: replayed under ``replay/`` unless ``live_control``."""
-PLANT_TOPICS = ('joint_states', 'pwm_applied')
-"""Published by a live plant (``plant_sim``, ``serial_bridge``): with ``live_control`` the replay
-refuses while another node publishes one of them."""
-
-DISCOVERY_S = 5.0
-"""With ``live_control``, how long the replay looks for a live plant before it publishes anything:
-DDS discovery takes a while (2.7 s seen on a loaded machine), and a check at once saw no plant next
-to a running bridge: its first messages went out on the live topics before the per-message check
-caught it."""
-
-RULES = {'rate': number_in(0.0, 100.0, '(time factor)', open_low=True), 'delay': number_in(0.0, 60.0, 's')}
+from ..data.bagfile import BagError
+from ..data.playback import (DISCOVERY_S, RULES, Player, live_plant, live_refusal, open_bag, out_topic,
+                             wait_for_plant)
+from .common import describe, log_at, message_class, set_result, validate
 
 
 class Replay(Node):
@@ -71,150 +59,50 @@ class Replay(Node):
         reason = validate(RULES, p)
         if reason:
             raise ValueError(reason)
-        self.rate = p['rate']
-        self.loop = p['loop']
-        self._reanchor = False
-        self.done = threading.Event()
-        self._stop = threading.Event()
-        self._thread = None
-        self.path = None
+        self.pubs = {}
+        self.player = Player(p['rate'], p['loop'], self._send, partial(log_at, self.get_logger()), rclpy.ok,
+                             live=self.live, plant_up=lambda: live_plant(self.count_publishers, self.player.topics))
+        self.done = self.player.done
         if p['bag']:
-            self._begin(*self._open(p['bag']))
+            self._begin(*open_bag(p['bag'], p['topics']))
         else:
             self.get_logger().warn('no bag to play yet: set the parameter bag')
         self.add_on_set_parameters_callback(self._on_params)
 
-    def _open(self, bag):
-        """Check the bag and the topics to play: (path, {topic: type}, duration s) or ValueError/BagError."""
-        path = Path(os.path.expanduser(bag))
-        info = bag_info(path)
-        wanted = {t.strip().lstrip('/') for t in self.get_parameter('topics').value if t.strip()}
-        missing = wanted - {t.lstrip('/') for t in info['topics']}
-        if missing:
-            raise ValueError(f'{path} has no topic {", ".join(sorted(missing))} '
-                             f'(it has {", ".join(sorted(info["topics"]))})')
-        topics = {t: v['type'] for t, v in info['topics'].items() if not wanted or t.lstrip('/') in wanted}
-        if not topics or sum(info['topics'][t]['count'] for t in topics) == 0:
-            raise ValueError(f'{path}: no messages to play')
-        return path, topics, info['duration_s']
-
-    def out_topic(self, topic):
-        """Where a recorded topic is published: commands and plant states under replay/."""
-        name = topic.lstrip('/')
-        return topic if self.live or name not in LIVE_TOPICS else f'/replay/{name}'
-
-    def live_plant(self):
-        """The plant topics someone else publishes now ('' if none)."""
-        for name in PLANT_TOPICS:
-            own = 1 if any(t.lstrip('/') == name for t in getattr(self, 'topics', ())) else 0
-            if self.count_publishers(f'/{name}') > own:
-                return name
-        return ''
-
     def _begin(self, path, topics, duration):
         qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
         if self.live:
-            end = time.monotonic() + DISCOVERY_S
-            busy = self.live_plant()
-            while not busy and time.monotonic() < end:
-                time.sleep(0.05)
-                busy = self.live_plant()
+            busy = wait_for_plant(lambda: live_plant(self.count_publishers), DISCOVERY_S)
             if busy:
-                raise ValueError(f'live_control refused: another node publishes /{busy} (a plant or '
-                                 'a bridge is running); a replay must not drive it')
-        self.path, self.topics = path, list(topics)
-        self.pubs = {t: self.create_publisher(message_class(typ), self.out_topic(t), qos)
+                raise ValueError(live_refusal(busy))
+        self.pubs = {t: self.create_publisher(message_class(typ), out_topic(t, self.live), qos)
                      for t, typ in topics.items()}
         self.get_logger().info(f'playing {path} ({duration:.2f} s, '
-                               f'{", ".join(self.out_topic(t) for t in self.topics)}) at rate '
-                               f'{self.rate:g}{", looping" if self.loop else ""}')
-        self._thread = threading.Thread(target=self._play, args=(self.get_parameter('delay').value,),
-                                        daemon=True)
-        self._thread.start()
+                               f'{", ".join(out_topic(t, self.live) for t in topics)}) at rate '
+                               f'{self.player.rate:g}{", looping" if self.player.loop else ""}')
+        self.player.begin(path, topics, self.get_parameter('delay').value)
 
     def _on_params(self, params):
-        values = {q.name: q.value for q in params}
-        reason = validate(RULES, values)
-        opened = None
-        if reason is None and 'bag' in values:
-            if self._thread is not None:
-                reason = f'already playing {self.path}: start another replay node for another bag'
-            elif values['bag']:
-                try:
-                    opened = self._open(values['bag'])
-                except (ValueError, BagError) as err:
-                    reason = str(err)
-        if reason is None:
-            if 'rate' in values:
-                self.rate = float(values['rate'])
-                self._reanchor = True
-            if 'loop' in values:
-                self.loop = bool(values['loop'])
-            if opened:
-                try:
-                    self._begin(*opened)
-                except ValueError as err:
-                    reason = str(err)
+        reason, opened = self.player.change({q.name: q.value for q in params},
+                                            self.get_parameter('topics').value)
+        if opened:
+            try:
+                self._begin(*opened)
+            except ValueError as err:
+                reason = str(err)
         return set_result(reason)
 
-    def _wait_until(self, target):
-        """Sleep until ``target()`` (monotonic s); False if the node stops first."""
-        while not self._stop.is_set():
-            left = target() - time.monotonic()
-            if left <= 0:
-                return True
-            self._stop.wait(min(left, 0.05))
-        return False
-
-    def _play(self, delay):
-        start = time.monotonic() + delay
-        if not self._wait_until(lambda: start):
-            return
-        passes = 0
-        try:
-            while not self._stop.is_set():
-                count, last = 0, None
-                anchor = None                      # (monotonic s, bag ns) that map onto each other
-                for topic, _, t_ns, data in iter_raw(self.path, self.topics):
-                    if anchor is None:
-                        anchor = (time.monotonic(), t_ns)
-
-                    def target():
-                        nonlocal anchor
-                        if self._reanchor:         # rate changed: keep going from the last message
-                            self._reanchor = False
-                            anchor = (time.monotonic(), last if last is not None else t_ns)
-                        return anchor[0] + (t_ns - anchor[1]) * 1e-9 / self.rate
-
-                    if not self._wait_until(target):
-                        return
-                    try:
-                        if self.live and topic.lstrip('/') in LIVE_TOPICS and self.live_plant():
-                            self.get_logger().error('replay stopped: a plant started publishing')
-                            return
-                        self.pubs[topic].publish(data)
-                        if self._clock_pub is not None:
-                            msg = Clock()
-                            msg.clock.sec, msg.clock.nanosec = divmod(t_ns, 1_000_000_000)
-                            self._clock_pub.publish(msg)
-                    except Exception:              # the context went down under us (Ctrl-C)
-                        if not rclpy.ok():
-                            return
-                        raise
-                    count, last = count + 1, t_ns
-                passes += 1
-                self.get_logger().info(f'replay pass {passes} done: {count} messages')
-                if not self.loop:
-                    break
-        except BagError as err:
-            self.get_logger().error(f'replay stopped: {err}')
-        finally:
-            self.done.set()
+    def _send(self, topic, data, t_ns):
+        """Publish one recorded message as it is in the bag (header stamps keep their values), and
+        its recorded time on /clock."""
+        self.pubs[topic].publish(data)
+        if self._clock_pub is not None:
+            msg = Clock()
+            msg.clock.sec, msg.clock.nanosec = divmod(t_ns, 1_000_000_000)
+            self._clock_pub.publish(msg)
 
     def stop(self):
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
+        self.player.stop()
 
 
 def main(args=None):
