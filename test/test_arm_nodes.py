@@ -86,5 +86,10 @@ def test_arm_state_feedback_tracks_and_trips_when_the_plant_is_lost(launch, prob
         return [s for d in diag for s in d.status
                 if s.name.startswith('arm_state_feedback') and s.level == DiagnosticStatus.ERROR]
     assert probe.spin_until(lambda: errors(), 5)
+    # a refused enable after an accepted one is answered, and the trip stays latched (it once
+    # raised in the node: its reply was logged from one call site at two severities)
+    refused = probe.call(SetBool, '/arm_state_feedback/enable', SetBool.Request(data=True))
+    assert not refused.success and 'call reset before enable' in refused.message, refused.message
+    assert probe.spin_until(lambda: 'call reset before enable' in ctrl.output(), 5), ctrl.output()
     reply = probe.call(Trigger, '/arm_state_feedback/reset', Trigger.Request())
     assert reply.success and 'disabled' in reply.message

@@ -1,11 +1,12 @@
-"""Benchmark: the two ladder-campaign misses of rail Coulomb friction behind an input delay, read
-off the data: is the search at fault, or do the data prefer another model to the truth?
+"""Benchmark: the ladder campaign's misses, read off the data: is the search at fault, or do the
+data prefer another model to the truth?
 
 Data: the ladder campaign's realisations (labsim's PyBullet engine, no code shared with the
-estimator) of ``input_delay+cart_coulomb``, seeds 100004 and 100008, three closed-loop runs of
-20 s each (``bench/results/ladder_campaign.json``: the ladder added an extra 2.2 ms actuator lag
-with the delay read 27.5 ms for a true 31.3 ms; and only the delay, not a 0.056 N friction). For
-each, ``pend-id fit`` (``pend_id.diagnosis.api.fit``) of utfpr2022 with fixed input delays, the
+estimator), three closed-loop runs of 20 s each (``bench/results/ladder_campaign.json``):
+``input_delay+cart_coulomb`` seed 100004 (the ladder added an extra 2.2 ms actuator lag with the
+delay read 27.5 ms for a true 31.3 ms) and seed 100008 (only the delay, not a 0.056 N friction);
+``actuator_lag+pole_coulomb`` seed 100005 (pivot viscous friction instead of 1.6 mN m of pivot
+Coulomb friction). For each, ``pend-id fit`` (``pend_id.diagnosis.api.fit``) of utfpr2022 with fixed input delays, the
 named effects started at the given sizes and refitted with the actuator gain (a delay held where
 given); printed: the fitted parameters, the held-out run's squared prediction error (the
 diagnosis' 0.25 s windows) and the estimation BIC, each row against the true laws at their true
@@ -20,8 +21,9 @@ largest rail friction of the campaign's six, 1.56 N, as a velocity motor with a 
 behind a 31 ms delay) that our laws at their true sizes do not reproduce; the three hybrid
 (exact stick-slip) realisations of the pair were found exactly. On seed 100008 the delay alone at 29.5 ms explains the held-out run as well as the truth
 (29.7 ms and 0.056 N): 0.2 ms of delay and the friction are one law to these limit-cycling runs.
+Seed 100005 of the other pair: see docs/diagnosis.md.
 
-    python bench/delay_friction_lookalike.py
+    python bench/ladder_misses.py
 """
 import os
 import sys
@@ -37,10 +39,21 @@ from labsim import realise  # noqa: E402
 from pend_id.data import load_runs  # noqa: E402
 from pend_id.diagnosis import api  # noqa: E402
 
-PAIR = 'input_delay+cart_coulomb'
+CASES = (('input_delay+cart_coulomb', 100004), ('input_delay+cart_coulomb', 100008),
+         ('actuator_lag+pole_coulomb', 100005))
 
 
-def rows(case, truth):
+def rows(pair, case, truth):
+    """(label, effects to add) per row; the first row: the true laws at their true sizes."""
+    if pair == 'actuator_lag+pole_coulomb':
+        tau, b = truth['actuator_lag.tau'], truth['pole_coulomb.b_c']
+        return [('truth', (f'actuator_lag:tau={tau}', f'pole_coulomb:b_c={b}')),
+                ('ladder: lag + pivot viscous', (f'actuator_lag:tau={tau}', 'pole_viscous:b_v=0.0006')),
+                ('lag alone', (f'actuator_lag:tau={tau}',)),
+                ('lag + pivot Coulomb, fitted', (f'actuator_lag:tau={tau}', 'pole_coulomb:b_c=0.001')),
+                # PyBullet's own pivot damping, about 2.5e-4 N m s/rad at any step (labsim/bullet.py)
+                ('truth + pivot viscous, fitted', (f'actuator_lag:tau={tau}', f'pole_coulomb:b_c={b}',
+                                                   'pole_viscous:b_v=0.00025'))]
     d, b = truth['input_delay.delay'], truth['cart_coulomb.b_c']
     true = (f'input_delay:delay={d}', f'cart_coulomb:b_c={b}')
     if case == 100004:
@@ -60,14 +73,13 @@ def rows(case, truth):
 def main():
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
-        for case in (100004, 100008):
-            folder = os.path.join(tmp, str(case))
-            truth = realise.realise(PAIR, case, folder, 'bullet')['params']
+        for pair, case in CASES:
+            folder = os.path.join(tmp, f'{pair}_{case}')
+            truth = realise.realise(pair, case, folder, 'bullet')['params']
             runs = load_runs(folder)
-            print(f'{PAIR} PyBullet seed {case}: true delay {1e3 * truth["input_delay.delay"]:.1f} ms, '
-                  f'rail Coulomb {truth["cart_coulomb.b_c"]:.3f} N', flush=True)
+            print(f'{pair} PyBullet seed {case}: ' + ', '.join(f'{k} {v:.4g}' for k, v in truth.items()), flush=True)
             base = None
-            for label, add in rows(case, truth):
+            for label, add in rows(pair, case, truth):
                 r = api.fit(runs, 'utfpr2022', add=add)
                 a = r['after']
                 base = base or a
