@@ -196,7 +196,8 @@ def _backward(s, current, val, added, min_gain):
     was chosen while the later ones were still missing) is taken out and the rest refitted; if
     the held-out error rises by no more than ``min_gain`` of it (the margin an effect must clear to
     be added), the effect is not worth keeping beside the others and stays out. Yields
-    (effect, the refit without it, its held-out prediction, gain) for each one taken out.
+    (effect, the refit without it, its held-out prediction, gain) for each one taken out, after
+    removing it from ``added`` (the caller's list: its step's explanation names those kept).
 
     Why: the forward ladder never revisits a choice. Behind a 23-31 ms input delay a rail
     Stribeck law was added for rail Coulomb friction, and once Coulomb friction came in as well
