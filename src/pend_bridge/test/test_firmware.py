@@ -2,6 +2,7 @@
 `make test` covers it): the shared golden frames, and the on-board cascade PI-DF against
 pend_control's on the same input sequence."""
 import math
+import os
 import shutil
 import subprocess
 from pathlib import Path
@@ -90,3 +91,17 @@ def test_onboard_pidf_equals_pend_control_pidf(binary):
     # conversions on the Python side
     dbl = cpp_outputs(binary, 'pidf-double', x, th, sp)
     assert np.max(np.abs(dbl - py)) < 1e-9
+
+
+@pytest.mark.skipif(not (shutil.which('arm-none-eabi-g++') and os.environ.get('ARDUINO_SAM_CORE')),
+                    reason='the Due build needs arm-none-eabi-g++ and ARDUINO_SAM_CORE (a checkout of '
+                           'arduino/ArduinoCore-sam); see docs/bridge.md, "Building for the Due"')
+def test_the_sketch_builds_and_links_for_the_due(tmp_path):
+    """The sketch, pend_protocol.cpp and the Due core through build_due.sh (the IDE's recipe):
+    our files with -Wall -Wextra -Werror, linked with every symbol resolved, and the image fits
+    the SAM3X8E's 512 KiB of flash."""
+    res = subprocess.run([str(FIRMWARE / 'build_due.sh'), os.environ['ARDUINO_SAM_CORE'], str(tmp_path)],
+                         capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stdout + res.stderr
+    size = (tmp_path / 'pend_firmware.bin').stat().st_size
+    assert 10_000 < size < 512 * 1024, size

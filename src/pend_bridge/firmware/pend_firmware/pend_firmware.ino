@@ -8,7 +8,7 @@
 // (src/pend_bridge/test/test_firmware.py); firmware_emulator implements the same rules in Python.
 //
 // Build: Arduino IDE or arduino-cli with the "Arduino SAM Boards" core, board "Arduino Due
-// (Native USB Port)". pend_protocol.h/.cpp and pend_pidf.h are symbolic links to the portable
+// (Native USB Port)", or ../build_due.sh CORE_DIR (the same recipe, no IDE: docs/bridge.md). pend_protocol.h/.cpp and pend_pidf.h are symbolic links to the portable
 // files one folder up (on a system without symlinks, copy them into this folder).
 //
 // PIN MAP and ENCODER SCALES below are this project's assumptions (the thesis does not list them):
@@ -24,7 +24,7 @@ const int PIN_POLE_A = 4, PIN_POLE_B = 5;        // pole encoder (quadrature)
 const int PIN_PWM = 6, PIN_DIR = 7;              // H-bridge: PWM duty and direction
 const int PIN_FAN = 8;                           // cooling fan PWM
 const int PIN_END_LEFT = 9, PIN_END_RIGHT = 10;  // end switches, active low
-const int PWM_RESOLUTION = 12;                   // analogWrite bits on the Due
+const int PWM_BITS = 12;  // analogWrite bits (named so: PWM_RESOLUTION is a macro of the Due core)
 const double CART_COUNTS_PER_RAIL = 20000.0;     // encoder counts over 100 % of the rail
 const double POLE_COUNTS_PER_TURN = 2400.0;      // 600 PPR x 4 (quadrature)
 
@@ -66,7 +66,7 @@ static void send(const Frame &f) {
 static void motor(double pct) {
   pct = pct > 100.0 ? 100.0 : (pct < -100.0 ? -100.0 : pct);
   digitalWrite(PIN_DIR, pct >= 0 ? HIGH : LOW);
-  analogWrite(PIN_PWM, (int)(fabs(pct) / 100.0 * ((1 << PWM_RESOLUTION) - 1) + 0.5));
+  analogWrite(PIN_PWM, (int)(fabs(pct) / 100.0 * ((1 << PWM_BITS) - 1) + 0.5));
 }
 
 static void stop_all() {
@@ -98,7 +98,7 @@ static void obey(const Frame &f, uint32_t now) {
     case C_POSX:
       if (connected && ref_x && !control_on) { goto_pct = f.values[0]; manual = true; }
       break;
-    case C_FAN_SPD: analogWrite(PIN_FAN, (int)(f.values[0] / 100.0 * ((1 << PWM_RESOLUTION) - 1))); break;
+    case C_FAN_SPD: analogWrite(PIN_FAN, (int)(f.values[0] / 100.0 * ((1 << PWM_BITS) - 1))); break;
     case C_PWM: host_pwm = f.values[0]; host_pwm_ms = now; break;
     case C_CTRL:
       if (f.values[0] != 0 && connected && able) {
@@ -171,7 +171,7 @@ void setup() {
   pinMode(PIN_POLE_A, INPUT_PULLUP); pinMode(PIN_POLE_B, INPUT_PULLUP);
   pinMode(PIN_END_LEFT, INPUT_PULLUP); pinMode(PIN_END_RIGHT, INPUT_PULLUP);
   pinMode(PIN_DIR, OUTPUT);
-  analogWriteResolution(PWM_RESOLUTION);
+  analogWriteResolution(PWM_BITS);
   motor(0.0);
   attachInterrupt(digitalPinToInterrupt(PIN_CART_A), isr_cart_a, CHANGE);
   attachInterrupt(digitalPinToInterrupt(PIN_CART_B), isr_cart_b, CHANGE);
