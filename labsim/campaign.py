@@ -75,10 +75,11 @@ VISIBLE = 0.2
 """The diagnosis' own held-out margin (``pend_id.diagnosis.candidates.HELDOUT_MARGIN``)."""
 
 
-def visibility(runs, truth):
+def visibility(runs, truth, horizon_s=None):
     """Fraction of the held-out H-step prediction error of ``utfpr2022`` at the true actuator gain
     that adding the hidden effect at its true parameters removes (None for "none" and the encoder,
-    which is not a dynamic effect). Uses diagnose's session settings."""
+    which is not a dynamic effect). Uses diagnose's session settings (``horizon_s``: its
+    ``--horizon-s``, default the session's)."""
     from pend_plant.effects import make_effect
     from pend_plant.model import load_model
     from pend_id.diagnosis.session import Session
@@ -87,20 +88,21 @@ def visibility(runs, truth):
         return None
     base = load_model(MODEL).with_params({'actuator.gain': truth['gain']})
     true = base.with_effects(make_effect(eff, **{k.split('.', 1)[1]: v for k, v in truth['params'].items()}))
-    s = Session(runs)
+    s = Session(runs) if horizon_s is None else Session(runs, horizon_s=horizon_s)
     s.set_weights_from(base)
     a, b = s.prediction(base), s.prediction(true)
     return None if a is None or a['sse'] <= 0 else float(1.0 - b['sse'] / a['sse'])
 
 
-def evaluate(folder, truth, *, do_fit=True, progress=None):
-    """Diagnose the realisation in ``folder`` (and fit the named effect); the record of scores."""
+def evaluate(folder, truth, *, do_fit=True, progress=None, horizon_s=None):
+    """Diagnose the realisation in ``folder`` (and fit the named effect); the record of scores.
+    ``horizon_s``: diagnose's ``--horizon-s`` (default its own)."""
     from pend_id.data import THESIS_ANGLE_LIMIT_PCT, load_runs, select
     from pend_id.diagnosis import api
 
     runs = select(load_runs(folder), THESIS_ANGLE_LIMIT_PCT)
     t0 = time.perf_counter()
-    res = api.diagnose(runs, MODEL, progress=progress)
+    res = api.diagnose(runs, MODEL, progress=progress, **({} if horizon_s is None else {'horizon_s': horizon_s}))
     hidden = truth['effect']
     cands = res['candidates']
     order = [c['effect'] for c in cands]
@@ -139,7 +141,8 @@ def evaluate(folder, truth, *, do_fit=True, progress=None):
         rec['size_from'] = 'diagnose'
         if do_fit and rec['top1']:
             named = res['best']
-            f = api.fit(runs, MODEL, [named], progress=progress, session=res['_session'])
+            f = api.fit(runs, MODEL, [named], progress=progress, session=res['_session'],
+                        **({} if horizon_s is None else {'horizon_s': horizon_s}))
             fe = {k: v for k, v in f['params'].items() if k.startswith(named + '.')}
             if named != hidden:     # the one-law twin: its coefficient is the hidden one's
                 fe = {size_param(hidden): next(iter(fe.values()))}
@@ -152,19 +155,20 @@ def evaluate(folder, truth, *, do_fit=True, progress=None):
         rec['size_err'] = _rel(est[sp], truth['params'][sp]) if sp in est else None
         rec['gain_est'] = gain
     rec['gain_err'] = None if rec['gain_est'] is None else _rel(rec['gain_est'], truth['gain'])
-    rec['oracle_gain'] = visibility(runs, truth)
+    rec['oracle_gain'] = visibility(runs, truth, horizon_s)
     rec['evaluate_s'] = time.perf_counter() - t0
     return rec
 
 
 def _task(args):
-    effect, rseed, gen, cache, do_fit = args
+    effect, rseed, gen, cache, do_fit, *rest = args
+    horizon_s = rest[0] if rest else None
     t0 = time.perf_counter()
     folder = folder_of(cache, effect, rseed, gen)
     try:
         truth = realise.realise(effect, rseed, folder, gen)
         gen_s = time.perf_counter() - t0
-        rec = evaluate(folder, truth, do_fit=do_fit)
+        rec = evaluate(folder, truth, do_fit=do_fit, horizon_s=horizon_s)
         rec['generate_s'] = gen_s
     except Exception as e:  # a failed case is a result, not a crash of the campaign
         rec = {'effect': effect, 'generator': gen, 'seed': rseed, 'folder': str(folder),
@@ -322,6 +326,8 @@ def parser():
                    help='effects to hide, "none" for none (default: none and all 14)')
     common_args(p, 'diagnosis_campaign.json')
     p.add_argument('--no-fit', action='store_true', help='sizes from diagnose only (faster)')
+    p.add_argument('--horizon-s', type=float, metavar='S',
+                   help="diagnose's --horizon-s (estimation window and prediction horizon; default its 0.25 s)")
     p.add_argument('--add-visibility', metavar='RESULTS',
                    help='only add oracle_gain (see visibility) to the records of a results JSON made '
                         'before it existed, from the cached data, and print the table')
@@ -345,9 +351,9 @@ def main(argv=None):
         return _add_visibility(a.add_visibility)
     if a.redo_errors:
         return _redo_errors(a.redo_errors, a.redo or ())
-    tasks = [(e, s, g, a.cache, not a.no_fit) for e, s, g in plan(a.effects, a.n, a.seed)]
+    tasks = [(e, s, g, a.cache, not a.no_fit, a.horizon_s) for e, s, g in plan(a.effects, a.n, a.seed)]
     config = {'n': a.n, 'effects': a.effects, 'seed': a.seed, 'jobs': a.jobs, 'model': MODEL,
-              'fit': not a.no_fit, 'cache': a.cache, 'cache_version': CACHE_VERSION}
+              'fit': not a.no_fit, 'cache': a.cache, 'cache_version': CACHE_VERSION, 'horizon_s': a.horizon_s}
     print(f'campaign: {len(tasks)} realisations ({a.n} x {len(a.effects)} cases), {a.jobs} jobs, '
           f'cache {a.cache}', flush=True)
 
@@ -379,7 +385,7 @@ def _redo_errors(path, also=()):
     for i, rec in enumerate(res['records']):
         if 'error' not in rec and f'{rec["effect"]}:{rec["generator"]}:{rec["seed"]}' not in also:
             continue
-        new = _task((rec['effect'], rec['seed'], rec['generator'], cfg['cache'], cfg['fit']))
+        new = _task((rec['effect'], rec['seed'], rec['generator'], cfg['cache'], cfg['fit'], cfg.get('horizon_s')))
         new['redone_after'] = rec.get('error', 'a change of its inputs')
         res['records'][i] = new
         redone.append(f'{rec["effect"]} {rec["generator"]} {rec["seed"]}')
