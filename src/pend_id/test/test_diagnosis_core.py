@@ -236,3 +236,14 @@ def test_the_backward_step_takes_out_an_effect_the_others_made_redundant():
     assert [e for e, *_ in out] == ['cart_viscous'] and added == ['cart_coulomb']
     assert out[0][3] < 0.2
     assert out[0][1].model.get('cart_coulomb.b_c') == pytest.approx(0.8, rel=0.1)
+
+
+def test_fit_reads_effect_specs_with_pend_plants_parser_and_refuses_bad_ones_with_the_reason():
+    m = api._with_added(load_model('utfpr2022'), ['cart_coulomb:b_c=0.3', 'input_delay:delay=0.02'])
+    assert m.get('cart_coulomb.b_c') == 0.3 and m.get('input_delay.delay') == 0.02
+    assert 'cart_coulomb.b_c' in m.free and 'input_delay.delay' not in m.free   # the delay is held
+    for spec, why in (('cart_coulomb:b_c=abc', "b_c = 'abc' is not a number"),
+                      ('cart_coulomb:b_c', "expected name=value, got 'b_c'"),
+                      ('cart_friction', "unknown effect 'cart_friction'")):
+        with pytest.raises(ValueError, match=why):
+            api._with_added(load_model('utfpr2022'), [spec])

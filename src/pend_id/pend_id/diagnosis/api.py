@@ -9,6 +9,7 @@ import time
 
 import numpy as np
 
+from pend_plant.effect_spec import parse_effect
 from pend_plant.effects import CATALOG, make_effect
 from pend_plant.model import load_model
 
@@ -215,16 +216,13 @@ def _backward(s, current, val, added, min_gain):
 
 
 def _with_added(model, effect_specs):
-    """``model`` plus effects given as ids or 'id:param=value,...' strings, their params free."""
+    """``model`` plus effects given as ids or 'id:param=value,...' strings (pend_plant's one
+    parser of effect specs), their continuous params free."""
     for spec in effect_specs:
-        eid, _, rest = spec.partition(':')
+        eid = spec.partition(':')[0].strip()
         if eid not in CATALOG:
             raise ValueError(f'unknown effect {eid!r}; known: {", ".join(CATALOG)}')
-        vals = {}
-        for kv in filter(None, rest.split(',')):
-            k, _, v = kv.partition('=')
-            vals[k.strip()] = float(v)
-        model = model.with_effects(make_effect(eid, **vals)).with_free(*_continuous(eid))
+        model = model.with_effects(parse_effect(spec, make_effect)).with_free(*_continuous(eid))
     return model
 
 
