@@ -92,7 +92,9 @@ def grid(effect_id, s, dt):
         'cart_bias_force': {'f_b': [F * k for k in (-0.05, 0.05)]},
         'pwm_deadband': {'width': [s['u_rms'] * k for k in (0.03, 0.1, 0.3)]},
         'actuator_lag': {'tau': [Ts * k for k in (0.5, 2.0, 6.0)]},
-        'belt_backlash': {'gap': [k * 1e-3 for k in (0.5, 2.0, 5.0)]},
+        # a play's cost has a valley per start region (an LM from 2 mm stopped at 1.8 mm for a
+        # 3.6 mm play): starts about 1.6 x apart
+        'belt_backlash': {'gap': [k * 1e-3 for k in (0.3, 0.5, 0.8, 1.3, 2.0, 3.2, 5.0)]},
     }
     if s.get('seen_lag', 0.0) > 0.0:
         g['actuator_lag']['tau'].append(s['seen_lag'])
