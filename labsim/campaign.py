@@ -82,13 +82,13 @@ def visibility(runs, truth, horizon_s=None):
     ``--horizon-s``, default the session's)."""
     from pend_plant.effects import make_effect
     from pend_plant.model import load_model
-    from pend_id.diagnosis.session import Session
+    from pend_id.diagnosis.session import HORIZON_S, Session
     eff = truth['effect']
     if eff in ('none', 'encoder_quantization'):
         return None
     base = load_model(MODEL).with_params({'actuator.gain': truth['gain']})
     true = base.with_effects(make_effect(eff, **{k.split('.', 1)[1]: v for k, v in truth['params'].items()}))
-    s = Session(runs) if horizon_s is None else Session(runs, horizon_s=horizon_s)
+    s = Session(runs, horizon_s=horizon_s or HORIZON_S)
     s.set_weights_from(base)
     a, b = s.prediction(base), s.prediction(true)
     return None if a is None or a['sse'] <= 0 else float(1.0 - b['sse'] / a['sse'])
@@ -99,10 +99,12 @@ def evaluate(folder, truth, *, do_fit=True, progress=None, horizon_s=None):
     ``horizon_s``: diagnose's ``--horizon-s`` (default its own)."""
     from pend_id.data import THESIS_ANGLE_LIMIT_PCT, load_runs, select
     from pend_id.diagnosis import api
+    from pend_id.diagnosis.session import HORIZON_S
 
+    horizon_s = horizon_s or HORIZON_S
     runs = select(load_runs(folder), THESIS_ANGLE_LIMIT_PCT)
     t0 = time.perf_counter()
-    res = api.diagnose(runs, MODEL, progress=progress, **({} if horizon_s is None else {'horizon_s': horizon_s}))
+    res = api.diagnose(runs, MODEL, progress=progress, horizon_s=horizon_s)
     hidden = truth['effect']
     cands = res['candidates']
     order = [c['effect'] for c in cands]
@@ -141,8 +143,7 @@ def evaluate(folder, truth, *, do_fit=True, progress=None, horizon_s=None):
         rec['size_from'] = 'diagnose'
         if do_fit and rec['top1']:
             named = res['best']
-            f = api.fit(runs, MODEL, [named], progress=progress, session=res['_session'],
-                        **({} if horizon_s is None else {'horizon_s': horizon_s}))
+            f = api.fit(runs, MODEL, [named], progress=progress, session=res['_session'], horizon_s=horizon_s)
             fe = {k: v for k, v in f['params'].items() if k.startswith(named + '.')}
             if named != hidden:     # the one-law twin: its coefficient is the hidden one's
                 fe = {size_param(hidden): next(iter(fe.values()))}
@@ -161,8 +162,7 @@ def evaluate(folder, truth, *, do_fit=True, progress=None, horizon_s=None):
 
 
 def _task(args):
-    effect, rseed, gen, cache, do_fit, *rest = args
-    horizon_s = rest[0] if rest else None
+    effect, rseed, gen, cache, do_fit, horizon_s = args
     t0 = time.perf_counter()
     folder = folder_of(cache, effect, rseed, gen)
     try:

@@ -99,7 +99,9 @@ class Model:
         return replace(self, effects=kept + tuple(effects))
 
     def without(self, *effect_ids):
-        return replace(self, effects=tuple(e for e in self.effects if e.id not in effect_ids))
+        """This model without the given effects, nor their parameters among the free ones."""
+        return replace(self, effects=tuple(e for e in self.effects if e.id not in effect_ids),
+                       free=tuple(n for n in self.free if n.split('.', 1)[0] not in effect_ids))
 
     def effect(self, effect_id):
         for e in self.effects:

@@ -16,10 +16,9 @@ launch file waits for it, a test hangs), so past ``TEARDOWN_S`` faulthandler (a 
 no interpreter lock) prints where every thread is and ends the process with status 1.
 
 The executor is rclpy's EventsExecutor (its queue of events is C++; an exception raised in a
-callback still ends the spin, as with the SingleThreadedExecutor). Measured with
-bench/loop_latency.py, joint_states to pwm_cmd across processes at 100 Hz: p99 about 1.9 ms against
-2.8 ms with the SingleThreadedExecutor, whose every ``spin_once`` rebuilds its wait set in Python;
-at 1 kHz it misses tens of cycles in 10 000 instead of thousands. ``PEND_EXECUTOR=single`` in the
+callback still ends the spin, as with the SingleThreadedExecutor, whose every ``spin_once``
+rebuilds its wait set in Python): bench/loop_latency.py measures both (figures in the README's
+"Benchmarks"). ``PEND_EXECUTOR=single`` in the
 environment selects the SingleThreadedExecutor (the baseline of that bench, and a way back should
 the experimental executor misbehave). The EventsExecutor of rclpy 7.1 cannot run a coroutine as a
 service callback (``Service.send_response`` raises TypeError on the coroutine): serial_bridge,
@@ -54,12 +53,18 @@ def make_executor():
     return EXECUTORS[name]()
 
 
+def _refuse(name, err):
+    rclpy.logging.get_logger(name).fatal(str(err))
+    rclpy.try_shutdown()
+    raise SystemExit(2)
+
+
 def run(make_node, on_exit=None, *, args=None, name='pend', executor=None, until=None, refused=(ValueError,)):
     """Create the node with ``make_node()``, spin it until a signal, a shutdown or ``until(node)``,
     then call ``on_exit(node)`` (the context still valid) and destroy it.
 
-    A node whose start-up parameters are refused (``refused`` exceptions or ParameterException)
-    logs the reason and exits with status 2. ``executor``: a callable making the executor after
+    A node whose start-up parameters are refused (``refused`` exceptions or ParameterException),
+    or a refused ``PEND_EXECUTOR``, logs the reason and exits with status 2. ``executor``: a callable making the executor after
     ``rclpy.init`` (an executor class), default :func:`make_executor`
     (rclpy 7.1.6's MultiThreadedExecutor busy-waits: ros2/rclpy issue 1452)."""
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
@@ -68,11 +73,12 @@ def run(make_node, on_exit=None, *, args=None, name='pend', executor=None, until
         signal.signal(sig, lambda *_: stop.set())
     try:
         executor = (executor or make_executor)()
+    except ValueError as err:            # PEND_EXECUTOR refused
+        _refuse(name, err)
+    try:
         node = make_node()
-    except tuple(refused) + (ValueError, ParameterException) as err:
-        rclpy.logging.get_logger(name).fatal(str(err))
-        rclpy.try_shutdown()
-        raise SystemExit(2)
+    except tuple(refused) + (ParameterException,) as err:
+        _refuse(name, err)
     executor.add_node(node)
     try:
         while not stop.is_set() and rclpy.ok() and not (until and until(node)):

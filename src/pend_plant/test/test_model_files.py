@@ -4,7 +4,7 @@ import math
 import pytest
 import yaml
 
-from pend_plant.effects import CartCoulombFriction
+from pend_plant.effects import CartCoulombFriction, make_effect
 from pend_plant.model import ModelError, load_model, shipped_models
 
 
@@ -76,3 +76,11 @@ def test_composition_does_not_touch_the_plant_and_round_trips(tmp_path):
     assert again.effects == m.effects and again.actuator == m.actuator and again.free == m.free
     with pytest.raises(ModelError):
         m.with_params({'cart_coulomb.b_c': math.inf})
+
+
+def test_a_model_without_an_effect_frees_none_of_its_parameters():
+    m = load_model('utfpr2022').with_effects(make_effect('cart_coulomb', b_c=0.3)).with_free('cart_coulomb.b_c')
+    assert 'cart_coulomb.b_c' in m.free
+    w = m.without('cart_coulomb')
+    assert not w.has('cart_coulomb') and 'cart_coulomb.b_c' not in w.free
+    assert 'actuator.gain' in w.free                 # the others stay free

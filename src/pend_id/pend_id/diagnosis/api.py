@@ -186,12 +186,6 @@ def _refit(s, model, s0, eid=None, scales=None, polish=()):
                  bounds={**new, **cand.around(model, held, s.dt)}, polish=polish)
 
 
-def _without(model, eid):
-    """``model`` without effect ``eid``, and without its parameters among the free ones."""
-    from dataclasses import replace
-    return replace(model.without(eid), free=tuple(n for n in model.free if not n.startswith(eid + '.')))
-
-
 def _backward(s, current, val, added, min_gain):
     """Backward elimination after the forward steps: each added effect (the earliest first: it
     was chosen while the later ones were still missing) is taken out and the rest refitted; if
@@ -206,7 +200,7 @@ def _backward(s, current, val, added, min_gain):
     for eid in list(added):
         if len(added) < 2:
             return
-        f = _refit(s, _without(current.model, eid), current.s0)
+        f = _refit(s, current.model.without(eid), current.s0)
         v = s.prediction(f.model)
         gain = 1.0 - val['sse'] / v['sse'] if v and v['sse'] > 0 else 1.0
         if gain <= min_gain:
