@@ -6,9 +6,8 @@ it returns at once while one is and the spinning thread takes the interpreter fr
 frames answered too late at 100 Hz (``bench/bridge_latency.py``) and made the identifier's 15 s
 lockstep experiment take 2.5 minutes; no functional test saw either (they run in lockstep). Nodes
 spin one thread and run blocking work in threads of their own (``serial_bridge``'s services wait
-for the firmware in theirs). By default they spin rclpy's EventsExecutor (pend_plant.ros_run);
-``serial_bridge`` the SingleThreadedExecutor (its services are coroutines, which the EventsExecutor
-of rclpy 7.1 cannot run). This reads every module of the packages.
+for the firmware in theirs, pend_plant.deferred_service). They spin rclpy's EventsExecutor
+(pend_plant.ros_run) unless told otherwise. This reads every module of the packages.
 """
 import ast
 from pathlib import Path

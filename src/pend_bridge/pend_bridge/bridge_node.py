@@ -11,7 +11,8 @@ m -> ``<SPX#..>`` for the on-board controller) and ``cart_goto`` (std_msgs/Float
 ``<POSX#..>``). Services: ``~/reference`` (std_srvs/Trigger: ``<SETX>`` + ``<SET0>``),
 ``~/enable`` (std_srvs/SetBool: ``<START>`` / ``<PWM#0>`` + ``<STOP>``), ``~/onboard_control``
 (std_srvs/SetBool: ``<CTRL#..>``), ``~/reset`` (std_srvs/Trigger: ``<RESET>``, clears a trip);
-each waits for the firmware's flags to confirm.
+each waits for the firmware's flags to confirm, in a thread of its own
+(:mod:`pend_plant.deferred_service`), while ``pwm_cmd`` goes on being forwarded.
 
 Safety (:mod:`pend_bridge.safety`): the node starts disarmed (``<STOP>`` on connect); ``auto_enable``
 arms once, on the first connection, never after a trip. Sensor loss, link loss, leaving the
@@ -27,15 +28,13 @@ services and parameters. See docs/bridge.md.
 import threading
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.task import Future
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import SetBool, Trigger
 
 from pend_plant import ros_run
+from pend_plant.deferred_service import create_deferred_service
 from pend_plant.model import load_model
 from pend_plant.ros_params import describe, set_result
 
@@ -81,15 +80,16 @@ class SerialBridge(Node):
                            follow_host_clock=self.get_parameter('follow_host_clock').value,
                            host_time=lambda: self.get_clock().now().nanoseconds * 1e-9)
         self._last_diag_key = None
+        self.failure = None        # an exception a service's work raised: ends the node (main)
         self.create_subscription(Float64, 'pwm_cmd', lambda m: self.core.command(m.data), 10)
         self.create_subscription(Float64, 'setpoint', lambda m: self.core.setpoint(m.data), 10)
         self.create_subscription(Float64, 'cart_goto', lambda m: self.core.goto(m.data), 10)
-        services = MutuallyExclusiveCallbackGroup()   # one at a time (each waits for the firmware)
+        one_at_a_time = threading.Lock()   # each waits for the firmware, in a thread of its own
         for srv, name, call in ((Trigger, 'reference', lambda r: self.core.reference()),
                                 (SetBool, 'enable', lambda r: self.core.enable(r.data)),
                                 (SetBool, 'onboard_control', lambda r: self.core.onboard(r.data)),
                                 (Trigger, 'reset', lambda r: self.core.reset())):
-            self.create_service(srv, f'~/{name}', self._service(call), callback_group=services)
+            create_deferred_service(self, srv, f'~/{name}', self._service(name, call), one_at_a_time)
         self.add_on_set_parameters_callback(self._on_params)
         self.create_timer(0.01, self._watchdog)
         self.create_timer(0.5, self._publish_diagnostics)
@@ -105,23 +105,18 @@ class SerialBridge(Node):
         self._pub_js.publish(msg)
         self._pub_pwm.publish(Float64(data=reading.pwm_pct))
 
-    def _service(self, call):
-        async def handle(request, response):
-            # The firmware's confirmation is waited for in a thread of its own, so the executor's
-            # one thread goes on forwarding pwm_cmd and running the watchdog meanwhile.
-            done = Future()
-
-            def wait():
-                try:
-                    done.set_result(call(request))
-                except Exception as exc:       # noqa: BLE001 - raised again below, in the executor
-                    done.set_exception(exc)
-            threading.Thread(target=wait, name='bridge-service', daemon=True).start()
-            response.success, response.message = await done
+    def _service(self, name, call):
+        def work(request, response):
+            try:
+                response.success, response.message = call(request)
+            except Exception as exc:    # noqa: BLE001 - a bug: answered, then the node ends (main)
+                self.get_logger().fatal(f'~/{name} raised: {exc!r}')
+                response.success, response.message = False, f'{name} failed: {exc!r}; node stopping'
+                self.failure = exc
             self.get_logger().info(response.message)
             self._publish_diagnostics()
             return response
-        return handle
+        return work
 
     def _on_params(self, params):
         values = {p.name: p.value for p in params if p.name not in ('auto_enable', 'use_sim_time')}
@@ -146,10 +141,16 @@ class SerialBridge(Node):
 
 
 def main(args=None):
-    # SingleThreadedExecutor: the EventsExecutor cannot run the services' coroutines (rclpy 7.1), the
-    # MultiThreadedExecutor busy-waited (docs/bridge.md). Signals: PWM 0 and STOP go out (ros_run).
-    ros_run.run(SerialBridge, lambda node: node.core.shutdown(), args=args, name='serial_bridge',
-                executor=SingleThreadedExecutor)
+    # Signals, and a service's work that raised: PWM 0 and STOP go out (ros_run's on_exit).
+    failed = []
+
+    def on_exit(node):
+        node.core.shutdown()
+        failed.append(node.failure)
+    ros_run.run(SerialBridge, on_exit, args=args, name='serial_bridge',
+                until=lambda node: node.failure is not None)
+    if failed and failed[0] is not None:
+        raise SystemExit(1)
 
 
 if __name__ == '__main__':

@@ -21,8 +21,9 @@ rebuilds its wait set in Python): bench/loop_latency.py measures both (figures i
 "Benchmarks"). ``PEND_EXECUTOR=single`` in the
 environment selects the SingleThreadedExecutor (the baseline of that bench, and a way back should
 the experimental executor misbehave). The EventsExecutor of rclpy 7.1 cannot run a coroutine as a
-service callback (``Service.send_response`` raises TypeError on the coroutine): serial_bridge,
-whose services await the firmware's answer, passes the SingleThreadedExecutor itself.
+service callback (``Service.send_response`` raises TypeError on the coroutine): a service that
+must wait (serial_bridge's, for the firmware) answers from a thread of its own instead
+(:mod:`pend_plant.deferred_service`).
 """
 import faulthandler
 import os
