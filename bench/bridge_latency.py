@@ -3,7 +3,7 @@
     INFO leaves the emulator -> serial_bridge -> joint_states -> cascade_pidf -> pwm_cmd ->
     serial_bridge -> the PWM frame answering it arrives at the emulator.
 
-    python bench/bridge_latency.py [--seconds 60]
+    python bench/bridge_latency.py [--seconds 60] [--bridge-executor events single]
 
 The emulator runs in this process with a receiver thread that timestamps every host frame as its
 bytes arrive (perf_counter); the bridge and the controller are the installed executables. Each PWM
@@ -11,6 +11,9 @@ frame is paired with the last INFO written before it (so a latency over one peri
 be folded into the next period: it shows as a lost frame). Prints p50, p99 and max of the latency,
 INFO frames sent, PWM answers received and frames lost (INFO without an answer), and the ratio
 against a baseline measured in the same process: a bare Python echo on a pty (read INFO, write PWM).
+The path is measured once per executor the bridge spins (``PEND_EXECUTOR``, pend_plant.ros_run:
+the EventsExecutor, its default, and the SingleThreadedExecutor, its executor before; the
+controller spins its default either way).
 Goal (issue 9): p99 under 2 ms, nothing lost.
 """
 import argparse
@@ -48,7 +51,7 @@ def pair(sent, received):
 def report(name, lat, lost, sent, base=None):
     p50, p99, mx = (np.percentile(lat, 50) * 1e3, np.percentile(lat, 99) * 1e3,
                     lat.max() * 1e3) if len(lat) else (float('nan'),) * 3
-    line = (f'{name:10s} INFO {sent:6d}  answers {len(lat):6d}  lost {lost:5d}  '
+    line = (f'{name:13s} INFO {sent:6d}  answers {len(lat):6d}  lost {lost:5d}  '
             f'p50 {p50:7.3f} ms  p99 {p99:7.3f} ms  max {mx:7.3f} ms')
     if base is not None:
         line += f'  (p50 x{p50 / base[0]:.1f}, p99 x{p99 / base[1]:.1f} the baseline)'
@@ -99,7 +102,7 @@ def baseline(seconds):
     return pair(sent, received) + (len(sent),)
 
 
-def through_the_bridge(seconds):
+def through_the_bridge(seconds, bridge_executor='events'):
     import rclpy
     from std_srvs.srv import SetBool, Trigger
 
@@ -114,8 +117,10 @@ def through_the_bridge(seconds):
     emu = FirmwareEmulator(model, [0.433, 0.0, 0.0, 0.0]).start(timestamps=True)
     env = dict(os.environ, ROS_DOMAIN_ID=os.environ.get('ROS_DOMAIN_ID', '91'))
     os.environ.update(env)
+    env.pop('PEND_EXECUTOR', None)
     procs = [subprocess.Popen([executable('pend_bridge', 'serial_bridge'), '--ros-args', '-p',
-                               f'port:={emu.port}', '-p', 'sensor_timeout:=0.5'], env=env, stdout=subprocess.DEVNULL,
+                               f'port:={emu.port}', '-p', 'sensor_timeout:=0.5'],
+                              env=dict(env, PEND_EXECUTOR=bridge_executor), stdout=subprocess.DEVNULL,
                               stderr=subprocess.STDOUT),
              subprocess.Popen([executable('pend_control', 'cascade_pidf'), '--ros-args', '-p',
                                'state_timeout:=1.0'], env=env, stdout=subprocess.DEVNULL,
@@ -169,11 +174,15 @@ def through_the_bridge(seconds):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--seconds', type=float, default=60.0, help='measured run, s (default 60)')
+    ap.add_argument('--bridge-executor', nargs='+', choices=['events', 'single'], default=['events', 'single'],
+                    help="the bridge's executors to measure, in turn (default: events single)")
     args = ap.parse_args(argv)
+    print(f'load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores', flush=True)
     lat, lost, n = baseline(min(args.seconds, 10.0))
     base = report('baseline', lat, lost, n)
-    lat, lost, n = through_the_bridge(args.seconds)
-    report('bridge', lat, lost, n, base)
+    for executor in args.bridge_executor:
+        lat, lost, n = through_the_bridge(args.seconds, executor)
+        report(f'bridge/{executor}', lat, lost, n, base)
     return 0
 
 
