@@ -195,6 +195,7 @@ LINEAR_RHO = 0.95
 its linearisation predicts."""
 
 
+@np.errstate(over='ignore')   # a diverged trial costs inf, and is refused as such
 def _checked(prob, p, s, sub, r0, r_lin, d, sqP, fit, e=None):
     """The correction is a linear step: where the model is strongly nonlinear over it (a pole
     that sticks or falls within the window) it can make the prediction worse. Each window keeps
@@ -327,6 +328,7 @@ def corrected_states(prob, p, s0):
     return _corrected(prob, p, np.array(s0, float), np.arange(len(prob.W)), 0)[2]
 
 
+@np.errstate(over='ignore')   # a diverged window costs inf
 def _window_costs(r):
     return 0.5 * np.sum(r ** 2, axis=1)
 

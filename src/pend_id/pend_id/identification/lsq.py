@@ -48,6 +48,12 @@ class LSQResult:
     reason: str
 
 
+@np.errstate(over='ignore')
+def _sumsq(r):
+    """sum(r^2); inf, silently, for a trial whose simulation diverged (the step is refused)."""
+    return float(r @ r)
+
+
 def levenberg_marquardt(fun, jac, x0, *, lower=None, upper=None, feasible=None, tol=1e-6,
                         rtol=0.0, max_iter=100, lam0=1e-4, progress=None):
     """Minimise sum(fun(x)[0]^2) from ``x0``; see the module docstring. Returns :class:`LSQResult`.
@@ -61,7 +67,7 @@ def levenberg_marquardt(fun, jac, x0, *, lower=None, upper=None, feasible=None, 
     hi = np.full(n, np.inf) if upper is None else np.asarray(upper, float)
     x = np.clip(x, lo, hi)
     r, aux = fun(x)
-    cost = float(r @ r)
+    cost = _sumsq(r)
     evals, it, reason = 1, 0, 0
     lam, nu = lam0, 2.0
     H = np.zeros((n, n))
@@ -102,7 +108,7 @@ def levenberg_marquardt(fun, jac, x0, *, lower=None, upper=None, feasible=None, 
             if np.any(step != 0.0) and (feasible is None or feasible(cand)):
                 r_c, aux_c = fun(cand)
                 evals += 1
-                cost_c = float(r_c @ r_c)
+                cost_c = _sumsq(r_c)
                 predicted = -(2.0 * g @ step + step @ H @ step)
                 rho = (cost - cost_c) / predicted if predicted > 0 else -1.0
                 if np.isfinite(cost_c) and cost_c <= cost and rho > 0:
