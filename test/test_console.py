@@ -89,7 +89,8 @@ def test_console_drives_the_loop_refuses_bad_gains_shows_a_trip_and_locks_a_seco
 
     # enable, then a set-point typed in % of the rail: the cart's plot follows
     page.click('#enable')
-    assert last_result(page, 'enable')['ok'], console.output()
+    enabled = last_result(page, 'enable')
+    assert enabled['ok'], (enabled, console.output())
     page.wait_for_function('document.querySelector("#safety-state").textContent === "running"', timeout=10000)
     assert page.input_value('#unit') == '%'
     page.fill('#setpoint', '60')

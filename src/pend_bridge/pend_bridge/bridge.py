@@ -8,7 +8,7 @@ the firmware clock (:class:`.kinematics.FirmwareClock`). The node hands it host 
 (:meth:`Bridge.reference`, :meth:`Bridge.enable`, :meth:`Bridge.reset`, :meth:`Bridge.onboard`, each
 ``(ok, message)``), parameter changes (:meth:`Bridge.set_params`) and its 100 Hz tick
 (:meth:`Bridge.watchdog`); it receives every state through ``on_state`` and is told to publish
-diagnostics through ``on_event``. Parameters: :data:`FLOATS`, :data:`INTS`, :func:`check_param`.
+diagnostics through ``on_event``. Parameters: :data:`PARAMS`, :data:`LIVE`, :func:`check_param`.
 See docs/bridge.md.
 """
 import math
@@ -18,7 +18,9 @@ from collections import deque
 
 from pend_plant import units
 from pend_plant.limits import OperatingLimits
+from pend_plant.params import Param, number_in, refusal
 
+from .emulator import DEFAULT_GAINS
 from .kinematics import FirmwareClock, InfoToJoint, cart_m_to_pct
 from .link import OPEN, SerialLink
 from .protocol import PROTOCOL_VERSION, Flags, FrameError, Info, encode, flag_names
@@ -33,41 +35,67 @@ FIRMWARE_TS = 0.01
 HEARTBEAT_PERIOD = 0.1
 """s between ``<HB>`` frames (the firmware stops everything after 0.5 s without a host frame)."""
 
-FLOATS = {  # name: (default, lo, hi, unit, meaning)
-    'sensor_timeout': (0.1, 0.02, 5.0, 's', 'no INFO for this long: PWM 0 + STOP, trip'),
-    'command_timeout': (0.2, 0.02, 5.0, 's', 'no pwm_cmd for this long: PWM 0'),
-    'reconnect_period': (1.0, 0.1, 10.0, 's', 'retry period while the port is missing'),
-    'reply_timeout': (0.5, 0.05, 5.0, 's', 'how long services wait for the firmware flags'),
-    'rail_length': (units.RAIL_LENGTH_M, 0.1, 5.0, 'm', 'rail length (100 % of the cart range)'),
-    'u_max': (70.0, 1.0, 100.0, '% PWM', 'pwm_cmd is clamped to +-u_max (the thesis used 70)'),
-    'malformed_warn_rate': (1.0, 0.0, 1000.0, 'frames/s',
-                            'malformed frames per second (over 5 s) that raise WARN'),
+def _integer_in(lo, hi, unit):
+    def check(v):
+        if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
+            return f'must be an integer within [{lo}, {hi}] {unit}, got {v!r}'
+        return None
+    return check
+
+
+def _gains_refused(value):
+    try:
+        check_gains(value)
+    except (ValueError, TypeError) as exc:
+        return str(exc)
+    return None
+
+
+def _number(default, lo, hi, unit, text):
+    return Param(default, f'{text} [{unit}]', number_in(lo, hi, unit), lo, hi)
+
+
+PARAMS = {
+    'port': Param('', 'serial device of the Arduino Due (e.g. /dev/ttyACM0) or an emulator pty',
+                  lambda v: None if isinstance(v, str) else 'must be a device path string'),
+    'sensor_timeout': _number(0.1, 0.02, 5.0, 's', 'no INFO for this long: PWM 0 + STOP, trip'),
+    'command_timeout': _number(0.2, 0.02, 5.0, 's', 'no pwm_cmd for this long: PWM 0'),
+    'reconnect_period': _number(1.0, 0.1, 10.0, 's', 'retry period while the port is missing'),
+    'reply_timeout': _number(0.5, 0.05, 5.0, 's', 'how long services wait for the firmware flags'),
+    'rail_length': _number(units.RAIL_LENGTH_M, 0.1, 5.0, 'm', 'rail length (100 % of the cart range)'),
+    'u_max': _number(70.0, 1.0, 100.0, '% PWM', 'pwm_cmd is clamped to +-u_max (the thesis used 70)'),
+    'malformed_warn_rate': _number(1.0, 0.0, 1000.0, 'frames/s',
+                                   'malformed frames per second (over 5 s) that raise WARN'),
+    'baud': Param(115200, 'serial baud rate [baud]', _integer_in(300, 4000000, 'baud'), 300, 4000000),
+    'fan_pct': Param(0, 'cooling fan duty sent on connect and on change [% PWM]',
+                     _integer_in(0, 100, '% PWM'), 0, 100),
+    'gains': Param(list(DEFAULT_GAINS), 'on-board cascade PI-DF gains sent as GAIN: inner Kp, Ki, Kd, '
+                   'Tf, outer Kp, Ki, Kd, Tf (percent units, s)', _gains_refused),
+    'auto_enable': Param(False, 'send START on the first connection (else wait for ~/enable); never '
+                         're-arms after a trip or a link loss'),
+    'follow_host_clock': Param(True, 'stamp states with the firmware time mapped onto the host clock '
+                               'and following it (default); false: the firmware time from the first '
+                               'frame on (an emulator in lockstep, whose time runs slower than the '
+                               "host's)", read_only=True),
+    'model': Param('utfpr2022', 'plant model whose actuator gain turns the applied PWM into the cart '
+                   'effort (N) of joint_states', read_only=True),
 }
-INTS = {
-    'baud': (115200, 300, 4000000, 'baud', 'serial baud rate'),
-    'fan_pct': (0, 0, 100, '% PWM', 'cooling fan duty sent on connect and on change'),
-}
+"""The parameters of ``serial_bridge`` (:mod:`pend_plant.ros_params` declares them)."""
+LIVE = ('port', 'sensor_timeout', 'command_timeout', 'reconnect_period', 'reply_timeout', 'rail_length',
+        'u_max', 'malformed_warn_rate', 'baud', 'fan_pct', 'gains')
+"""Those :class:`Bridge` takes and may change while running (:meth:`Bridge.set_params`)."""
 
 
 def check_param(name, value):
-    """The checked value of parameter ``name``, or raise ValueError with the reason."""
-    if name in FLOATS:
-        _, lo, hi, unit, _ = FLOATS[name]
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ValueError(f'{name} must be a number, got {value!r}')
-        value = float(value)
-        if not math.isfinite(value) or not lo <= value <= hi:
-            raise ValueError(f'{name} = {value} must be finite and within [{lo}, {hi}] {unit}')
-        return value
-    if name in INTS:
-        _, lo, hi, unit, _ = INTS[name]
-        if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
-            raise ValueError(f'{name} = {value!r} must be an integer within [{lo}, {hi}] {unit}')
-        return value
+    """The checked value of parameter ``name`` (numbers as float, gains as 8 floats), or raise
+    ValueError with the reason."""
+    reason = refusal({name: PARAMS[name]}, {name: value}) if name in PARAMS else None
+    if reason:
+        raise ValueError(reason)
     if name == 'gains':
         return check_gains(value)
-    if name == 'port' and not isinstance(value, str):
-        raise ValueError('port must be a device path string')
+    if isinstance(PARAMS[name].default, float):
+        return float(value)
     return value
 
 

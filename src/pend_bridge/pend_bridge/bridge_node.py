@@ -36,10 +36,9 @@ from std_srvs.srv import SetBool, Trigger
 from pend_plant import ros_run
 from pend_plant.deferred_service import create_deferred_service
 from pend_plant.model import load_model
-from pend_plant.ros_params import describe, set_result
+from pend_plant.ros_params import declare, set_result
 
-from .bridge import ERROR, FLOATS, INTS, OK, Bridge, check_param
-from .emulator import DEFAULT_GAINS
+from .bridge import ERROR, LIVE, OK, PARAMS, Bridge, check_param
 
 LEVELS = {OK: DiagnosticStatus.OK, 'WARN': DiagnosticStatus.WARN, ERROR: DiagnosticStatus.ERROR}
 
@@ -47,37 +46,17 @@ LEVELS = {OK: DiagnosticStatus.OK, 'WARN': DiagnosticStatus.WARN, ERROR: Diagnos
 class SerialBridge(Node):
     def __init__(self):
         super().__init__('serial_bridge')
-        self.declare_parameter('port', '', describe(
-            'serial device of the Arduino Due (e.g. /dev/ttyACM0) or an emulator pty'))
-        for name, (default, lo, hi, unit, doc) in FLOATS.items():
-            self.declare_parameter(name, default, describe(f'{doc} [{unit}]', lo=lo, hi=hi))
-        for name, (default, lo, hi, unit, doc) in INTS.items():
-            self.declare_parameter(name, default, describe(f'{doc} [{unit}]', lo=lo, hi=hi, integer=True))
-        self.declare_parameter('gains', list(DEFAULT_GAINS), describe(
-            'on-board cascade PI-DF gains sent as GAIN: inner Kp, Ki, Kd, Tf, '
-                        'outer Kp, Ki, Kd, Tf (percent units, s)'))
-        self.declare_parameter('auto_enable', False, describe(
-            'send START on the first connection (else wait for ~/enable); never '
-                        're-arms after a trip or a link loss'))
-        self.declare_parameter('follow_host_clock', True, describe(
-            'stamp states with the firmware time mapped onto the host clock and '
-                        'following it (default); false: the firmware time from the first frame '
-                        'on (an emulator in lockstep, whose time runs slower than the host\'s)',
-            read_only=True))
-        self.declare_parameter('model', 'utfpr2022', describe(
-            'plant model whose actuator gain turns the applied PWM into the cart '
-                        'effort (N) of joint_states', read_only=True))
-        actuator = load_model(self.get_parameter('model').value).actuator
-        p = {name: check_param(name, self.get_parameter(name).value)
-             for name in ['port', 'gains', *FLOATS, *INTS]}
+        values = declare(self, PARAMS)
+        actuator = load_model(values['model']).actuator
+        p = {name: check_param(name, values[name]) for name in LIVE}
         self._pub_js = self.create_publisher(JointState, 'joint_states', 100)  # slow readers catch up
         self._pub_pwm = self.create_publisher(Float64, 'pwm_applied', 10)
         self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.core = Bridge(p, force_per_pct=actuator.gain, sat_pct=actuator.saturation,
                            log=self.get_logger(), on_state=self._publish_state,
                            on_event=self._publish_diagnostics,
-                           auto_enable=self.get_parameter('auto_enable').value,
-                           follow_host_clock=self.get_parameter('follow_host_clock').value,
+                           auto_enable=values['auto_enable'],
+                           follow_host_clock=values['follow_host_clock'],
                            host_time=lambda: self.get_clock().now().nanoseconds * 1e-9)
         self._last_diag_key = None
         self.failure = None        # an exception a service's work raised: ends the node (main)
