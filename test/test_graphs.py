@@ -67,7 +67,10 @@ def test_launch_file_and_runner_name_the_same_graph(name):
 def declared(package, executable):
     """Parameter names a node declares, read from its --help-free source of truth: its table."""
     if executable == 'plant_sim':
-        from pend_plant.sim_node import PARAMS
+        from pend_plant.sim_loop import PARAMS
+        return set(PARAMS)
+    if executable == 'serial_bridge':
+        from pend_bridge.bridge import PARAMS
         return set(PARAMS)
     if executable == 'identifier':
         from pend_id.identifier.core import PARAMS

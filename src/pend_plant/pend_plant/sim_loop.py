@@ -15,11 +15,28 @@ import numpy as np
 
 from .effect_spec import parse_effect
 from .model import load_model
+from .params import Param
 from .simulate import PlantSimulator, upright
 
 TOPICS = {'cartpole': ('pwm_cmd', 'pwm_applied'), 'arm': ('voltage_cmd', 'voltage_applied')}
 """Topics of each plant kind: (command, applied command)."""
 KIND_NAMES = {'cartpole': 'a cart-pole', 'arm': 'an arm'}
+PARAMS = {
+    'model': Param('utfpr2022', 'shipped model name (utfpr2022, londrina2022:viscous, ...) or YAML path'),
+    'effects': Param([''], 'extra effects, "id" or "id:param=value,...", added to the model'),
+    'initial_state': Param([-1.0, 0.0, math.radians(2.0), 0.0],
+                           'x m (negative: mid-rail), xdot m/s, theta rad, thetadot rad/s'),
+    'noise_std': Param([0.0, 0.0], 'measurement noise std: cart m, pole rad'),
+    'seed': Param(0, 'noise seed'),
+    'rate_hz': Param(100.0, 'publish rate, Hz; each tick advances the plant 1/rate_hz s', lo=1.0, hi=1000.0),
+    'watchdog_timeout': Param(0.1, 's without pwm_cmd before the command is zeroed', lo=0.001, hi=10.0),
+    'lockstep': Param(False, 'each step waits for the pwm_cmd answering the last state '
+                             '(at most watchdog_timeout s): deterministic closed loops', read_only=True),
+    'publish_clock': Param(False, 'publish the simulated time on /clock (for use_sim_time nodes)',
+                           read_only=True),
+    'paused': Param(False, 'while true the plant neither steps nor publishes: simulated time stands still'),
+}
+"""The parameters of ``plant_sim`` (:mod:`pend_plant.ros_params` declares them)."""
 BUILD_PARAMS = ('model', 'effects', 'initial_state', 'noise_std', 'seed', 'rate_hz')
 """The parameters the plant is built from; changing one of the first five rebuilds and resets it."""
 

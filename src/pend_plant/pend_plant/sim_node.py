@@ -36,7 +36,6 @@ The helicopter arm (``-p model:=cefetmg2024``, any model file with ``kind: arm``
 entry (the cart default) meaning "at rest hanging"; ``noise_std[1]`` is the angle noise. Run it at
 its sample time: ``-p rate_hz:=10.0 -p watchdog_timeout:=0.35``. See docs/helicopter.md.
 """
-import math
 import time
 
 from rclpy.node import Node
@@ -46,25 +45,8 @@ from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
 from . import ros_run
-from .ros_params import Param, declare, set_result
-from .sim_loop import BUILD_PARAMS, TOPICS, SimLoop, joint_values
-
-PARAMS = {
-    'model': Param('utfpr2022', 'shipped model name (utfpr2022, londrina2022:viscous, ...) or YAML path'),
-    'effects': Param([''], 'extra effects, "id" or "id:param=value,...", added to the model'),
-    'initial_state': Param([-1.0, 0.0, math.radians(2.0), 0.0],
-                           'x m (negative: mid-rail), xdot m/s, theta rad, thetadot rad/s'),
-    'noise_std': Param([0.0, 0.0], 'measurement noise std: cart m, pole rad'),
-    'seed': Param(0, 'noise seed'),
-    'rate_hz': Param(100.0, 'publish rate, Hz; each tick advances the plant 1/rate_hz s', lo=1.0, hi=1000.0),
-    'watchdog_timeout': Param(0.1, 's without pwm_cmd before the command is zeroed', lo=0.001, hi=10.0),
-    'lockstep': Param(False, 'each step waits for the pwm_cmd answering the last state '
-                             '(at most watchdog_timeout s): deterministic closed loops', read_only=True),
-    'publish_clock': Param(False, 'publish the simulated time on /clock (for use_sim_time nodes)',
-                           read_only=True),
-    'paused': Param(False, 'while true the plant neither steps nor publishes: simulated time stands still'),
-}
-
+from .ros_params import declare, set_result
+from .sim_loop import BUILD_PARAMS, PARAMS, TOPICS, SimLoop, joint_values
 
 def _stamped(msg, ns):
     msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 1_000_000_000)
