@@ -87,10 +87,16 @@ def test_console_drives_the_loop_refuses_bad_gains_shows_a_trip_and_locks_a_seco
     r = other.evaluate('window.__pend.send("enable", {on: true})')
     assert not r['ok'] and 'read-only' in r['message']
 
-    # enable, then a set-point typed in % of the rail: the cart's plot follows
+    # enable, then a set-point typed in % of the rail: the cart's plot follows. First the lqr must
+    # hear the plant (it answers every state, 0 % while disabled): the page seeing the plant's
+    # states does not mean the controller's own DDS match is made yet, and an enable before it is
+    # rightly refused ('no recent state message'): the likely cause of the two refusals seen in
+    # full runs (their message was not printed then; it is now)
+    answers = probe.collect(Float64, 'pwm_cmd')
+    assert probe.spin_until(lambda: len(answers) > 3, 60), 'the lqr never answered a plant state'
     page.click('#enable')
     enabled = last_result(page, 'enable')
-    assert enabled['ok'], (enabled, console.output())
+    assert enabled['ok'], (enabled.get('message'), console.output())
     page.wait_for_function('document.querySelector("#safety-state").textContent === "running"', timeout=10000)
     assert page.input_value('#unit') == '%'
     page.fill('#setpoint', '60')

@@ -18,7 +18,7 @@ from collections import deque
 
 from pend_plant import units
 from pend_plant.limits import OperatingLimits
-from pend_plant.params import Param, number_in, refusal
+from pend_plant.params import Param, integer_in, number_in, refusal
 
 from .emulator import DEFAULT_GAINS
 from .kinematics import FirmwareClock, InfoToJoint, cart_m_to_pct
@@ -34,14 +34,6 @@ FIRMWARE_TS = 0.01
 
 HEARTBEAT_PERIOD = 0.1
 """s between ``<HB>`` frames (the firmware stops everything after 0.5 s without a host frame)."""
-
-def _integer_in(lo, hi, unit):
-    def check(v):
-        if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
-            return f'must be an integer within [{lo}, {hi}] {unit}, got {v!r}'
-        return None
-    return check
-
 
 def _gains_refused(value):
     try:
@@ -66,9 +58,9 @@ PARAMS = {
     'u_max': _number(70.0, 1.0, 100.0, '% PWM', 'pwm_cmd is clamped to +-u_max (the thesis used 70)'),
     'malformed_warn_rate': _number(1.0, 0.0, 1000.0, 'frames/s',
                                    'malformed frames per second (over 5 s) that raise WARN'),
-    'baud': Param(115200, 'serial baud rate [baud]', _integer_in(300, 4000000, 'baud'), 300, 4000000),
+    'baud': Param(115200, 'serial baud rate [baud]', integer_in(300, 4000000, 'baud'), 300, 4000000),
     'fan_pct': Param(0, 'cooling fan duty sent on connect and on change [% PWM]',
-                     _integer_in(0, 100, '% PWM'), 0, 100),
+                     integer_in(0, 100, '% PWM'), 0, 100),
     'gains': Param(list(DEFAULT_GAINS), 'on-board cascade PI-DF gains sent as GAIN: inner Kp, Ki, Kd, '
                    'Tf, outer Kp, Ki, Kd, Tf (percent units, s)', _gains_refused),
     'auto_enable': Param(False, 'send START on the first connection (else wait for ~/enable); never '
@@ -87,16 +79,14 @@ LIVE = ('port', 'sensor_timeout', 'command_timeout', 'reconnect_period', 'reply_
 
 
 def check_param(name, value):
-    """The checked value of parameter ``name`` (numbers as float, gains as 8 floats), or raise
-    ValueError with the reason."""
-    reason = refusal({name: PARAMS[name]}, {name: value}) if name in PARAMS else None
-    if reason:
-        raise ValueError(reason)
+    """The checked value of parameter ``name`` of :data:`PARAMS` (numbers as float, gains as 8
+    floats), or raise ValueError with the reason."""
     if name == 'gains':
         return check_gains(value)
-    if isinstance(PARAMS[name].default, float):
-        return float(value)
-    return value
+    reason = refusal({name: PARAMS[name]}, {name: value})
+    if reason:
+        raise ValueError(reason)
+    return float(value) if isinstance(PARAMS[name].default, float) else value
 
 
 def check_gains(value):

@@ -121,14 +121,9 @@ class SerialBridge(Node):
 
 def main(args=None):
     # Signals, and a service's work that raised: PWM 0 and STOP go out (ros_run's on_exit).
-    failed = []
-
-    def on_exit(node):
-        node.core.shutdown()
-        failed.append(node.failure)
-    ros_run.run(SerialBridge, on_exit, args=args, name='serial_bridge',
-                until=lambda node: node.failure is not None)
-    if failed and failed[0] is not None:
+    node = ros_run.run(SerialBridge, lambda node: node.core.shutdown(), args=args, name='serial_bridge',
+                       until=lambda node: node.failure is not None)
+    if node.failure is not None:
         raise SystemExit(1)
 
 

@@ -24,8 +24,8 @@ def test_a_hessian_that_is_not_finite_gives_an_unknown_covariance():
 
 
 def test_a_trial_step_that_diverges_is_refused_without_a_warning():
-    """A trial whose simulation blows up (here: a Jacobian ten times too small overshoots) has residuals ~1e200: its cost overflows to inf and the
-    step is refused, the damping raised. Users saw numpy's 'overflow encountered' warnings from
+    """A trial whose simulation blows up (here: a Jacobian ten times too small overshoots) has
+    residuals ~1e200: its cost overflows to inf and the step is refused, the damping raised. Users saw numpy's 'overflow encountered' warnings from
     each such trial in diagnose's output (the campaign's log); none is raised now."""
     import warnings
 

@@ -8,7 +8,8 @@ raises TypeError). Both executors pass whatever the callback returns, with the r
 the service's ``send_response``. So the callback here starts the work in a thread and returns a
 :class:`Pending` at once, and the service's ``send_response`` sends the reply when the work is
 done, from the worker thread (a service may reply from any thread: the MultiThreadedExecutor
-does). Work on one lock runs one call at a time, in the order the requests came.
+does). Work on one lock runs one call at a time (a ``threading.Lock``: calls waiting for it at
+once are not promised their arrival order).
 """
 import threading
 
@@ -43,7 +44,7 @@ class Pending:
 def create_deferred_service(node, srv_type, name, work, lock):
     """``node.create_service(srv_type, name, ...)`` answered by ``work(request, response) ->
     response``, run in a thread of its own while holding ``lock`` (a ``threading.Lock``), so the
-    executor goes on with every other callback meanwhile. ``work`` must not raise: what it
+    executor goes on with every other callback meanwhile (one call at a time per lock). ``work`` must not raise: what it
     returns is the reply."""
     def callback(request, response):
         def run():

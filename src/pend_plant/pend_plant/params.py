@@ -2,7 +2,7 @@
 
 A node describes its parameters in a table ``{name: Param(default, text, check, lo, hi)}``;
 :mod:`pend_plant.ros_params` declares such a table on a node. Checks are plain functions
-``value -> reason or None`` (:func:`number_in`, :func:`one_of`, :func:`nonempty`); :func:`refusal`
+``value -> reason or None`` (:func:`number_in`, :func:`integer_in`, :func:`one_of`, :func:`nonempty`); :func:`refusal`
 returns the first reason a set of values is refused (``None`` if all are fine).
 """
 import math
@@ -44,6 +44,15 @@ def number_in(lo, hi, unit='', *, open_low=False):
             return f'must be a finite number, got {v!r}'
         if (v <= lo if open_low else v < lo) or v > hi:
             return f'must be in {"(" if open_low else "["}{lo:g}, {hi:g}] {unit}, got {v:g}'.rstrip()
+        return None
+    return check
+
+
+def integer_in(lo, hi, unit=''):
+    """A check: an integer (not a bool) in [lo, hi]."""
+    def check(v):
+        if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
+            return f'must be an integer within [{lo}, {hi}] {unit}, got {v!r}'.rstrip()
         return None
     return check
 

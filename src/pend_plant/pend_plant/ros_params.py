@@ -6,9 +6,9 @@ refuses start-up values its checks refuse; :func:`set_result` is the reply of an
 """
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 
-from .params import Param, nonempty, number_in, one_of, refusal, validate
+from .params import Param, integer_in, nonempty, number_in, one_of, refusal, validate
 
-__all__ = ['Param', 'declare', 'describe', 'nonempty', 'number_in', 'one_of', 'refusal', 'set_result', 'validate']
+__all__ = ['Param', 'declare', 'describe', 'integer_in', 'nonempty', 'number_in', 'one_of', 'refusal', 'set_result', 'validate']
 
 
 def describe(text, *, lo=None, hi=None, integer=False, read_only=False, choices=None):

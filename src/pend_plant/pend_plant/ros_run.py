@@ -62,7 +62,8 @@ def _refuse(name, err):
 
 def run(make_node, on_exit=None, *, args=None, name='pend', executor=None, until=None, refused=(ValueError,)):
     """Create the node with ``make_node()``, spin it until a signal, a shutdown or ``until(node)``,
-    then call ``on_exit(node)`` (the context still valid) and destroy it.
+    then call ``on_exit(node)`` (the context still valid) and destroy it; returns the node (so
+    ``main`` can read why it stopped).
 
     A node whose start-up parameters are refused (``refused`` exceptions or ParameterException),
     or a refused ``PEND_EXECUTOR``, logs the reason and exits with status 2. ``executor``: a callable making the executor after
@@ -94,3 +95,4 @@ def run(make_node, on_exit=None, *, args=None, name='pend', executor=None, until
         node.destroy_node()
         rclpy.try_shutdown()
         faulthandler.cancel_dump_traceback_later()
+    return node
