@@ -170,7 +170,7 @@ def _continuous(eid):
     return [f'{eid}.{p.name}' for p in CATALOG[eid].params if f'{eid}.{p.name}' not in cand.DISCRETE]
 
 
-def _refit(s, model, s0, eid=None, scales=None, polish=()):
+def _refit(s, model, s0, eid=None, scales=None, polish=(), scan=False):
     """Refit ``model`` (effect ``eid`` just added, if any, its continuous parameters free) with
     everything free, and every held input delay refined within one grid step. The added effect's search
     bounds stay on for the fits of later steps (``s.search_bounds``). Why both: a later step frees
@@ -178,12 +178,17 @@ def _refit(s, model, s0, eid=None, scales=None, polish=()):
     drifted to 10 m/s, the catalog's bound (ladder campaign: a rail Stribeck law named, with the
     band wider than every speed, for rail Coulomb friction behind an input delay); and a delay
     fixed while a first effect was still missing stayed off by a fraction of a step, which the
-    next step took for a 0.6-1.8 ms actuator lag."""
+    next step took for a 0.6-1.8 ms actuator lag. ``scan``: LM also from the added effect's
+    :data:`.candidates.SCAN` starts (``fit``, whose grid start was chosen on all windows but only
+    among the grid's points; the ladder adds diagnose's refined estimate, scanned already)."""
     new = cand.bounds(eid, scales) if eid else {}
     s.search_bounds.update(new)
     held = [n for n in cand.DISCRETE if model.has(n.split('.', 1)[0])]
-    return s.fit(model, names=tuple(model.free) + tuple(n for n in held if n not in model.free), s0=s0,
-                 bounds={**new, **cand.around(model, held, s.dt)}, polish=polish)
+    names = tuple(model.free) + tuple(n for n in held if n not in model.free)
+    st = cand.scan_starts(model, names, eid) if eid and scan else []
+    own = {f'{eid}.{p.name}' for p in CATALOG[eid].params} if eid else set()
+    return s.fit(model, names=names, s0=s0, bounds={**new, **cand.around(model, held, s.dt)}, polish=polish,
+                 starts=st, profile=tuple(n for n in names if n not in own) if st else None)
 
 
 def _backward(s, current, val, added, min_gain):
@@ -245,7 +250,8 @@ def fit(runs, model, add=(), *, horizon_s=HORIZON_S, dt=2.5e-3, progress=None, s
             current = s.fit(m, s0=current.s0)
         else:
             f = cand.fit_candidate(s, current, eid, scales)
-            current = _refit(s, f.model.with_free(*_continuous(eid)), f.s0, eid, scales, polish=cand.NONSMOOTH)
+            current = _refit(s, f.model.with_free(*_continuous(eid)), f.s0, eid, scales, polish=cand.NONSMOOTH,
+                             scan=True)
     after_val = s.prediction(current.model)
     res = {'command': 'fit', 'model': model.name, 'added': list(add), 'horizon_s': horizon_s,
            'before': _summary(s, before, before_val), 'after': _summary(s, current, after_val),

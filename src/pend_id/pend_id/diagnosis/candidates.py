@@ -244,6 +244,45 @@ def fit_candidate(session, base_fit, effect_id, scales, max_iter=20):
     return best
 
 
+SCAN = {'belt_backlash.gap': tuple(float(k) for k in np.geomspace(1 / 3, 3.0, 11))}
+"""Parameters whose cost on all estimation windows has a valley per start region, and the
+multiples of the screening estimate (about 1.25 x apart) every refinement starts from, each scored
+with the model's other parameters profiled (:meth:`.session.Session.fit`, ``starts``). Why: the
+screening's every-k-th window can favour another valley than all windows do. A 3.6 mm belt play
+(hybrid engine, seed 200006) screened at 6.3 mm, whose LM on all windows stopped at 4.95 mm (cost
+0.51 of the baseline's), while the cost on all windows is lowest near 3.9 mm (0.44)."""
+
+
+def scan_starts(model, names, eid):
+    """Starting vectors (values of ``names``, as in ``model``) for the refinement of ``eid``: each
+    of its :data:`SCAN` parameters at the multiples of its value, the others as they are."""
+    base = np.array([model.get(n) for n in names], float)
+    out = []
+    for n, ks in SCAN.items():
+        if n.split('.', 1)[0] != eid or n not in names:
+            continue
+        i = names.index(n)
+        for k in ks:
+            if k != 1.0:
+                v = base.copy()
+                v[i] *= k
+                out.append(v)
+    return out
+
+
+def refine(session, f, eid, scales, s0, names=None, bounds_=None, polish=None):
+    """Refit the screened (or grid) fit ``f`` of candidate ``eid`` on all of ``session``'s
+    windows: LM from its estimates (and from the :data:`SCAN` starts around them, the other
+    parameters profiled), then the profile polish of its dry-friction levels."""
+    names = tuple(f.names if names is None else names)
+    st = scan_starts(f.model, names, eid)
+    own = {f'{eid}.{p.name}' for p in CATALOG[eid].params}
+    profile = tuple(n for n in names if n not in own) if st else None
+    return session.fit(f.model, names=names, bounds=bounds(eid, scales) if bounds_ is None else bounds_,
+                       s0=s0, starts=st, profile=profile or None,
+                       polish=[n for n in NONSMOOTH if n in names] if polish is None else polish)
+
+
 def around(model, names, dt):
     """Bounds of a gridded parameter's refinement: one grid step either side of its value."""
     return {n: (max(model.get(n) - dt, 0.0), model.get(n) + dt) for n in names}
@@ -306,9 +345,7 @@ def rank(session, base_fit, effect_ids, scales, base_val=None):
     for dbic, eid, f in screened:
         if screen is not session and eid in top:
             session.progress(f'refining {eid}')
-            m = f.model
-            f = session.fit(m, names=f.names, bounds=bounds(eid, scales), s0=base_fit.s0,
-                            polish=[n for n in NONSMOOTH if n in f.names])
+            f = refine(session, f, eid, scales, base_fit.s0)
             out.append(_evidence(session, base_fit, f, eid, base_val, True))
         else:
             c = _evidence(session, base_fit if screen is session else base_s, f, eid, base_val,
