@@ -247,3 +247,22 @@ def test_fit_reads_effect_specs_with_pend_plants_parser_and_refuses_bad_ones_wit
                       ('cart_friction', "unknown effect 'cart_friction'")):
         with pytest.raises(ValueError, match=why):
             api._with_added(load_model('utfpr2022'), [spec])
+
+
+def test_a_play_refined_from_a_screening_estimate_in_the_wrong_valley_reaches_the_true_one():
+    # the cost of a belt play has a valley per start region: LM from a screened 1.8 mm stays there
+    # for a 3.5 mm play; the refinement also starts from 1/3..3 x the estimate (candidates.SCAN)
+    from pend_id.diagnosis import candidates as cand
+    from pend_id.diagnosis.session import Fit
+    true = NOMINAL.with_effects(make_effect('belt_backlash', gap=3.5e-3))
+    s = Session(synthetic.experiments(true, 3, 20.0, seed=41))
+    base, _ = api._base(s, NOMINAL)
+    names = ('actuator.gain', 'belt_backlash.gap')
+    wrong = base.model.with_effects(make_effect('belt_backlash', gap=1.8e-3))
+    lm = s.fit(wrong, names=names, s0=base.s0)
+    assert abs(lm.params['belt_backlash.gap'] - 1.8e-3) < 0.2e-3     # the trap this is about
+    start = Fit(wrong, names, lm.params, {}, lm.sse, lm.n_residuals, True, '', 0, base.s0)
+    f = cand.refine(s, start, 'belt_backlash', cand.data_scales(base.model, s.est_runs), base.s0)
+    assert abs(f.params['belt_backlash.gap'] / 3.5e-3 - 1) < 0.25, f.params
+    assert [round(v[1] / 1.8e-3, 3) for v in cand.scan_starts(wrong, names, 'belt_backlash')] == \
+        [round(k, 3) for k in cand.SCAN['belt_backlash.gap'] if k != 1.0]
