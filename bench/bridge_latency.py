@@ -3,7 +3,7 @@
     INFO leaves the emulator -> serial_bridge -> joint_states -> cascade_pidf -> pwm_cmd ->
     serial_bridge -> the PWM frame answering it arrives at the emulator.
 
-    python bench/bridge_latency.py [--seconds 60] [--bridge-executor events single]
+    python bench/bridge_latency.py [--seconds 60] [--bridge-executor events single] [--rt 0 50]
 
 The emulator runs in this process with a receiver thread that timestamps every host frame as its
 bytes arrive (perf_counter); the bridge and the controller are the installed executables. Each PWM
@@ -13,7 +13,8 @@ INFO frames sent, PWM answers received and frames lost (INFO without an answer),
 against a baseline measured in the same process: a bare Python echo on a pty (read INFO, write PWM).
 The path is measured once per executor the bridge spins (``PEND_EXECUTOR``, pend_plant.ros_run:
 the EventsExecutor, its default, and the SingleThreadedExecutor, its executor before; the
-controller spins its default either way).
+controller spins its default either way), and once per ``--rt`` priority (0, the default: the
+ordinary scheduler; otherwise the bridge, the controller and the emulator under SCHED_FIFO at it).
 Goal (issue 9): p99 under 2 ms, nothing lost.
 """
 import argparse
@@ -102,7 +103,7 @@ def baseline(seconds):
     return pair(sent, received) + (len(sent),)
 
 
-def through_the_bridge(seconds, bridge_executor='events'):
+def through_the_bridge(seconds, bridge_executor='events', rt=0):
     import rclpy
     from std_srvs.srv import SetBool, Trigger
 
@@ -114,15 +115,18 @@ def through_the_bridge(seconds, bridge_executor='events'):
     # measures the path, not the balancing
     model = load_model('utfpr2022').with_effects(parse_effect('cart_viscous:b_v=5.0'),
                                                  parse_effect('pole_coulomb:b_c=2.0'))
+    prefix = ['chrt', '-f', str(rt)] if rt else []     # SCHED_FIFO, as ros2_control's controller_manager
+    if rt:                                              # the emulator's threads inherit it
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(rt))
     emu = FirmwareEmulator(model, [0.433, 0.0, 0.0, 0.0]).start(timestamps=True)
     env = dict(os.environ, ROS_DOMAIN_ID=os.environ.get('ROS_DOMAIN_ID', '91'))
     os.environ.update(env)
     env.pop('PEND_EXECUTOR', None)
-    procs = [subprocess.Popen([executable('pend_bridge', 'serial_bridge'), '--ros-args', '-p',
+    procs = [subprocess.Popen(prefix + [executable('pend_bridge', 'serial_bridge'), '--ros-args', '-p',
                                f'port:={emu.port}', '-p', 'sensor_timeout:=0.5'],
                               env=dict(env, PEND_EXECUTOR=bridge_executor), stdout=subprocess.DEVNULL,
                               stderr=subprocess.STDOUT),
-             subprocess.Popen([executable('pend_control', 'cascade_pidf'), '--ros-args', '-p',
+             subprocess.Popen(prefix + [executable('pend_control', 'cascade_pidf'), '--ros-args', '-p',
                                'state_timeout:=1.0'], env=env, stdout=subprocess.DEVNULL,
                               stderr=subprocess.STDOUT)]
     rclpy.init()
@@ -166,6 +170,8 @@ def through_the_bridge(seconds, bridge_executor='events'):
                 p.kill()
                 p.wait()
         emu.close()
+        if rt:
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
     sent = [(k, t) for k, t in emu.sent_times if t0 <= t <= t1]
     received = [(t, f) for t, f in emu.timestamps if f.command == 'PWM' and t0 <= t <= t1 + 0.01]
     return pair(sent, received) + (len(sent),)
@@ -176,13 +182,18 @@ def main(argv=None):
     ap.add_argument('--seconds', type=float, default=60.0, help='measured run, s (default 60)')
     ap.add_argument('--bridge-executor', nargs='+', choices=['events', 'single'], default=['events', 'single'],
                     help="the bridge's executors to measure, in turn (default: events single)")
+    ap.add_argument('--rt', type=int, nargs='+', default=[0], metavar='PRIO',
+                    help='SCHED_FIFO priorities to measure the path at, in turn (0: the default '
+                         'scheduler; 50: what ros2_control asks for its control loop; needs the '
+                         'right to, e.g. root or an rtprio limit)')
     args = ap.parse_args(argv)
     print(f'load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores', flush=True)
     lat, lost, n = baseline(min(args.seconds, 10.0))
     base = report('baseline', lat, lost, n)
-    for executor in args.bridge_executor:
-        lat, lost, n = through_the_bridge(args.seconds, executor)
-        report(f'bridge/{executor}', lat, lost, n, base)
+    for rt in args.rt:
+        for executor in args.bridge_executor:
+            lat, lost, n = through_the_bridge(args.seconds, executor, rt)
+            report(f'bridge/{executor}' + (f'/fifo{rt}' if rt else ''), lat, lost, n, base)
     return 0
 
 

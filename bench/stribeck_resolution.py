@@ -8,7 +8,7 @@ campaign's pole encoder (2400 counts/rev) or one 16 x finer, with the drawn angl
 and prints the oracle gain of each. If the law or the kernel's stick-slip were at fault the gain
 would stay low with clean measurements; if the angle's resolution is, it rises toward 1.
 
-    python bench/stribeck_resolution.py [--seed 100010] [--generator hybrid] [--jobs 2]
+    python bench/stribeck_resolution.py [--seed 100010] [--generator hybrid] [--diagnose] [--jobs 2]
 
 ``--generator bullet --seed 100005`` does the same for the campaign's other pivot Stribeck miss
 (PyBullet, b_s 3.8 mN m, eta_s 0.057 rad/s, 0.93 mrad angle noise).
@@ -35,7 +35,7 @@ VARIANTS = {  # name: (pole encoder counts per rev multiplier, keep the drawn no
 }
 
 
-def oracle(name, seed, root, generator='hybrid'):
+def oracle(name, seed, root, generator='hybrid', diagnose=False):
     from labsim import campaign, lab, realise
     from pend_id.data import THESIS_ANGLE_LIMIT_PCT, load_runs, select
     finer, noisy = VARIANTS[name]
@@ -51,7 +51,8 @@ def oracle(name, seed, root, generator='hybrid'):
     folder = os.path.join(root, f'variant{list(VARIANTS).index(name)}')
     truth = realise.realise('pole_stribeck', seed, folder, generator)
     runs = select(load_runs(folder), THESIS_ANGLE_LIMIT_PCT)
-    return name, truth, campaign.visibility(runs, truth)
+    rec = campaign.evaluate(folder, truth, do_fit=False) if diagnose else None
+    return name, truth, campaign.visibility(runs, truth), rec
 
 
 def main(argv=None):
@@ -59,19 +60,28 @@ def main(argv=None):
     ap.add_argument('--seed', type=int, default=100010, help='realisation seed (default 100010)')
     ap.add_argument('--generator', choices=['hybrid', 'bullet'], default='hybrid',
                     help='the engine that makes the data (default hybrid, as in the campaign for 100010)')
+    ap.add_argument('--diagnose', action='store_true',
+                    help='also run diagnose on each variant, as the campaign does (a minute or two more each)')
     ap.add_argument('--jobs', type=int, default=2, help='worker processes (default 2)')
     args = ap.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix='stribeck_resolution_') as root, \
             ProcessPoolExecutor(args.jobs, mp_context=multiprocessing.get_context('spawn'),
                                 max_tasks_per_child=1) as pool:     # each variant in a fresh process
         n = len(VARIANTS)
-        results = list(pool.map(oracle, VARIANTS, [args.seed] * n, [root] * n, [args.generator] * n))
+        results = list(pool.map(oracle, VARIANTS, [args.seed] * n, [root] * n, [args.generator] * n,
+                                [args.diagnose] * n))
     truth = results[0][1]
     print(f"hidden pole_stribeck {truth['params']}, gain {truth['gain']:.3f} N/%, drawn angle noise "
           f"{truth['noise'][1] * 1e3:.2f} mrad; {args.generator} engine, seed {args.seed}")
     print("held-out error the true law removes (oracle gain; the diagnosis' margin is 20 %):")
-    for name, _, gain in results:
-        print(f'  {name:34s} {gain * 100:7.1f} %')
+    for name, _, gain, rec in results:
+        line = f'  {name:34s} {gain * 100:7.1f} %'
+        if rec is not None:
+            named = rec['best'] if rec['needed'] else 'nothing'
+            size = (f", b_s {rec['est_params'].get('pole_stribeck.b_s', float('nan')) * 1e3:.2f} mN m"
+                    if 'pole_stribeck.b_s' in (rec.get('est_params') or {}) else '')
+            line += f'   diagnose: {named} (ranking {rec["ranking"][:3]}){size}'
+        print(line)
     return 0
 
 
