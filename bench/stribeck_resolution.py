@@ -8,7 +8,7 @@ campaign's pole encoder (2400 counts/rev) or one 16 x finer, with the drawn angl
 and prints the oracle gain of each. If the law or the kernel's stick-slip were at fault the gain
 would stay low with clean measurements; if the angle's resolution is, it rises toward 1.
 
-    python bench/stribeck_resolution.py [--seed 100010] [--generator hybrid] [--diagnose] [--jobs 2]
+    python bench/stribeck_resolution.py [--seed 100010] [--generator hybrid] [--diagnose [--states S]] [--jobs 2]
 
 ``--generator bullet --seed 100005`` does the same for the campaign's other pivot Stribeck miss
 (PyBullet, b_s 3.8 mN m, eta_s 0.057 rad/s, 0.93 mrad angle noise).
@@ -35,7 +35,7 @@ VARIANTS = {  # name: (pole encoder counts per rev multiplier, keep the drawn no
 }
 
 
-def oracle(name, seed, root, generator='hybrid', diagnose=False):
+def oracle(name, seed, root, generator='hybrid', diagnose=False, states='smoothed'):
     from labsim import campaign, lab, realise
     from pend_id.data import THESIS_ANGLE_LIMIT_PCT, load_runs, select
     finer, noisy = VARIANTS[name]
@@ -51,7 +51,7 @@ def oracle(name, seed, root, generator='hybrid', diagnose=False):
     folder = os.path.join(root, f'variant{list(VARIANTS).index(name)}')
     truth = realise.realise('pole_stribeck', seed, folder, generator)
     runs = select(load_runs(folder), THESIS_ANGLE_LIMIT_PCT)
-    rec = campaign.evaluate(folder, truth, do_fit=False) if diagnose else None
+    rec = campaign.evaluate(folder, truth, do_fit=False, states=states) if diagnose else None
     return name, truth, campaign.visibility(runs, truth), rec
 
 
@@ -62,6 +62,9 @@ def main(argv=None):
                     help='the engine that makes the data (default hybrid, as in the campaign for 100010)')
     ap.add_argument('--diagnose', action='store_true',
                     help='also run diagnose on each variant, as the campaign does (a minute or two more each)')
+    ap.add_argument('--states', choices=['smoothed', 'estimated', 'measured'], default='smoothed',
+                    help="with --diagnose: where its windows start from (default 'smoothed', diagnose's own; "
+                         "'estimated' fits each window's origin freely)")
     ap.add_argument('--jobs', type=int, default=2, help='worker processes (default 2)')
     args = ap.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix='stribeck_resolution_') as root, \
@@ -69,7 +72,7 @@ def main(argv=None):
                                 max_tasks_per_child=1) as pool:     # each variant in a fresh process
         n = len(VARIANTS)
         results = list(pool.map(oracle, VARIANTS, [args.seed] * n, [root] * n, [args.generator] * n,
-                                [args.diagnose] * n))
+                                [args.diagnose] * n, [args.states] * n))
     truth = results[0][1]
     print(f"hidden pole_stribeck {truth['params']}, gain {truth['gain']:.3f} N/%, drawn angle noise "
           f"{truth['noise'][1] * 1e3:.2f} mrad; {args.generator} engine, seed {args.seed}")

@@ -94,9 +94,10 @@ def visibility(runs, truth, horizon_s=None):
     return None if a is None or a['sse'] <= 0 else float(1.0 - b['sse'] / a['sse'])
 
 
-def evaluate(folder, truth, *, do_fit=True, progress=None, horizon_s=None):
+def evaluate(folder, truth, *, do_fit=True, progress=None, horizon_s=None, states='smoothed'):
     """Diagnose the realisation in ``folder`` (and fit the named effect); the record of scores.
-    ``horizon_s``: diagnose's ``--horizon-s`` (default its own)."""
+    ``horizon_s``: diagnose's ``--horizon-s`` (default its own); ``states``: where the prediction
+    windows start from (:data:`pend_id.diagnosis.session.STATES`, default diagnose's own)."""
     from pend_id.data import THESIS_ANGLE_LIMIT_PCT, load_runs, select
     from pend_id.diagnosis import api
     from pend_id.diagnosis.session import HORIZON_S
@@ -104,7 +105,7 @@ def evaluate(folder, truth, *, do_fit=True, progress=None, horizon_s=None):
     horizon_s = horizon_s or HORIZON_S
     runs = select(load_runs(folder), THESIS_ANGLE_LIMIT_PCT)
     t0 = time.perf_counter()
-    res = api.diagnose(runs, MODEL, progress=progress, horizon_s=horizon_s)
+    res = api.diagnose(runs, MODEL, progress=progress, horizon_s=horizon_s, states=states)
     hidden = truth['effect']
     cands = res['candidates']
     order = [c['effect'] for c in cands]
@@ -162,13 +163,13 @@ def evaluate(folder, truth, *, do_fit=True, progress=None, horizon_s=None):
 
 
 def _task(args):
-    effect, rseed, gen, cache, do_fit, horizon_s = args
+    effect, rseed, gen, cache, do_fit, horizon_s, states = args
     t0 = time.perf_counter()
     folder = folder_of(cache, effect, rseed, gen)
     try:
         truth = realise.realise(effect, rseed, folder, gen)
         gen_s = time.perf_counter() - t0
-        rec = evaluate(folder, truth, do_fit=do_fit, horizon_s=horizon_s)
+        rec = evaluate(folder, truth, do_fit=do_fit, horizon_s=horizon_s, states=states)
         rec['generate_s'] = gen_s
     except Exception as e:  # a failed case is a result, not a crash of the campaign
         rec = {'effect': effect, 'generator': gen, 'seed': rseed, 'folder': str(folder),
@@ -319,6 +320,7 @@ def common_args(p, out):
 
 
 def parser():
+    from pend_id.diagnosis.session import STATES
     p = argparse.ArgumentParser(description=__doc__.split('\n\n')[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument('--n', type=int, default=10, help='realisations per effect (default 10)')
@@ -328,6 +330,9 @@ def parser():
     p.add_argument('--no-fit', action='store_true', help='sizes from diagnose only (faster)')
     p.add_argument('--horizon-s', type=float, metavar='S',
                    help="diagnose's --horizon-s (estimation window and prediction horizon; default its 0.25 s)")
+    p.add_argument('--states', choices=STATES, default='smoothed',
+                   help="where diagnose's windows start from (default 'smoothed', its method; 'estimated': "
+                        "each window's origin a free unknown, the first release's, as an ablation)")
     p.add_argument('--add-visibility', metavar='RESULTS',
                    help='only add oracle_gain (see visibility) to the records of a results JSON made '
                         'before it existed, from the cached data, and print the table')
@@ -351,9 +356,10 @@ def main(argv=None):
         return _add_visibility(a.add_visibility)
     if a.redo_errors:
         return _redo_errors(a.redo_errors, a.redo or ())
-    tasks = [(e, s, g, a.cache, not a.no_fit, a.horizon_s) for e, s, g in plan(a.effects, a.n, a.seed)]
+    tasks = [(e, s, g, a.cache, not a.no_fit, a.horizon_s, a.states) for e, s, g in plan(a.effects, a.n, a.seed)]
     config = {'n': a.n, 'effects': a.effects, 'seed': a.seed, 'jobs': a.jobs, 'model': MODEL,
-              'fit': not a.no_fit, 'cache': a.cache, 'cache_version': CACHE_VERSION, 'horizon_s': a.horizon_s}
+              'fit': not a.no_fit, 'cache': a.cache, 'cache_version': CACHE_VERSION, 'horizon_s': a.horizon_s,
+              'states': a.states}
     print(f'campaign: {len(tasks)} realisations ({a.n} x {len(a.effects)} cases), {a.jobs} jobs, '
           f'cache {a.cache}', flush=True)
 
@@ -385,7 +391,8 @@ def _redo_errors(path, also=()):
     for i, rec in enumerate(res['records']):
         if 'error' not in rec and f'{rec["effect"]}:{rec["generator"]}:{rec["seed"]}' not in also:
             continue
-        new = _task((rec['effect'], rec['seed'], rec['generator'], cfg['cache'], cfg['fit'], cfg.get('horizon_s')))
+        new = _task((rec['effect'], rec['seed'], rec['generator'], cfg['cache'], cfg['fit'], cfg.get('horizon_s'),
+                      cfg.get('states', 'smoothed')))
         new['redone_after'] = rec.get('error', 'a change of its inputs')
         res['records'][i] = new
         redone.append(f'{rec["effect"]} {rec["generator"]} {rec["seed"]}')
