@@ -56,13 +56,14 @@ def oracle(name, seed, root, generator='hybrid', diagnose=False, states='smoothe
 
 
 def main(argv=None):
+    from pend_id.diagnosis.session import STATES
     ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     ap.add_argument('--seed', type=int, default=100010, help='realisation seed (default 100010)')
     ap.add_argument('--generator', choices=['hybrid', 'bullet'], default='hybrid',
                     help='the engine that makes the data (default hybrid, as in the campaign for 100010)')
     ap.add_argument('--diagnose', action='store_true',
                     help='also run diagnose on each variant, as the campaign does (a minute or two more each)')
-    ap.add_argument('--states', choices=['smoothed', 'estimated', 'measured'], default='smoothed',
+    ap.add_argument('--states', choices=STATES, default='smoothed',
                     help="with --diagnose: where its windows start from (default 'smoothed', diagnose's own; "
                          "'estimated' fits each window's origin freely)")
     ap.add_argument('--jobs', type=int, default=2, help='worker processes (default 2)')

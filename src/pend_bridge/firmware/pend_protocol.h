@@ -47,7 +47,7 @@ struct Frame {
 uint16_t crc16(const uint8_t *data, size_t len);
 
 // Decode the bytes between '<' and '>'. Returns R_OK and fills frame, or the reason. v2: the body
-// ends in '*XXXX' (except a VER frame, for negotiation with a v1 peer).
+// ends in '*' and the CRC-16 in four hex digits (except a VER frame, for negotiation with a v1 peer).
 int decode(const char *body, size_t len, Frame &frame);
 
 // Encode a frame into out (size cap, NUL-terminated). Returns its length, or 0 if a value is
