@@ -29,6 +29,20 @@ HORIZON_S = 0.25
 """Prediction horizons reported by default, s."""
 LOOKBACK_S = 0.2
 """State-estimation span before each prediction origin, s."""
+PREDICTION_ORIGIN_ITERS = 10
+"""Levenberg-Marquardt steps of each prediction window's origin, a free unknown fitted on the
+window's lookback and started from the smoothed state (:meth:`Session.prediction`).
+
+Why free here while the estimation windows keep the smoothed origins corrected within their prior:
+a prediction is scored only after its lookback, so an origin fitted there cannot absorb the error
+being scored, and the model in hand must be allowed its own best start. A model with dry friction
+at the pivot is discontinuous in its start (the pole sticks at a reversal or slides through it),
+and with angle noise beside the friction band the prior-bounded linear correction leaves it on the
+wrong side: on the campaign's two pivot-Stribeck misses the true law then predicted the held-out
+runs 21 % worse than the nominal model (hybrid seed 100010) and removed only 33 % of the error
+(PyBullet 100005); with free origins 23 % and 53 %. The model without friction is scored within
+1 % of where it was. Started from the smoothed state, ten steps suffice (three do not: 100010's
+true law -31 %); the continuation of :func:`.estimate.initial_states` is not needed."""
 
 
 STATES = ('smoothed', 'estimated', 'measured')
@@ -316,9 +330,11 @@ class Session:
         if self.weights is None:
             self.set_weights_from(model)
         pred = Predictor(model, (), dt=self.dt)
-        prob = Problem(pred, W, self.weights, np.zeros(0), nuisance=self.nuisance)
+        prob = Problem(pred, W, self.weights, np.zeros(0), nuisance=self.nuisance or self.smoothed)
         if self.nuisance:
             s0, _ = initial_states(prob, np.zeros(0), W.s0)
+        elif self.smoothed:   # free origins on the lookback, from the smoothed ones (PREDICTION_ORIGIN_ITERS)
+            s0, _ = solve_states(prob, np.zeros(0), W.s0, max_iter=PREDICTION_ORIGIN_ITERS)
         else:
             s0 = corrected_states(prob, np.zeros(0), _measured(W))
         yhat, X = pred.predict(W, s0, np.zeros((1, 0)))
