@@ -75,11 +75,12 @@ VISIBLE = 0.2
 """The diagnosis' own held-out margin (``pend_id.diagnosis.candidates.HELDOUT_MARGIN``)."""
 
 
-def visibility(runs, truth, horizon_s=None):
+def visibility(runs, truth, horizon_s=None, states='smoothed'):
     """Fraction of the held-out H-step prediction error of ``utfpr2022`` at the true actuator gain
     that adding the hidden effect at its true parameters removes (None for "none" and the encoder,
     which is not a dynamic effect). Uses diagnose's session settings (``horizon_s``: its
-    ``--horizon-s``, default the session's)."""
+    ``--horizon-s``, default the session's; ``states``: where its windows start, see
+    :data:`pend_id.diagnosis.session.STATES`)."""
     from pend_plant.effects import make_effect
     from pend_plant.model import load_model
     from pend_id.diagnosis.session import HORIZON_S, Session
@@ -88,7 +89,7 @@ def visibility(runs, truth, horizon_s=None):
         return None
     base = load_model(MODEL).with_params({'actuator.gain': truth['gain']})
     true = base.with_effects(make_effect(eff, **{k.split('.', 1)[1]: v for k, v in truth['params'].items()}))
-    s = Session(runs, horizon_s=horizon_s or HORIZON_S)
+    s = Session(runs, horizon_s=horizon_s or HORIZON_S, states=states)
     s.set_weights_from(base)
     a, b = s.prediction(base), s.prediction(true)
     return None if a is None or a['sse'] <= 0 else float(1.0 - b['sse'] / a['sse'])
@@ -157,7 +158,7 @@ def evaluate(folder, truth, *, do_fit=True, progress=None, horizon_s=None, state
         rec['size_err'] = _rel(est[sp], truth['params'][sp]) if sp in est else None
         rec['gain_est'] = gain
     rec['gain_err'] = None if rec['gain_est'] is None else _rel(rec['gain_est'], truth['gain'])
-    rec['oracle_gain'] = visibility(runs, truth, horizon_s)
+    rec['oracle_gain'] = visibility(runs, truth, horizon_s, states if states == 'refitted' else 'smoothed')
     rec['evaluate_s'] = time.perf_counter() - t0
     return rec
 
@@ -331,7 +332,8 @@ def parser():
     p.add_argument('--horizon-s', type=float, metavar='S',
                    help="diagnose's --horizon-s (estimation window and prediction horizon; default its 0.25 s)")
     p.add_argument('--states', choices=STATES, default='smoothed',
-                   help="where diagnose's windows start from (default 'smoothed', its method; 'estimated': "
+                   help="where diagnose's windows start from (default 'smoothed', its method; 'refitted': "
+                        "each prediction window's origin fitted on its lookback, a trial; 'estimated': "
                         "each window's origin a free unknown, the first release's, as an ablation)")
     p.add_argument('--add-visibility', metavar='RESULTS',
                    help='only add oracle_gain (see visibility) to the records of a results JSON made '

@@ -66,3 +66,18 @@ def test_campaign_slice(effect, generator, seed, cache):
     ho = rec['fit_heldout_fit_pct']
     before, after = _heldout_error(ho['before']), _heldout_error(ho['after'])
     assert after <= (1.0 - HELDOUT_DROP) * before, f'{what}; held-out error {before:.1f} -> {after:.1f}'
+
+
+def test_with_refitted_prediction_origins_the_true_pivot_stribeck_law_predicts_better(cache):
+    """Where a prediction window starts (``states='refitted'``, session.PREDICTION_ORIGIN_ITERS). The
+    main campaign's realisation pole_stribeck / hybrid / 100010 (b_s 2.7 mN m, Stribeck speed 0.022
+    rad/s, 0.71 mrad of angle noise): with the origins corrected only within the smoother's prior
+    (the default), the true law at its true size and the true actuator gain predicts the held-out
+    runs 21 % *worse* than the model without it, so no estimator can name it. Criterion fixed before
+    the change: with the origins refitted on each lookback the true law removes some of the held-out
+    error (visibility > 0)."""
+    folder = campaign.folder_of(cache, 'pole_stribeck', 100010, 'hybrid')
+    truth = realise.realise('pole_stribeck', 100010, folder, 'hybrid')
+    from pend_id.data import THESIS_ANGLE_LIMIT_PCT, load_runs, select
+    gain = campaign.visibility(select(load_runs(folder), THESIS_ANGLE_LIMIT_PCT), truth, states='refitted')
+    assert gain > 0.0, f'the true law changes the held-out error by {-100 * gain:+.0f} %'

@@ -133,6 +133,7 @@ def diagnose(runs, model, *, horizon_s=HORIZON_S, dt=2.5e-3, include=None, exclu
     ``needed`` is True when the best candidate is worth adding (see :mod:`.candidates`).
     ``nominal_values``: also rank "this nominal value is wrong" candidates (:mod:`.nominal`).
     ``exclude_inconsistent``: leave out the runs the command does not explain (``consistency``).
+    ``states``: where the windows start (:data:`.session.STATES`).
     """
     t0 = time.perf_counter()
     model = load_model(model)
@@ -226,18 +227,19 @@ def _with_added(model, effect_specs):
 
 
 def fit(runs, model, add=(), *, horizon_s=HORIZON_S, dt=2.5e-3, progress=None, session=None, out=None,
-        exclude_inconsistent=False):
+        exclude_inconsistent=False, states='smoothed'):
     """Re-estimate the free parameters of ``model`` plus the effects ``add`` (ids); report the
     held-out H-step fit before (model as given, its free parameters refitted) and after.
 
     Each added effect starts from the best point of its grid (found on the estimation data).
     ``out``: path of a model YAML to write (loadable by plant_sim and the tuning tools).
-    ``exclude_inconsistent``: leave out the runs the command does not explain.
+    ``exclude_inconsistent``: leave out the runs the command does not explain. ``states``: where
+    the windows start (:data:`.session.STATES`).
     """
     t0 = time.perf_counter()
     model = load_model(model)
     check, runs = screen_runs(runs, model, exclude_inconsistent) if session is None else ({'checked': False}, runs)
-    s = session or Session(runs, horizon_s=horizon_s, dt=dt, progress=progress)
+    s = session or Session(runs, horizon_s=horizon_s, dt=dt, progress=progress, states=states)
     before, before_val = _base(s, model)
     current = before
     scales = cand.data_scales(before.model, s.est_runs)
@@ -294,16 +296,16 @@ def save_model(model, path, result):
 
 
 def ladder(runs, model, *, horizon_s=HORIZON_S, dt=2.5e-3, max_steps=4, include=None, progress=None,
-           min_gain=cand.HELDOUT_MARGIN, exclude_inconsistent=False):
+           min_gain=cand.HELDOUT_MARGIN, exclude_inconsistent=False, states='smoothed'):
     """Add the best effect, refit everything free, repeat while the held-out error falls.
 
     Returns steps [{effect (None for the start), fit_pct (held-out, H-step), params, ...}], the
-    final model under ``_model``.
+    final model under ``_model``. ``states``: where the windows start (:data:`.session.STATES`).
     """
     t0 = time.perf_counter()
     model = load_model(model)
     check, runs = screen_runs(runs, model, exclude_inconsistent)
-    s = Session(runs, horizon_s=horizon_s, dt=dt, progress=progress)
+    s = Session(runs, horizon_s=horizon_s, dt=dt, progress=progress, states=states)
     current, val = _base(s, model)
     steps = [{'effect': None, 'fit_pct': val['fit_pct'] if val else None,
               'fit_pct_by_horizon': _fits(s, current.model, HORIZONS_S, 'val'),

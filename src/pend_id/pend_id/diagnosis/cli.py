@@ -43,6 +43,10 @@ def _options(p, horizon=True):
         p.add_argument('--horizon-s', type=float, default=None, metavar='S',
                        help='estimation window and main prediction horizon, s (default 0.25)')
     p.add_argument('--dt', type=float, default=2.5e-3, help="estimator's RK4 step, s (divides Ts)")
+    p.add_argument('--states', choices=('smoothed', 'refitted'), default='smoothed',
+                   help="where prediction windows start: 'smoothed' (default) the smoothed measured "
+                        "state corrected within its uncertainty; 'refitted' that state refitted on the "
+                        "window's lookback, a trial (docs/diagnosis.md; about five times slower)")
     _exclude_option(p)
 
 
@@ -90,7 +94,7 @@ def _runs(args):
 
 def _kw(args):
     from .session import HORIZON_S
-    return {'horizon_s': args.horizon_s or HORIZON_S, 'dt': args.dt}
+    return {'horizon_s': args.horizon_s or HORIZON_S, 'dt': args.dt, 'states': args.states}
 
 
 def _write_json(args, result):

@@ -30,10 +30,10 @@ HORIZON_S = 0.25
 LOOKBACK_S = 0.2
 """State-estimation span before each prediction origin, s."""
 PREDICTION_ORIGIN_ITERS = 10
-"""Levenberg-Marquardt steps of each prediction window's origin, a free unknown fitted on the
-window's lookback and started from the smoothed state (:meth:`Session.prediction`).
+"""``states='refitted'``: Levenberg-Marquardt steps of each prediction window's origin, a free
+unknown fitted on the window's lookback and started from the smoothed state (:meth:`Session.prediction`).
 
-Why free here while the estimation windows keep the smoothed origins corrected within their prior:
+Why free there while the estimation windows keep the smoothed origins corrected within their prior:
 a prediction is scored only after its lookback, so an origin fitted there cannot absorb the error
 being scored, and the model in hand must be allowed its own best start. A model with dry friction
 at the pivot is discontinuous in its start (the pole sticks at a reversal or slides through it),
@@ -42,13 +42,17 @@ wrong side: on the campaign's two pivot-Stribeck misses the true law then predic
 runs 21 % worse than the nominal model (hybrid seed 100010) and removed only 33 % of the error
 (PyBullet 100005); with free origins 23 % and 53 %. The model without friction is scored within
 1 % of where it was. Started from the smoothed state, ten steps suffice (three do not: 100010's
-true law -31 %); the continuation of :func:`.estimate.initial_states` is not needed."""
+true law -31 %); the continuation of :func:`.estimate.initial_states` is not needed. Not the
+default: its campaign (docs/diagnosis.md, "Prediction origins fitted on the lookback") did not
+finish, and ``diagnose`` takes about five times as long."""
 
 
-STATES = ('smoothed', 'estimated', 'measured')
+STATES = ('smoothed', 'refitted', 'estimated', 'measured')
 """Where windows start: ``smoothed`` measured states corrected within their uncertainty (the
-method); ``estimated``: every window's state a free unknown (the first release's method, kept as
-an ablation); ``measured``: positions and forward-difference rates as logged (the naive ablation)."""
+method); ``refitted``: estimation windows as ``smoothed``, each prediction window's origin a free
+unknown fitted on its lookback from the smoothed state (:data:`PREDICTION_ORIGIN_ITERS`; a trial);
+``estimated``: every window's state a free unknown (the first release's method, kept as an
+ablation); ``measured``: positions and forward-difference rates as logged (the naive ablation)."""
 
 
 def split_runs(runs, holdout=True):
@@ -133,7 +137,8 @@ class Session:
             raise ValueError('no runs')
         if states not in STATES:
             raise ValueError(f"states must be one of {', '.join(STATES)}, not {states!r}")
-        self.smoothed = states == 'smoothed'
+        self.smoothed = states in ('smoothed', 'refitted')
+        self.refit_origins = states == 'refitted'
         self.timing = timing
         nuisance = (states == 'estimated') if nuisance is None else nuisance
         self.runs = list(runs)
@@ -330,10 +335,10 @@ class Session:
         if self.weights is None:
             self.set_weights_from(model)
         pred = Predictor(model, (), dt=self.dt)
-        prob = Problem(pred, W, self.weights, np.zeros(0), nuisance=self.nuisance or self.smoothed)
+        prob = Problem(pred, W, self.weights, np.zeros(0), nuisance=self.nuisance or self.refit_origins)
         if self.nuisance:
             s0, _ = initial_states(prob, np.zeros(0), W.s0)
-        elif self.smoothed:   # free origins on the lookback, from the smoothed ones (PREDICTION_ORIGIN_ITERS)
+        elif self.refit_origins:   # free origins on the lookback, from the smoothed ones (PREDICTION_ORIGIN_ITERS)
             s0, _ = solve_states(prob, np.zeros(0), W.s0, max_iter=PREDICTION_ORIGIN_ITERS)
         else:
             s0 = corrected_states(prob, np.zeros(0), _measured(W))
