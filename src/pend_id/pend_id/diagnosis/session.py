@@ -40,11 +40,11 @@ at the pivot is discontinuous in its start (the pole sticks at a reversal or sli
 and with angle noise beside the friction band the prior-bounded linear correction leaves it on the
 wrong side: on the campaign's two pivot-Stribeck misses the true law then predicted the held-out
 runs 21 % worse than the nominal model (hybrid seed 100010) and removed only 33 % of the error
-(PyBullet 100005); with free origins 23 % and 53 %. The model without friction is scored within
-1 % of where it was. Started from the smoothed state, ten steps suffice (three do not: 100010's
-true law -31 %); the continuation of :func:`.estimate.initial_states` is not needed. Not the
-default: its campaign (docs/diagnosis.md, "Prediction origins fitted on the lookback") did not
-finish, and ``diagnose`` takes about five times as long."""
+(PyBullet 100005); with free origins 23 % and 53 % (on 100010 the model without friction scores
+within 1 % of where it was). Started from the smoothed state, ten steps suffice (three do not:
+100010's true law -31 %); the continuation of :func:`.estimate.initial_states` is not needed. Not
+the default: its campaign run (docs/diagnosis.md, "Prediction origins refitted on the lookback")
+stopped after 105 of 150 realisations, and ``diagnose`` takes about five times as long."""
 
 
 STATES = ('smoothed', 'refitted', 'estimated', 'measured')
