@@ -158,6 +158,8 @@ def evaluate(folder, truth, *, do_fit=True, progress=None, horizon_s=None, state
         rec['size_err'] = _rel(est[sp], truth['params'][sp]) if sp in est else None
         rec['gain_est'] = gain
     rec['gain_err'] = None if rec['gain_est'] is None else _rel(rec['gain_est'], truth['gain'])
+    # scored from the prediction origins diagnose used; an 'estimated' run keeps the smoothed ones,
+    # as its stored results (diagnosis_campaign_states_estimated*.json) were scored
     rec['oracle_gain'] = visibility(runs, truth, horizon_s, states if states == 'refitted' else 'smoothed')
     rec['evaluate_s'] = time.perf_counter() - t0
     return rec

@@ -21,6 +21,7 @@ import os
 import pytest
 
 from labsim import campaign, realise
+from pend_id.data import THESIS_ANGLE_LIMIT_PCT, load_runs, select
 
 SIZE_TOL = 0.25
 HELDOUT_DROP = 0.20
@@ -78,6 +79,5 @@ def test_with_refitted_prediction_origins_the_true_pivot_stribeck_law_predicts_b
     error (visibility > 0)."""
     folder = campaign.folder_of(cache, 'pole_stribeck', 100010, 'hybrid')
     truth = realise.realise('pole_stribeck', 100010, folder, 'hybrid')
-    from pend_id.data import THESIS_ANGLE_LIMIT_PCT, load_runs, select
     gain = campaign.visibility(select(load_runs(folder), THESIS_ANGLE_LIMIT_PCT), truth, states='refitted')
     assert gain > 0.0, f'the true law changes the held-out error by {-100 * gain:+.0f} %'
