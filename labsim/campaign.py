@@ -245,18 +245,20 @@ def table(summary):
     return '\n'.join(lines)
 
 
-def run_pool(task, tasks, jobs, out, config, summarise, line):
+def run_pool(task, tasks, jobs, out, config, summarise, line, done=(), elapsed_s=0.0):
     """Run ``task`` over ``tasks`` on ``jobs`` worker processes, writing the results JSON (config,
     summary, records) to ``out`` after every record and printing one progress ``line(rec)`` per
-    record (a record with ``error`` prints the error). Returns the final results dict."""
+    record (a record with ``error`` prints the error). ``done``: records of an earlier run kept as
+    they are (their ``elapsed_s`` added to this run's). Returns the final results dict."""
     if jobs > 1:     # one core per worker: numba's own threads would only fight over the 2 cores
         os.environ.setdefault('NUMBA_NUM_THREADS', '1')
     t0 = time.perf_counter()
-    records = []
+    records = list(done)
+    planned = len(tasks) + len(records)
 
     def save():
-        res = {'config': config, 'elapsed_s': time.perf_counter() - t0, 'done': len(records),
-               'planned': len(tasks), 'summary': summarise(records), 'records': records}
+        res = {'config': config, 'elapsed_s': elapsed_s + time.perf_counter() - t0, 'done': len(records),
+               'planned': planned, 'summary': summarise(records), 'records': records}
         tmp = Path(out + '.tmp')
         tmp.write_text(json.dumps(res, indent=1, default=float))
         os.replace(tmp, out)
@@ -272,7 +274,7 @@ def run_pool(task, tasks, jobs, out, config, summarise, line):
             records.append(rec)
             save()
             what = ('ERROR ' + rec['error']) if 'error' in rec else line(rec)
-            print(f'[{len(records)}/{len(tasks)} {time.perf_counter() - t0:7.0f} s] {rec["effect"]:20s} '
+            print(f'[{len(records)}/{planned} {time.perf_counter() - t0:7.0f} s] {rec["effect"]:20s} '
                   f'{rec["generator"]:6s} seed {rec["seed"]}: {what}', flush=True)
     finally:
         if pool is not None:
@@ -337,6 +339,9 @@ def parser():
                    help="where diagnose's windows start from (default 'smoothed', its method; 'refitted': "
                         "each prediction window's origin fitted on its lookback, a trial; 'estimated': "
                         "each window's origin a free unknown, the first release's, as an ablation)")
+    p.add_argument('--resume', metavar='RESULTS',
+                   help='keep the records of an interrupted run (its results JSON, same --n, --effects, '
+                        '--seed, --states, --horizon-s and --no-fit) and run only the realisations it lacks')
     p.add_argument('--add-visibility', metavar='RESULTS',
                    help='only add oracle_gain (see visibility) to the records of a results JSON made '
                         'before it existed, from the cached data, and print the table')
@@ -364,15 +369,23 @@ def main(argv=None):
     config = {'n': a.n, 'effects': a.effects, 'seed': a.seed, 'jobs': a.jobs, 'model': MODEL,
               'fit': not a.no_fit, 'cache': a.cache, 'cache_version': CACHE_VERSION, 'horizon_s': a.horizon_s,
               'states': a.states}
-    print(f'campaign: {len(tasks)} realisations ({a.n} x {len(a.effects)} cases), {a.jobs} jobs, '
-          f'cache {a.cache}', flush=True)
+    done, elapsed = [], 0.0
+    if a.resume:
+        done, elapsed = _resumed(a.resume, config)
+        config['resumed'] = {'from': a.resume, 'records_kept': len(done), 'at_commit': _commit(),
+                             'earlier': {k: v for k, v in json.loads(Path(a.resume).read_text())['config'].items()
+                                         if k in ('note', 'resumed')}}
+        have = {(r['effect'], r['seed'], r['generator']) for r in done}
+        tasks = [t for t in tasks if t[:3] not in have]
+    print(f'campaign: {len(tasks)} realisations ({a.n} x {len(a.effects)} cases{", " + str(len(done)) + " kept" if done else ""}), '
+          f'{a.jobs} jobs, cache {a.cache}', flush=True)
 
     def line(rec):
         if rec['effect'] == 'none':
             return f'needed={rec["needed"]} best={rec["best"]}'
         se = '-' if rec.get('size_err') is None else f'{100 * rec["size_err"]:.0f}%'
         return f'top1={rec["top1"]} best={rec["best"]} size err {se}'
-    res = run_pool(_task, tasks, a.jobs, a.out, config, summarise, line)
+    res = run_pool(_task, tasks, a.jobs, a.out, config, summarise, line, done=done, elapsed_s=elapsed)
     print(table(res['summary']))
     rd = sum(s['redraws'] for s in res['summary'].values())
     nd = sum(s['n'] for s in res['summary'].values())
@@ -382,15 +395,41 @@ def main(argv=None):
     return 0
 
 
-def _redo_errors(path, also=()):
+RESUME_KEYS = ('n', 'effects', 'seed', 'fit', 'horizon_s', 'states')
+"""What a resumed run must share with the run it continues (the draws and the method)."""
+
+
+def _resumed(path, config):
+    """(records kept, their run's elapsed s) of an earlier results JSON, refused with the reason
+    when it was another campaign (:data:`RESUME_KEYS`). Records with an error are run again."""
+    try:
+        res = json.loads(Path(path).read_text())
+    except (OSError, ValueError) as e:
+        raise SystemExit(f'--resume {path}: cannot read it ({e})')
+    cfg = res.get('config', {})
+    diff = [f'{k} {cfg.get(k, "smoothed" if k == "states" else None)!r} there, {config[k]!r} here'
+            for k in RESUME_KEYS if cfg.get(k, 'smoothed' if k == 'states' else None) != config[k]]
+    if diff:
+        raise SystemExit(f'--resume {path}: another campaign ({"; ".join(diff)})')
+    planned = {(e, s, g) for e, s, g in plan(config['effects'], config['n'], config['seed'])}
+    kept = [r for r in res.get('records', []) if 'error' not in r
+            and (r['effect'], r['seed'], r['generator']) in planned]
+    return kept, float(res.get('elapsed_s', 0.0))
+
+
+def _commit():
     import subprocess
+    try:
+        return subprocess.run(['git', 'rev-parse', '--short', 'HEAD'], capture_output=True, text=True,
+                              cwd=Path(__file__).resolve().parent, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return 'unknown'
+
+
+def _redo_errors(path, also=()):
     res = json.loads(Path(path).read_text())
     cfg = res['config']
-    try:
-        commit = subprocess.run(['git', 'rev-parse', '--short', 'HEAD'], capture_output=True, text=True,
-                                cwd=Path(__file__).resolve().parent, check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        commit = 'unknown'
+    commit = _commit()
     redone = []
     for i, rec in enumerate(res['records']):
         if 'error' not in rec and f'{rec["effect"]}:{rec["generator"]}:{rec["seed"]}' not in also:

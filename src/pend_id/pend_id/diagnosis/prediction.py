@@ -70,6 +70,18 @@ class Windows:
     def n(self):
         return self.y.shape[1] - 1
 
+    def head(self, k):
+        """These windows cut after their first ``k`` sample periods (the commands and samples
+        beyond dropped): what fitting an origin on its lookback needs, when simulating the
+        horizon the fit never looks at would only cost time. The model is causal, so a cut
+        window's predictions are the first ``k + 1`` samples of the whole one's."""
+        k = int(k)
+        if k >= self.n:
+            return self
+        return Windows(self.u[:, :KPRE + k], self.y[:, :k + 1], self.fit_mask[:, :k + 1],
+                       self.eval_mask[:, :k + 1], self.s0, self.run, self.start, self.Ts, self.lookback,
+                       self.names, self.smoothed, self.s0_std)
+
     def subset(self, idx):
         idx = np.asarray(idx)
         return Windows(self.u[idx], self.y[idx], self.fit_mask[idx], self.eval_mask[idx],

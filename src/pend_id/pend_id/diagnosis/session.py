@@ -21,7 +21,7 @@ from pend_plant.model import load_model
 
 from ..identification.metrics import fit_pct
 from .estimate import Problem, corrected_states, initial_states, solve, solve_states
-from .prediction import Predictor, make_windows
+from .prediction import SIDE_SAMPLES, Predictor, make_windows
 
 HORIZONS_S = (0.05, 0.2, 0.5)
 HORIZON_S = 0.25
@@ -335,7 +335,10 @@ class Session:
         if self.weights is None:
             self.set_weights_from(model)
         pred = Predictor(model, (), dt=self.dt)
-        prob = Problem(pred, W, self.weights, np.zeros(0), nuisance=self.nuisance or self.refit_origins)
+        # The origins are fitted on the lookback alone, so the horizon is not simulated there (the
+        # free origins of 'estimated' keep whole windows: its continuation's stages follow their length).
+        Wo = W.head(max(W.lookback, SIDE_SAMPLES)) if W.lookback > 0 and not self.nuisance else W
+        prob = Problem(pred, Wo, self.weights, np.zeros(0), nuisance=self.nuisance or self.refit_origins)
         if self.nuisance:
             s0, _ = initial_states(prob, np.zeros(0), W.s0)
         elif self.refit_origins:   # free origins on the lookback, from the smoothed ones (PREDICTION_ORIGIN_ITERS)
