@@ -9,7 +9,9 @@ Also times one ``diagnose`` (the ladder's first step alone) on the same data. Go
 ladder under 60 s, ``diagnose`` under 20 s on the project's 2-core machine.
 
     python bench/diagnose.py
+    python bench/diagnose.py --states refitted     # where the prediction windows start (diagnose's --states)
 """
+import argparse
 import os
 import sys
 import time
@@ -22,10 +24,14 @@ from pend_plant.effects import make_effect  # noqa: E402
 from pend_plant.model import load_model  # noqa: E402
 
 from pend_id.diagnosis import api, synthetic  # noqa: E402
-from pend_id.diagnosis.session import Session  # noqa: E402
+from pend_id.diagnosis.session import DEFAULT_STATES, STATES, Session  # noqa: E402
 
 
-def main():
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    p.add_argument('--states', choices=STATES, default=DEFAULT_STATES,
+                   help=f"diagnose's and the ladder's --states (default {DEFAULT_STATES!r}, theirs)")
+    states = p.parse_args(argv).states
     nominal = load_model('utfpr2022')
     true = nominal.with_effects(make_effect('cart_coulomb', b_c=0.8), make_effect('pole_viscous', b_v=3e-3))
     runs = synthetic.experiments(true, 3, 20.0, seed=100)
@@ -39,12 +45,12 @@ def main():
     t_base = time.perf_counter() - t0
     print(f'baseline: fit of the free actuator gain: {t_base:.2f} s, {s.n_sim} simulations')
     t0 = time.perf_counter()
-    d = api.diagnose(runs, nominal)
+    d = api.diagnose(runs, nominal, states=states)
     t_d = time.perf_counter() - t0
-    print(f'diagnose: {t_d:.1f} s, {d["n_simulations"]} simulations, {t_d / t_base:.1f} x the baseline fit '
+    print(f'diagnose (--states {states}): {t_d:.1f} s, {d["n_simulations"]} simulations, {t_d / t_base:.1f} x the baseline fit '
           f'({"under" if t_d < 20 else "OVER"} the 20 s goal); best: {d["best"]}')
     t0 = time.perf_counter()
-    lad = api.ladder(runs, nominal, progress=lambda m: print('  ' + m, file=sys.stderr, flush=True))
+    lad = api.ladder(runs, nominal, states=states, progress=lambda m: print('  ' + m, file=sys.stderr, flush=True))
     t = time.perf_counter() - t0
     for st in lad['steps']:
         print(f'  {str(st["effect"]):16s} held-out fit x {st["fit_pct"]["x"]:6.2f} %  theta {st["fit_pct"]["theta"]:6.2f} %')

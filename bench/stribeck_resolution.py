@@ -35,7 +35,7 @@ VARIANTS = {  # name: (pole encoder counts per rev multiplier, keep the drawn no
 }
 
 
-def oracle(name, seed, root, generator='hybrid', diagnose=False, states='smoothed'):
+def oracle(name, seed, root, generator='hybrid', diagnose=False, states=None):
     from labsim import campaign, lab, realise
     from pend_id.data import THESIS_ANGLE_LIMIT_PCT, load_runs, select
     finer, noisy = VARIANTS[name]
@@ -52,20 +52,20 @@ def oracle(name, seed, root, generator='hybrid', diagnose=False, states='smoothe
     truth = realise.realise('pole_stribeck', seed, folder, generator)
     runs = select(load_runs(folder), THESIS_ANGLE_LIMIT_PCT)
     rec = campaign.evaluate(folder, truth, do_fit=False, states=states) if diagnose else None
-    return name, truth, campaign.visibility(runs, truth), rec
+    return name, truth, campaign.visibility(runs, truth, states=states), rec
 
 
 def main(argv=None):
-    from pend_id.diagnosis.session import STATES
+    from pend_id.diagnosis.session import DEFAULT_STATES, STATES
     ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     ap.add_argument('--seed', type=int, default=100010, help='realisation seed (default 100010)')
     ap.add_argument('--generator', choices=['hybrid', 'bullet'], default='hybrid',
                     help='the engine that makes the data (default hybrid, as in the campaign for 100010)')
     ap.add_argument('--diagnose', action='store_true',
                     help='also run diagnose on each variant, as the campaign does (a minute or two more each)')
-    ap.add_argument('--states', choices=STATES, default='smoothed',
-                    help="with --diagnose: where its windows start from (default 'smoothed', diagnose's own; "
-                         "'estimated' fits each window's origin freely)")
+    ap.add_argument('--states', choices=STATES, default=DEFAULT_STATES,
+                    help=f"where the windows start from, for the oracle and --diagnose (default "
+                         f"{DEFAULT_STATES!r}, diagnose's own; 'estimated' fits each window's origin freely)")
     ap.add_argument('--jobs', type=int, default=2, help='worker processes (default 2)')
     args = ap.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix='stribeck_resolution_') as root, \

@@ -75,15 +75,16 @@ VISIBLE = 0.2
 """The diagnosis' own held-out margin (``pend_id.diagnosis.candidates.HELDOUT_MARGIN``)."""
 
 
-def visibility(runs, truth, horizon_s=None, states='smoothed'):
+def visibility(runs, truth, horizon_s=None, states=None):
     """Fraction of the held-out H-step prediction error of ``utfpr2022`` at the true actuator gain
     that adding the hidden effect at its true parameters removes (None for "none" and the encoder,
     which is not a dynamic effect). Uses diagnose's session settings (``horizon_s``: its
     ``--horizon-s``, default the session's; ``states``: where its windows start, see
-    :data:`pend_id.diagnosis.session.STATES`)."""
+    :data:`pend_id.diagnosis.session.STATES`, default diagnose's own)."""
     from pend_plant.effects import make_effect
     from pend_plant.model import load_model
-    from pend_id.diagnosis.session import HORIZON_S, Session
+    from pend_id.diagnosis.session import DEFAULT_STATES, HORIZON_S, Session
+    states = states or DEFAULT_STATES
     eff = truth['effect']
     if eff in ('none', 'encoder_quantization'):
         return None
@@ -95,15 +96,16 @@ def visibility(runs, truth, horizon_s=None, states='smoothed'):
     return None if a is None or a['sse'] <= 0 else float(1.0 - b['sse'] / a['sse'])
 
 
-def evaluate(folder, truth, *, do_fit=True, progress=None, horizon_s=None, states='smoothed'):
+def evaluate(folder, truth, *, do_fit=True, progress=None, horizon_s=None, states=None):
     """Diagnose the realisation in ``folder`` (and fit the named effect); the record of scores.
     ``horizon_s``: diagnose's ``--horizon-s`` (default its own); ``states``: where the prediction
     windows start from (:data:`pend_id.diagnosis.session.STATES`, default diagnose's own)."""
     from pend_id.data import THESIS_ANGLE_LIMIT_PCT, load_runs, select
     from pend_id.diagnosis import api
-    from pend_id.diagnosis.session import HORIZON_S
+    from pend_id.diagnosis.session import DEFAULT_STATES, HORIZON_S
 
     horizon_s = horizon_s or HORIZON_S
+    states = states or DEFAULT_STATES
     runs = select(load_runs(folder), THESIS_ANGLE_LIMIT_PCT)
     t0 = time.perf_counter()
     res = api.diagnose(runs, MODEL, progress=progress, horizon_s=horizon_s, states=states)
@@ -325,7 +327,7 @@ def common_args(p, out):
 
 
 def parser():
-    from pend_id.diagnosis.session import STATES
+    from pend_id.diagnosis.session import DEFAULT_STATES, STATES
     p = argparse.ArgumentParser(description=__doc__.split('\n\n')[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument('--n', type=int, default=10, help='realisations per effect (default 10)')
@@ -335,10 +337,11 @@ def parser():
     p.add_argument('--no-fit', action='store_true', help='sizes from diagnose only (faster)')
     p.add_argument('--horizon-s', type=float, metavar='S',
                    help="diagnose's --horizon-s (estimation window and prediction horizon; default its 0.25 s)")
-    p.add_argument('--states', choices=STATES, default='smoothed',
-                   help="where diagnose's windows start from (default 'smoothed', its method; 'refitted': "
-                        "each prediction window's origin fitted on its lookback, a trial; 'estimated': "
-                        "each window's origin a free unknown, the first release's, as an ablation)")
+    p.add_argument('--states', choices=STATES, default=DEFAULT_STATES,
+                   help=f"where diagnose's windows start from (default {DEFAULT_STATES!r}, its own; 'smoothed': "
+                        "smoothed measured states corrected within their uncertainty; 'refitted': each "
+                        "prediction window's origin refitted on its lookback; 'estimated': each window's "
+                        "origin a free unknown, the first release's, as an ablation)")
     p.add_argument('--resume', metavar='RESULTS',
                    help='keep the records of an interrupted run (its results JSON, same --n, --effects, '
                         '--seed, --states, --horizon-s and --no-fit) and run only the realisations it lacks')

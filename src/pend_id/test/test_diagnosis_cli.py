@@ -58,7 +58,18 @@ def test_compare_writes_fits_regimes_and_plots(data_dir, tmp_path, capsys):
     assert set(d['fit_pct_by_horizon']) == {'0.05', '0.2', '0.5'}
     assert len(d['worst_windows']) == 5
     assert (tmp_path / 'png' / 'compare_prediction.png').stat().st_size > 10000
-    assert 'residual by regime' in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert 'residual by regime' in out
+    # where the prediction windows start: the default (refitted on each lookback), said and recorded
+    assert d['states'] == 'refitted' and 'from the state fitted on the 0.2 s before each origin' in out
+
+
+def test_compare_with_the_previous_releases_origins(data_dir, tmp_path, capsys):
+    js = tmp_path / 'c.json'
+    assert main(['compare', str(data_dir), '--model', 'utfpr2022', '--angle-limit', '0', '--states',
+                 'smoothed', '--json', str(js)]) == 0
+    assert json.loads(js.read_text())['states'] == 'smoothed'
+    assert 'from the smoothed measured state at each origin' in capsys.readouterr().out
 
 
 def test_compare_closed_loop_with_a_controller(data_dir, tmp_path):

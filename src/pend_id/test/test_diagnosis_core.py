@@ -64,6 +64,32 @@ def test_windows_cover_the_runs_and_prediction_masks_hide_the_fitted_part():
     assert P.fit_mask[:, :21].all() and P.eval_mask[:, 21:].all()
 
 
+def test_an_origin_fitted_on_the_lookback_alone_is_the_one_fitted_on_whole_windows():
+    """Session.prediction fits each origin on ``Windows.head(lookback)``: the model is causal and
+    the samples after the lookback are out of that fit, so cut windows must give the whole ones'
+    first samples and the same fitted origins, to the last bit (a model with stick-slip, a delay
+    and a play, where any look past the cut would show)."""
+    from pend_id.diagnosis.estimate import corrected_states, solve_states
+    model = NOMINAL.with_effects(make_effect('pole_coulomb', b_c=2e-3), make_effect('input_delay', delay=0.02),
+                                 make_effect('belt_backlash', gap=1e-3))
+    W = make_windows(list(nominal_runs()), 0.5, lookback_s=0.2, stride_s=0.5, smoothed=True)
+    H = W.head(W.lookback)
+    assert H.n == W.lookback == 20 and W.head(W.n) is W
+    pred = Predictor(model, (), dt=2.5e-3)
+    full, _ = pred.predict(W, W.s0, np.zeros((1, 0)))
+    cut, _ = pred.predict(H, H.s0, np.zeros((1, 0)))
+    np.testing.assert_array_equal(cut, full[:, :H.n + 1])
+    w = np.array([1e3, 1e2])
+    for nuisance in (False, True):
+        a, b = (Problem(pred, V, w, np.zeros(0), nuisance=nuisance) for V in (W, H))
+        if nuisance:
+            np.testing.assert_array_equal(solve_states(a, np.zeros(0), W.s0, max_iter=4)[0],
+                                          solve_states(b, np.zeros(0), W.s0, max_iter=4)[0])
+        else:
+            np.testing.assert_array_equal(corrected_states(a, np.zeros(0), W.s0),
+                                          corrected_states(b, np.zeros(0), W.s0))
+
+
 def test_split_holds_out_every_third_run_or_the_last_30_percent():
     runs = list(nominal_runs())
     est, val = split_runs(runs)

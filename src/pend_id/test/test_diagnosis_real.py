@@ -8,6 +8,13 @@ friction or, indistinguishably on these runs, motor back-EMF), the actuator gain
 the nominal 0.262 N/%, and the held-out 0.25 s prediction fit rises by the amounts below. Runs cut
 at the thesis' 18.64 % of 180 degrees. Tolerances: b_v 15 %, gain 10 %, fits 5 points (x) and 15
 points (theta).
+
+Both window-origin rules are pinned (``states``, :data:`pend_id.diagnosis.session.STATES`):
+``smoothed`` with the criteria it has had since it was the only rule; ``refitted`` (each
+prediction window's origin refitted on its lookback) with the values its first run on these runs
+gave (session 14, docs/diagnosis.md) and the same tolerances. Its rise thresholds (> 20 points x,
+> 60 points theta) were set after that run measured 33 and 95: its start is already much better
+than the smoothed rule's, so the smoothed thresholds (40, 150) do not apply to it.
 """
 from pathlib import Path
 
@@ -23,10 +30,18 @@ ODD = {'exp02_Planilha2', 'exp03_Planilha3', 'exp04_Planilha4', 'exp05_Planilha5
        'exp14_Planilha14', 'exp16_Planilha16', 'exp17_Planilha17', 'exp18_Planilha18'}
 
 
-@pytest.fixture(scope='module')
-def ladder():
+PINS = {   # states: (start x, start theta, end x, end theta, x rise, theta rise), held-out fit %
+    'smoothed': (17.0, -265, 69.8, -59.5, 40, 150),
+    'refitted': (49.0, -71.0, 82.1, 23.8, 20, 60),
+}
+
+
+@pytest.fixture(scope='module', params=sorted(PINS))
+def ladder(request):
     runs = select(load_runs(DATA))
-    return api.ladder(runs, 'utfpr2022', exclude_inconsistent=True)
+    res = api.ladder(runs, 'utfpr2022', exclude_inconsistent=True, states=request.param)
+    res['_states'] = request.param
+    return res
 
 
 def test_runs_the_command_does_not_explain_are_left_out(ladder):
@@ -49,11 +64,12 @@ def test_real_plant_needs_viscous_cart_resistance(ladder):
 
 def test_real_plant_held_out_fit_rises(ladder):
     start, end = ladder['steps'][0]['fit_pct'], ladder['steps'][-1]['fit_pct']
-    assert start['x'] == pytest.approx(17.0, abs=5)
-    assert start['theta'] == pytest.approx(-265, abs=15)
-    assert end['x'] == pytest.approx(69.8, abs=5)
-    assert end['theta'] == pytest.approx(-59.5, abs=15)
-    assert end['x'] - start['x'] > 40 and end['theta'] - start['theta'] > 150
+    x0, th0, x1, th1, dx, dth = PINS[ladder['_states']]
+    assert start['x'] == pytest.approx(x0, abs=5)
+    assert start['theta'] == pytest.approx(th0, abs=15)
+    assert end['x'] == pytest.approx(x1, abs=5)
+    assert end['theta'] == pytest.approx(th1, abs=15)
+    assert end['x'] - start['x'] > dx and end['theta'] - start['theta'] > dth
 
 
 def test_the_black_box_is_reported_beside(ladder):

@@ -16,7 +16,7 @@ from pend_plant.model import load_model
 from . import candidates as cand
 from . import consistency, smoothing
 from .regimes import regime_table, worst_windows
-from .session import HORIZON_S, HORIZONS_S, Session
+from .session import DEFAULT_STATES, HORIZON_S, HORIZONS_S, Session
 
 
 def screen_runs(runs, model, exclude_inconsistent=False):
@@ -72,35 +72,36 @@ def _fits(session, model, horizons, which):
 
 
 def compare(runs, model, *, horizon_s=HORIZON_S, horizons=HORIZONS_S, dt=2.5e-3, progress=None, session=None,
-            exclude_inconsistent=False, blackbox=True):
+            exclude_inconsistent=False, blackbox=True, states=DEFAULT_STATES):
     """How far ``model`` is from the measurements, and where: H-step prediction fits of x and
     theta on all the data, for each horizon, the residual by regime, the worst windows; the runs
     the command does not explain (``consistency``; left out with ``exclude_inconsistent``); and
-    the black box beside the physical model on held-out runs (``blackbox``)."""
+    the black box beside the physical model on held-out runs (``blackbox``). ``states``: where the
+    windows start (:data:`.session.STATES`)."""
     t0 = time.perf_counter()
     model = load_model(model)
     check, runs = screen_runs(runs, model, exclude_inconsistent)
-    s = session or Session(runs, horizon_s=horizon_s, dt=dt, holdout=False, progress=progress)
+    s = session or Session(runs, horizon_s=horizon_s, dt=dt, holdout=False, progress=progress, states=states)
     if s.weights is None:
         s.set_weights_from(model)
     main = s.prediction(model, horizon_s, 'all')
     by_h = _fits(s, model, horizons, 'all')
-    return {'command': 'compare', 'model': model.name, 'horizon_s': horizon_s,
+    return {'command': 'compare', 'model': model.name, 'horizon_s': horizon_s, 'states': s.states,
             'fit_pct': main['fit_pct'], 'fit_pct_by_horizon': by_h,
             'regimes': regime_table(s.runs, main),
             'worst_windows': worst_windows(s.runs, main),
             'consistency': check,
-            'blackbox': _blackbox_for_compare(runs, model, horizon_s, dt, s.weights) if blackbox else None,
+            'blackbox': _blackbox_for_compare(runs, model, horizon_s, dt, s.weights, s.states) if blackbox else None,
             'n_samples': main['n_samples'], 'n_simulations': s.n_sim,
             'elapsed_s': time.perf_counter() - t0, '_prediction': main}
 
 
-def _blackbox_for_compare(runs, model, horizon_s, dt, weights):
+def _blackbox_for_compare(runs, model, horizon_s, dt, weights, states):
     """compare scores on all runs; the black box needs held-out ones: the diagnosis' split, the
     physical model with its free parameters refitted on the estimation runs like the ARMAX."""
     if len(runs) < 2 and len(runs[0].t) < 200:
         return None
-    s = Session(runs, horizon_s=horizon_s, dt=dt)
+    s = Session(runs, horizon_s=horizon_s, dt=dt, states=states)
     s.weights = weights
     fitted = s.fit(model).model
     return blackbox_beside(s, fitted, horizon_s)
@@ -127,7 +128,7 @@ def _base(session, model):
 
 def diagnose(runs, model, *, horizon_s=HORIZON_S, dt=2.5e-3, include=None, exclude=(), holdout=True,
              nuisance=None, progress=None, session=None, exclude_inconsistent=False, nominal_values=True,
-             states='smoothed'):
+             states=DEFAULT_STATES):
     """Rank the catalog's effects missing from ``model`` by the evidence of the data (best first).
 
     ``needed`` is True when the best candidate is worth adding (see :mod:`.candidates`).
@@ -150,7 +151,7 @@ def diagnose(runs, model, *, horizon_s=HORIZON_S, dt=2.5e-3, include=None, exclu
     for c in nom:
         c['beats_best_effect'] = bool(best_gain is not None and c['heldout_gain'] is not None
                                       and c['heldout_gain'] > best_gain + cand.CV_TIE)
-    return {'command': 'diagnose', 'model': model.name, 'horizon_s': horizon_s, 'needed': needed,
+    return {'command': 'diagnose', 'model': model.name, 'horizon_s': horizon_s, 'states': s.states, 'needed': needed,
             'best': ranked[0]['effect'] if needed else None,
             'candidates': [cand.public(c) for c in ranked], 'below_margin': cand.below_margin(ranked),
             'nominal_candidates': [cand.public(c) for c in nom],
@@ -227,7 +228,7 @@ def _with_added(model, effect_specs):
 
 
 def fit(runs, model, add=(), *, horizon_s=HORIZON_S, dt=2.5e-3, progress=None, session=None, out=None,
-        exclude_inconsistent=False, states='smoothed'):
+        exclude_inconsistent=False, states=DEFAULT_STATES):
     """Re-estimate the free parameters of ``model`` plus the effects ``add`` (ids); report the
     held-out H-step fit before (model as given, its free parameters refitted) and after.
 
@@ -255,7 +256,7 @@ def fit(runs, model, add=(), *, horizon_s=HORIZON_S, dt=2.5e-3, progress=None, s
             current = _refit(s, f.model.with_free(*_continuous(eid)), f.s0, eid, scales, polish=cand.NONSMOOTH,
                              scan=True)
     after_val = s.prediction(current.model)
-    res = {'command': 'fit', 'model': model.name, 'added': list(add), 'horizon_s': horizon_s,
+    res = {'command': 'fit', 'model': model.name, 'added': list(add), 'horizon_s': horizon_s, 'states': s.states,
            'before': _summary(s, before, before_val), 'after': _summary(s, current, after_val),
            'params': current.params, 'std': current.std, 'converged': current.converged,
            'message': current.message, 'consistency': check,
@@ -296,7 +297,7 @@ def save_model(model, path, result):
 
 
 def ladder(runs, model, *, horizon_s=HORIZON_S, dt=2.5e-3, max_steps=4, include=None, progress=None,
-           min_gain=cand.HELDOUT_MARGIN, exclude_inconsistent=False, states='smoothed'):
+           min_gain=cand.HELDOUT_MARGIN, exclude_inconsistent=False, states=DEFAULT_STATES):
     """Add the best effect, refit everything free, repeat while the held-out error falls.
 
     Returns steps [{effect (None for the start), fit_pct (held-out, H-step), params, ...}], the
@@ -345,7 +346,7 @@ def ladder(runs, model, *, horizon_s=HORIZON_S, dt=2.5e-3, max_steps=4, include=
                           'explanation': (f'taken out: beside {", ".join(added)} it removes only '
                                           f'{100 * gain:.0f} % of the held-out error (an effect must '
                                           f'remove {100 * min_gain:.0f} % to be added)')})
-    return {'command': 'ladder', 'model': model.name, 'horizon_s': horizon_s, 'steps': steps,
+    return {'command': 'ladder', 'model': model.name, 'horizon_s': horizon_s, 'states': s.states, 'steps': steps,
             'added': added, 'removed': [st['effect'] for st in steps if st.get('removed')],
             'final_params': current.params,
             'final_std': current.std, 'diagnoses': diagnoses, 'consistency': check,

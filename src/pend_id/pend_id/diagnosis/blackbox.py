@@ -44,7 +44,7 @@ from .session import LOOKBACK_S
 ORDERS = {'x': (4, 4, 2, 1), 'theta': (3, 3, 2, 1)}
 """ARMAX orders (na, nb, nc, nk) per output, input u: theta the thesis', x the white-box order."""
 WINDOWS = {'lookback_s': LOOKBACK_S, 'smoothed': True}
-"""How ``Session`` cuts its prediction windows by default (states='smoothed'): the same."""
+"""How ``Session`` cuts its prediction windows (states 'smoothed' and 'refitted'): the same."""
 
 
 def fit_blackbox(est_runs, orders=None):

@@ -43,11 +43,17 @@ def _options(p, horizon=True):
         p.add_argument('--horizon-s', type=float, default=None, metavar='S',
                        help='estimation window and main prediction horizon, s (default 0.25)')
     p.add_argument('--dt', type=float, default=2.5e-3, help="estimator's RK4 step, s (divides Ts)")
-    p.add_argument('--states', choices=('smoothed', 'refitted'), default='smoothed',
-                   help="where prediction windows start: 'smoothed' (default) the smoothed measured "
-                        "state corrected within its uncertainty; 'refitted' that state refitted on the "
-                        "window's lookback, a trial (docs/diagnosis.md; about five times slower)")
+    _states_option(p)
     _exclude_option(p)
+
+
+def _states_option(p):
+    from .session import DEFAULT_STATES
+    p.add_argument('--states', choices=('smoothed', 'refitted'), default=DEFAULT_STATES,
+                   help="where prediction windows start: 'refitted' the smoothed measured state "
+                        "refitted on the window's lookback; 'smoothed' that state corrected within "
+                        f"its uncertainty, the previous release's (default {DEFAULT_STATES!r}; "
+                        "docs/diagnosis.md)")
 
 
 def _exclude_option(p):
@@ -122,6 +128,7 @@ def _add_compare(p):
         p.add_argument('--horizon-s', type=float, default=None, metavar='S',
                        help='physical model: main prediction horizon, s (default 0.25)')
         p.add_argument('--dt', type=float, default=2.5e-3, help="estimator's RK4 step, s")
+        _states_option(p)
         _exclude_option(p)
     else:
         _common(p, model_required=False)
@@ -137,7 +144,11 @@ def _print_compare(res):
         for r in res['runs']:
             print(f'  {r["run"]}: x {r["fit_x_pct"]:.2f} %  theta {r["fit_theta_pct"]:.2f} %')
         return
-    print(f'{res["model"]}: k-step prediction fit (from the smoothed measured state at each origin)')
+    from .session import LOOKBACK_S
+    origin = {'smoothed': 'the smoothed measured state at each origin',
+              'refitted': f'the state fitted on the {LOOKBACK_S:g} s before each origin'}.get(res.get('states'),
+                                                                                             'each origin')
+    print(f'{res["model"]}: k-step prediction fit (from {origin})')
     for h, v in res['fit_pct_by_horizon'].items():
         print(f'  {h:>5s} s ahead: x {v["x"]:7.2f} %   theta {v["theta"]:7.2f} %')
     print('residual by regime (ratio > 1: the model does worse there):')
@@ -162,7 +173,8 @@ def _run_compare(args):
         res = api.compare_closed_loop(runs, args.model, args.controller)
     else:
         res = api.compare(runs, args.model, horizon_s=args.horizon_s or api.HORIZON_S, dt=args.dt,
-                          progress=_progress, exclude_inconsistent=args.exclude_inconsistent)
+                          progress=_progress, exclude_inconsistent=args.exclude_inconsistent,
+                          states=args.states)
         if args.plot:
             report.write_pngs(args.plot, runs, compare=res)
     _print_compare(res)
@@ -314,7 +326,7 @@ def _run_ladder(args):
     _print_blackbox(res.get('blackbox'))
     _closed_loop(args, runs, res, args.model, res['_model'])
     if args.report:
-        cmp = api.compare(runs, args.model, horizon_s=res['horizon_s'], dt=args.dt)
+        cmp = api.compare(runs, args.model, horizon_s=res['horizon_s'], dt=args.dt, states=args.states)
         report.html_report(args.report, ladder=res, compare=cmp, runs=runs)
         print(f'wrote {args.report}')
     if args.plot:

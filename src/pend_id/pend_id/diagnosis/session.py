@@ -53,6 +53,8 @@ method); ``refitted``: estimation windows as ``smoothed``, each prediction windo
 unknown fitted on its lookback from the smoothed state (:data:`PREDICTION_ORIGIN_ITERS`; a trial);
 ``estimated``: every window's state a free unknown (the first release's method, kept as an
 ablation); ``measured``: positions and forward-difference rates as logged (the naive ablation)."""
+DEFAULT_STATES = 'refitted'
+"""The :data:`STATES` rule every command and function uses unless told otherwise."""
 
 
 def split_runs(runs, holdout=True):
@@ -132,11 +134,12 @@ class Session:
     """
 
     def __init__(self, runs, *, horizon_s=0.25, dt=2.5e-3, holdout=True, nuisance=None,
-                 lookback_s=LOOKBACK_S, progress=None, states='smoothed', timing=True):
+                 lookback_s=LOOKBACK_S, progress=None, states=DEFAULT_STATES, timing=True):
         if not runs:
             raise ValueError('no runs')
         if states not in STATES:
             raise ValueError(f"states must be one of {', '.join(STATES)}, not {states!r}")
+        self.states = states
         self.smoothed = states in ('smoothed', 'refitted')
         self.refit_origins = states == 'refitted'
         self.timing = timing

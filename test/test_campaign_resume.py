@@ -1,0 +1,47 @@
+"""The campaign tool's --resume (labsim.campaign): an interrupted campaign continues where it
+stopped, and a results file of another campaign is refused with the difference. Plain pytest."""
+import json
+from pathlib import Path
+
+import pytest
+
+from labsim import campaign
+
+PARTIAL = Path(__file__).resolve().parent.parent / 'bench' / 'results' / 'diagnosis_campaign.json'
+
+
+def _one_case_campaign(tmp_path):
+    """The shipped partial run cut down to a campaign of one realisation (none, the first seed),
+    which it holds."""
+    res = json.loads(PARTIAL.read_text())
+    res['config'].update(n=1, effects=['none'])
+    (eff, seed, gen), = campaign.plan(['none'], 1, res['config']['seed'])
+    res['records'] = [r for r in res['records'] if (r['effect'], r['seed'], r['generator']) == (eff, seed, gen)]
+    assert len(res['records']) == 1
+    path = tmp_path / 'partial.json'
+    path.write_text(json.dumps(res))
+    return path, res['records'][0]
+
+
+def test_a_resumed_campaign_keeps_the_records_it_has_and_says_where_it_resumed(tmp_path, capsys):
+    path, rec = _one_case_campaign(tmp_path)
+    out = tmp_path / 'out.json'
+    assert campaign.main(['--n', '1', '--effects', 'none', '--states', 'refitted', '--no-fit', '--jobs', '1',
+                          '--cache', str(tmp_path / 'cache'), '--resume', str(path), '--out', str(out)]) == 0
+    res = json.loads(out.read_text())
+    assert res['records'] == [rec] and res['done'] == res['planned'] == 1
+    assert res['config']['resumed']['from'] == str(path) and res['config']['resumed']['records_kept'] == 1
+    earlier = json.loads(path.read_text())['config']
+    assert res['config']['resumed']['earlier'] == {k: earlier[k] for k in ('note', 'resumed') if k in earlier}
+    assert res['config']['resumed']['earlier']                    # the earlier run's own story kept
+    assert not (tmp_path / 'cache').exists()                      # nothing generated, nothing re-run
+    assert '0 realisations' in capsys.readouterr().out
+
+
+def test_resuming_another_campaign_is_refused_with_the_difference(tmp_path):
+    path, _ = _one_case_campaign(tmp_path)
+    with pytest.raises(SystemExit, match=r"states 'refitted' there, 'smoothed' here"):
+        campaign.main(['--n', '1', '--effects', 'none', '--states', 'smoothed', '--no-fit', '--jobs', '1', '--resume', str(path),
+                       '--out', str(tmp_path / 'out.json')])
+    with pytest.raises(SystemExit, match='cannot read it'):
+        campaign.main(['--n', '1', '--resume', str(tmp_path / 'missing.json'), '--out', str(tmp_path / 'o.json')])
