@@ -42,15 +42,15 @@ wrong side: on the campaign's two pivot-Stribeck misses the true law then predic
 runs 21 % worse than the nominal model (hybrid seed 100010) and removed only 33 % of the error
 (PyBullet 100005); with free origins 23 % and 53 % (on 100010 the model without friction scores
 within 1 % of where it was). Started from the smoothed state, ten steps suffice (three do not:
-100010's true law -31 %); the continuation of :func:`.estimate.initial_states` is not needed. Not
-the default: its campaign run (docs/diagnosis.md, "Prediction origins refitted on the lookback")
-stopped after 105 of 150 realisations, and ``diagnose`` takes about five times as long."""
+100010's true law -31 %); the continuation of :func:`.estimate.initial_states` is not needed. The
+default since its campaign met the criterion written before it (docs/diagnosis.md, "Prediction
+origins refitted on the lookback"); it costs ``diagnose`` about a quarter more window simulations."""
 
 
 STATES = ('smoothed', 'refitted', 'estimated', 'measured')
 """Where windows start: ``smoothed`` measured states corrected within their uncertainty (the
-method); ``refitted``: estimation windows as ``smoothed``, each prediction window's origin a free
-unknown fitted on its lookback from the smoothed state (:data:`PREDICTION_ORIGIN_ITERS`; a trial);
+previous release's method); ``refitted``: estimation windows as ``smoothed``, each prediction window's origin a free
+unknown fitted on its lookback from the smoothed state (:data:`PREDICTION_ORIGIN_ITERS`; the default);
 ``estimated``: every window's state a free unknown (the first release's method, kept as an
 ablation); ``measured``: positions and forward-difference rates as logged (the naive ablation)."""
 DEFAULT_STATES = 'refitted'
