@@ -4,8 +4,11 @@ The test creates the namespaces (``ip netns``), a veth pair between them with on
 starts ``plant_sim`` in the first and ``lqr`` in the second. DDS runs over UDP only (Fast DDS'
 shared-memory transport would bypass the network between processes of one machine), discovery
 through the other side's address (``ROS_STATIC_PEERS``). A probe in the controller's namespace
-enables the controller and watches the pole: it stays up, and the veth's packet counters show the
-traffic crossed the interface. Where namespaces are refused (no ``ip``, no CAP_NET_ADMIN) the test
+enables the controller with the pole resting upright, tilts it (plant_sim's ``initial_state``) and
+watches the pole: it stays up, and the veth's packet counters show the traffic crossed the
+interface. (Started tilted, the pole fell under the disabled controller's zero commands whenever
+discovery across the namespaces took longer than the fall, and enable was then refused: a race,
+not a result.) Where namespaces are refused (no ``ip``, no CAP_NET_ADMIN) the test
 is skipped with the reason.
 """
 import json
@@ -23,7 +26,10 @@ PROBE = textwrap.dedent('''
     import json, math, sys, time
     import rclpy
     from sensor_msgs.msg import JointState
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
     from std_srvs.srv import SetBool
+    TILTED = [0.433, 0.0, 0.02, 0.0]
     rclpy.init()
     node = rclpy.create_node('netns_probe')
     states = []
@@ -34,16 +40,25 @@ PROBE = textwrap.dedent('''
             rclpy.spin_once(node, timeout_sec=0.05)
         return cond()
     ok = spin_until(lambda: len(states) > 5, 120)
-    client = node.create_client(SetBool, '/lqr/enable')
-    ok = ok and client.wait_for_service(timeout_sec=120)
-    enabled = False
-    if ok:
-        future = client.call_async(SetBool.Request(data=True))
+    def call(srv_type, name, request):
+        client = node.create_client(srv_type, name)
+        if not client.wait_for_service(timeout_sec=120):
+            return None
+        future = client.call_async(request)
         spin_until(future.done, 60)
-        enabled = future.done() and future.result().success
+        return future.result() if future.done() else None
+    # Enabled with the pole resting exactly upright (it stays there under the zero commands the
+    # disabled controller answers with, however long discovery across the namespaces takes), then
+    # tilted: changing plant_sim's initial_state resets the plant there.
+    answer = call(SetBool, '/lqr/enable', SetBool.Request(data=True)) if ok else None
+    enabled = bool(answer and answer.success)
+    tilt = ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=TILTED)
+    result = call(SetParameters, '/plant_sim/set_parameters',
+                  SetParameters.Request(parameters=[Parameter(name='initial_state', value=tilt)])) if enabled else None
+    tilted = bool(result and result.results[0].successful)
     n = len(states)
     spin_until(lambda: len(states) > n + 300, 180)        # 3 s of simulated time, controlled
-    print(json.dumps({'heard': ok, 'enabled': enabled, 'states': len(states) - n,
+    print(json.dumps({'heard': ok, 'enabled': enabled, 'tilted': tilted, 'states': len(states) - n,
                       'theta': [s.position[1] for s in states[n:]]}))
 ''')
 
@@ -103,7 +118,7 @@ def test_plant_and_controller_in_two_network_namespaces_keep_the_pole_up(two_hos
                                       stderr=subprocess.STDOUT))
     try:
         start(ns_a, env_a, [executable('pend_plant', 'plant_sim'), '--ros-args', '-p',
-                            'initial_state:=[0.433,0.0,0.02,0.0]', '-p', 'lockstep:=true',
+                            'initial_state:=[0.433,0.0,0.0,0.0]', '-p', 'lockstep:=true',
                             '-p', 'watchdog_timeout:=2.0'], 'plant_sim')
         start(ns_b, env_b, [executable('pend_control', 'lqr'), '--ros-args', '-p', 'q_x:=10.0',
                             '-p', 'q_theta:=100.0', '-p', 'u_max:=70.0', '-p', 'state_timeout:=5.0'], 'lqr')
@@ -120,7 +135,7 @@ def test_plant_and_controller_in_two_network_namespaces_keep_the_pole_up(two_hos
                 p.kill()
         for log in logs:
             log.close()
-    assert res['heard'] and res['enabled'], (res, (tmp_path / 'plant_sim.log').read_text())
+    assert res['heard'] and res['enabled'] and res['tilted'], (res, (tmp_path / 'plant_sim.log').read_text())
     assert res['states'] >= 300
     assert max(abs(t) for t in res['theta']) < 0.2, 'the pole fell'
     assert rx_packets(ns_a, dev_a) - rx0 > 300          # the commands came over the veth
