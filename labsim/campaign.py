@@ -374,10 +374,9 @@ def main(argv=None):
               'states': a.states}
     done, elapsed = [], 0.0
     if a.resume:
-        done, elapsed = _resumed(a.resume, config)
+        done, elapsed, earlier = _resumed(a.resume, config)
         config['resumed'] = {'from': a.resume, 'records_kept': len(done), 'at_commit': _commit(),
-                             'earlier': {k: v for k, v in json.loads(Path(a.resume).read_text())['config'].items()
-                                         if k in ('note', 'resumed')}}
+                             'earlier': {k: v for k, v in earlier.items() if k in ('note', 'resumed')}}
         have = {(r['effect'], r['seed'], r['generator']) for r in done}
         tasks = [t for t in tasks if t[:3] not in have]
     print(f'campaign: {len(tasks)} realisations ({a.n} x {len(a.effects)} cases{", " + str(len(done)) + " kept" if done else ""}), '
@@ -403,21 +402,23 @@ RESUME_KEYS = ('n', 'effects', 'seed', 'fit', 'horizon_s', 'states')
 
 
 def _resumed(path, config):
-    """(records kept, their run's elapsed s) of an earlier results JSON, refused with the reason
-    when it was another campaign (:data:`RESUME_KEYS`). Records with an error are run again."""
+    """(records kept, their run's elapsed s, its config) of an earlier results JSON, refused with
+    the reason when it was another campaign (:data:`RESUME_KEYS`). Records with an error are run
+    again."""
     try:
         res = json.loads(Path(path).read_text())
     except (OSError, ValueError) as e:
         raise SystemExit(f'--resume {path}: cannot read it ({e})')
     cfg = res.get('config', {})
-    diff = [f'{k} {cfg.get(k, "smoothed" if k == "states" else None)!r} there, {config[k]!r} here'
-            for k in RESUME_KEYS if cfg.get(k, 'smoothed' if k == 'states' else None) != config[k]]
+    # a file from before 'states' was recorded ran with the origins of then: 'smoothed'
+    there = {k: cfg.get(k, 'smoothed' if k == 'states' else None) for k in RESUME_KEYS}
+    diff = [f'{k} {there[k]!r} there, {config[k]!r} here' for k in RESUME_KEYS if there[k] != config[k]]
     if diff:
         raise SystemExit(f'--resume {path}: another campaign ({"; ".join(diff)})')
     planned = {(e, s, g) for e, s, g in plan(config['effects'], config['n'], config['seed'])}
     kept = [r for r in res.get('records', []) if 'error' not in r
             and (r['effect'], r['seed'], r['generator']) in planned]
-    return kept, float(res.get('elapsed_s', 0.0))
+    return kept, float(res.get('elapsed_s', 0.0)), cfg
 
 
 def _commit():
