@@ -310,28 +310,11 @@ def build_parser():
     return parser
 
 
-def _arm_model(spec):
-    """True if ``spec`` names a helicopter-arm model file (kind: arm)."""
-    from pend_plant.model import ModelError, load_model
-    try:
-        return load_model(spec).kind == 'arm'
-    except (ModelError, OSError, ValueError):
-        return False
-
-
 def main(argv=None):
     """Entry point of ``pend-id``; returns the exit code."""
     from .data import DataError
     from .identification.polynomial import IdentificationError
     args = build_parser().parse_args(argv)
-    if (args.command in ('compare', 'diagnose', 'fit', 'ladder') and getattr(args, 'model', None)
-            and _arm_model(args.model)):
-        # The physical-model estimator does not take the arm yet (docs/helicopter.md lists what
-        # it needs); say so instead of failing inside it.
-        print(f'pend-id: error: {args.command} --model {args.model}: the helicopter arm is not '
-              'supported by the model-based estimator yet (see docs/helicopter.md); ARX/ARMAX '
-              'work on arm runs', file=sys.stderr)
-        return 2
     try:
         return args._run(args)
     except (DataError, IdentificationError) as err:

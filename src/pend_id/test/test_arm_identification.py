@@ -146,9 +146,9 @@ def test_arm_bags_load_as_arm_runs(tmp_path):
     np.testing.assert_allclose(run.u, 6.0 + 0.01 * np.arange(40))   # u[k] answers state k
 
 
-def test_model_based_commands_refuse_the_arm_with_a_reason(tmp_path, capsys):
+def test_model_based_commands_say_why_an_arm_run_is_too_short(tmp_path, capsys):
     from pend_id.cli import main
     t = np.arange(30) * 0.1
     path = _write_csv(tmp_path / 'arm.csv', t, np.full(30, 6.0), np.full(30, 0.5))
     assert main(['compare', str(path), '--model', 'cefetmg2024']) == 2
-    assert 'not supported by the model-based estimator yet' in capsys.readouterr().err
+    assert 'too short' in capsys.readouterr().err

@@ -254,6 +254,26 @@ def fit_params(model, runs, names, starts=(), *, step_s=STEP_S, max_nfev=60):
             'converged': bool(sol.success), 'message': str(sol.message)}
 
 
+NUISANCE_SCAN = np.geomspace(0.5, 2.0, 25)
+"""Factors of the nominal thrust scanned before any fit (6 % apart): the simulation error is sharp
+in the thrust (a run near the end stop turns a 1 % error into a large one) and least squares
+started 9 % off stopped in a kink of it (none realisation 101 of tests/test_arm_diagnosis.py)."""
+
+
+def calibrate(model, runs, step_s=STEP_S):
+    """The model with its nuisance parameters scanned over :data:`NUISANCE_SCAN` and then fitted on
+    all the runs: the start every later fit begins from."""
+    names = tuple(NUISANCE)
+    best = None
+    for k in NUISANCE_SCAN:
+        m = model.with_params({n: model.get(n) * k for n in names})
+        r = _residuals(m, runs, step_s)
+        cost = float(r @ r) if np.all(np.isfinite(r)) else math.inf
+        if best is None or cost < best[0]:
+            best = (cost, m)
+    return fit_params(best[1], runs, names, step_s=step_s)['model']
+
+
 # --- held-out error -------------------------------------------------------------------------------
 def _segment(run, a, b):
     sp = None if run.setpoint is None else run.setpoint[a:b]
@@ -379,6 +399,9 @@ def diagnose(runs, model, *, include=None, exclude=(), step_s=STEP_S, progress=N
     alike, tell_apart}], 'margin'}."""
     t0 = time.monotonic()
     runs, model = check_runs(runs), arm_model(model)
+    if _baseline is None:
+        _say(progress, f'diagnose: scanning {", ".join(NUISANCE)}')
+        model = calibrate(model, runs, step_s)
     sc = data_scales(model, runs)
     names0 = _free(model)
     _say(progress, f'diagnose: {len(folds(runs))} fold(s), fitting {", ".join(names0)} for the model as it is')
@@ -442,6 +465,8 @@ def fit(runs, model, add=(), *, step_s=STEP_S, progress=None):
     """Add effects (ids, or ``id:param=value,...`` to start there), fit their parameters with the
     model's free ones and the thrust on all the runs; held-out fit before and after."""
     runs, model = check_runs(runs), arm_model(model)
+    _say(progress, f'fit: scanning {", ".join(NUISANCE)}')
+    model = calibrate(model, runs, step_s)
     effects = [_parse_add(a) for a in add]
     new = model.with_effects(*effects)
     sc = data_scales(model, runs)
@@ -470,7 +495,8 @@ def ladder(runs, model, *, max_steps=4, include=None, step_s=STEP_S, progress=No
     Steps: [{'added', 'heldout_fit_pct', 'params', 'cv_gain', 'explanation'}]; the final model
     under ``_model`` with every added parameter free (for the next step and ``--out``)."""
     runs, model = check_runs(runs), arm_model(model)
-    cur = model
+    _say(progress, f'ladder: scanning {", ".join(NUISANCE)}')
+    cur = calibrate(model, runs, step_s)
     base = cross_validate(cur, runs, _free(cur), step_s=step_s)
     steps = [{'added': None, 'heldout_fit_pct': base['fit_pct'], 'params': {}}]
     diagnoses = []

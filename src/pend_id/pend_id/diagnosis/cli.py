@@ -109,6 +109,15 @@ def _write_json(args, result):
         Path(args.json).write_text(json.dumps(jsonable(result), indent=1))
 
 
+def _arm(command, args):
+    """The helicopter arm's branch (:mod:`.arm_cli`) when ``--model`` is an arm model, else None."""
+    from .arm import is_arm
+    if not (getattr(args, 'model', None) and is_arm(args.model)):
+        return None
+    from . import arm_cli
+    return arm_cli.run(command, args, _runs(args))
+
+
 def _is_physical(spec):
     from pend_plant.model import ModelError, load_model
     try:
@@ -163,6 +172,9 @@ def _print_compare(res):
 
 
 def _run_compare(args):
+    code = _arm('compare', args)
+    if code is not None:
+        return code
     if not (args.model and _is_physical(args.model)):
         if _poly_compare is None:
             raise SystemExit('pend-id: compare needs --model with a physical model')
@@ -233,6 +245,9 @@ def _print_timing(timing):
 
 
 def _run_diagnose(args):
+    code = _arm('diagnose', args)
+    if code is not None:
+        return code
     from . import api, report
     runs = _runs(args)
     res = api.diagnose(runs, args.model, include=args.include, exclude=args.exclude, progress=_progress,
@@ -283,6 +298,9 @@ def _add_fit(p):
 
 
 def _run_fit(args):
+    code = _arm('fit', args)
+    if code is not None:
+        return code
     from . import api
     runs = _runs(args)
     res = api.fit(runs, args.model, args.add, out=args.out, progress=_progress,
@@ -314,6 +332,9 @@ def _add_ladder(p):
 
 
 def _run_ladder(args):
+    code = _arm('ladder', args)
+    if code is not None:
+        return code
     from . import api, report
     runs = _runs(args)
     res = api.ladder(runs, args.model, max_steps=args.max_steps, include=args.include,
