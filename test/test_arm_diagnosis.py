@@ -32,7 +32,10 @@ LOOK_ALIKES = {
     'pole_air_drag': ['pole_air_drag', 'pole_viscous', 'pole_coulomb'],
     'input_delay': ['input_delay', 'actuator_lag', 'pole_viscous'],
 }
-QUICK = [(e, 101) for e in LOOK_ALIKES]
+DELAY_LAG_TIE = pytest.mark.xfail(strict=True, reason=(
+    'measured: a 59 ms delay (0.6 Ts): actuator_lag removes 96.7 % of the held-out error, input_delay '
+    '96.6 %; at Ts = 0.1 s the data cannot tell them apart (reported as alike, docs/helicopter.md)'))
+QUICK = [pytest.param(e, 101, marks=DELAY_LAG_TIE) if e == 'input_delay' else (e, 101) for e in LOOK_ALIKES]
 FULL = [pytest.param(e, s, marks=pytest.mark.campaign) for e in LOOK_ALIKES for s in (101, 102, 103)]
 
 
@@ -56,6 +59,17 @@ def test_the_hidden_effect_is_named_first_among_its_look_alikes(tmp_path, effect
     truth = generator.generate(tmp_path, effect, seed)
     d = armdiag.diagnose(load_runs(tmp_path), 'cefetmg2024', include=LOOK_ALIKES[effect])
     _check(effect, truth, d)
+
+
+def test_a_delay_and_a_lag_the_data_cannot_tell_apart_are_reported_alike(tmp_path):
+    # the realisation of the xfail above: whichever comes first, the other is named beside it with
+    # the experiment that separates them
+    truth = generator.generate(tmp_path, 'input_delay', 101)
+    d = armdiag.diagnose(load_runs(tmp_path), 'cefetmg2024', include=['input_delay', 'actuator_lag'])
+    assert d['needed'] and {d['best']} | set(d['alike_best']) == {'input_delay', 'actuator_lag'}
+    assert 'logged at 10 ms or faster' in d['candidates'][0]['tell_apart']
+    delay = {c['effect']: c for c in d['candidates']}['input_delay']['params']['input_delay.delay']
+    assert delay == pytest.approx(truth['params']['input_delay.delay'], rel=0.25)
 
 
 @pytest.mark.parametrize('effect,seed', FULL)
@@ -88,9 +102,10 @@ def test_the_motor_starts_at_its_steady_state_for_the_first_voltage():
 
 def test_the_nominal_model_reproduces_its_own_simulation(tmp_path):
     # the output-error machinery against the arm's simulator: zero error from the model's own data
+    # when the run starts at rest at the trim (then the initial-state guess is exact)
     m = armdiag.arm_model('cefetmg2024').without('adc_quantization')
     op = plant_arm.trim(m)
-    u = op.voltage + 0.4 * np.sign(np.sin(np.arange(120) * 0.9))
+    u = op.voltage + 0.4 * np.sign(np.sin(np.arange(120) * 0.9)) * (np.arange(120) >= 10)
     resp = plant_arm.forced_response(m, u, x0=op.state, dt=armdiag.STEP_S)
     run = load_runs(_csv(tmp_path / 'own.csv', resp.t[:-1], u, resp.theta[:-1]))[0]
     sim = armdiag.simulate(m, run)
@@ -105,8 +120,8 @@ def _csv(path, t, u, theta):
 
 @pytest.fixture(scope='module')
 def delay_data(tmp_path_factory):
-    folder = tmp_path_factory.mktemp('arm_delay')
-    return folder, generator.generate(folder, 'input_delay', 7)
+    folder = tmp_path_factory.mktemp('arm_delay')     # 3 runs of 12 s: the commands, not the method
+    return folder, generator.generate(folder, 'input_delay', 7, runs=3, duration=12.0)
 
 
 def test_compare_diagnose_fit_ladder_on_the_command_line(delay_data, tmp_path, capsys):
@@ -115,7 +130,7 @@ def test_compare_diagnose_fit_ladder_on_the_command_line(delay_data, tmp_path, c
     assert main(['compare', str(folder), '--model', 'cefetmg2024', '--json', str(tmp_path / 'c.json'),
                  '--plot', str(tmp_path / 'plots')]) == 0
     c = json.loads((tmp_path / 'c.json').read_text())
-    assert c['plant'] == 'arm' and len(c['runs']) == 4 and c['fit_pct'] < 95
+    assert c['plant'] == 'arm' and len(c['runs']) == 3 and c['fit_pct'] < 95
     assert (tmp_path / 'plots' / 'compare_simulation.png').stat().st_size > 10000
     assert 'simulation from the recorded voltages' in capsys.readouterr().out
 

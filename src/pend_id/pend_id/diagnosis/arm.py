@@ -55,8 +55,43 @@ NOT_CANDIDATES = ('adc_quantization',)
 """A property of the sensor read from the data, not a dynamic effect (as encoder_quantization)."""
 PARSIMONY = 0.05
 """Held-out share a candidate with more parameters must remove beyond a simpler one it beats."""
+ALIKE_GAP = 0.02
+"""Candidates worth adding whose held-out gains differ by less than this look alike to the data:
+the result names them beside the best (``alike_best``) with the experiment that tells them apart.
+At Ts = 0.1 s an input delay of a fraction of a sample and a first-order lag of the same size
+remove the same error (the motor's electrical pole and the arm's resonance filter out the
+frequencies where e^(-s d) and 1/(1 + s tau) differ)."""
 MIN_SCORED_S = 3.0
 """Shortest scored stretch of a run (after SETTLE_S), s."""
+TELL_APART = {
+    frozenset(('input_delay', 'actuator_lag')):
+        'voltage steps or a sine sweep about the trim logged at 10 ms or faster: a lag attenuates the '
+        'drive as 1/sqrt(1 + (2 pi f tau)^2) and rounds the start of a step, a delay only holds it off',
+    frozenset(('pole_coulomb', 'pole_stribeck')):
+        'slow constant-rate set-point ramps: the Stribeck excess fades above eta_s, Coulomb friction stays',
+    frozenset(('pole_viscous', 'pole_air_drag')):
+        'set-point steps of several sizes: viscous damping grows with the arm rate, air drag with its square',
+    frozenset(('pole_viscous', 'pole_coulomb')):
+        'small and large set-point steps: dry friction takes the same torque off at every rate and holds '
+        'the arm where the drive is small, viscous damping grows with the rate',
+}
+"""The arm's experiments that separate pairs its data often cannot tell apart (the catalog's own
+texts speak of the cart-pole's PWM and belt)."""
+
+
+STORY = {
+    'actuator_lag': 'the ESC and the motor take time to follow the command: a first-order lag between the '
+                    'commanded and the applied voltage',
+    'input_delay': 'the command reaches the motor late: conversion, computation and the ESC update add a '
+                   'dead time',
+}
+"""The arm's story of catalog effects whose own story is the cart-pole's (PWM, belt)."""
+
+
+def tell_apart(a, b):
+    """The experiment that separates arm effects ``a`` and ``b``."""
+    return TELL_APART.get(frozenset((a, b))) or ARM_CATALOG[a].tell_apart or \
+        'an experiment exciting the two effects differently (other step sizes, rates or rests)'
 
 
 def arm_model(model):
@@ -360,7 +395,7 @@ def _explain(effect_id, params):
     units = {p.name: p.unit for p in cls.params}
     est = ', '.join(f'{k.split(".", 1)[1]} = {v:.3g} {units[k.split(".", 1)[1]]}' for k, v in params.items()
                     if k.startswith(effect_id + '.'))
-    return f'{cls.story} ({est})'
+    return f'{STORY.get(effect_id, cls.story)} ({est})'
 
 
 def candidate_ids(model, include=None, exclude=()):
@@ -436,10 +471,18 @@ def diagnose(runs, model, *, include=None, exclude=(), step_s=STEP_S, progress=N
                      converged=None, message='not refitted on all runs (not worth adding)')
             c['explanation'] = _explain(c['effect'], c['params'])
     best = ranked[0] if ranked and ranked[0]['needed'] else None
+    for c in ranked:     # look-alikes seen in the data, beside the catalog's declared ones
+        seen = [o['effect'] for o in ranked if o is not c and o['needed'] and c['needed']
+                and abs(o['cv_gain'] - c['cv_gain']) < ALIKE_GAP]
+        c['alike'] = list(dict.fromkeys(seen + c['alike']))
+        c['alike_in_data'] = seen
+        if c['alike']:
+            c['tell_apart'] = tell_apart(c['effect'], c['alike'][0])
     return {'command': 'diagnose', 'plant': 'arm', 'model': model.name, 'nuisance': list(names0),
             'settle_s': SETTLE_S, 'margin': HELDOUT_MARGIN, 'parsimony': PARSIMONY,
             'baseline': {'heldout_fit_pct': base['fit_pct'], 'heldout_sse': base['sse']},
             'candidates': ranked, 'best': best['effect'] if best else None, 'needed': best is not None,
+            'alike_best': best['alike_in_data'] if best else [],
             'elapsed_s': time.monotonic() - t0, '_baseline': base}
 
 

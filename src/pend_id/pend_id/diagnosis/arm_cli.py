@@ -166,6 +166,10 @@ def _run(command, args, runs):
         print(f'{res["model"]}: ' + (f'missing effect found: {res["best"]}' if res['needed']
                                      else 'no candidate effect is worth adding')
               + f' (held-out fit of the model as it is, thrust fitted: {res["baseline"]["heldout_fit_pct"]:.2f} %)')
+        if res['alike_best']:
+            b = res['candidates'][0]
+            print(f'  the data can hardly tell {res["best"]} from {", ".join(res["alike_best"])} (held-out gains '
+                  f'within {100 * core.ALIKE_GAP:.0f} %); tell apart by: {b["tell_apart"] or "an experiment that excites the difference"}')
         _print_candidates(res)
         if args.plot:
             os.makedirs(args.plot, exist_ok=True)
