@@ -18,6 +18,9 @@ setup(
         # data/ is a link to this package's data/)
         (os.path.join('share', PACKAGE, 'data', 'tcc_identification'),
          glob(os.path.join('data', 'tcc_identification', '*'))),
+        # generated helicopter-arm runs for the docs' arm commands (PROVENANCE.md: how, the truth)
+        (os.path.join('share', PACKAGE, 'data', 'arm_labsim_example'),
+         glob(os.path.join('data', 'arm_labsim_example', '*'))),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
