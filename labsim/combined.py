@@ -178,8 +178,9 @@ def main(argv=None):
         except ValueError as e:
             p.error(str(e))
     tasks = [(e, s, g, a.cache) for e, s, g in campaign.plan(a.pairs, a.n, a.seed)]
+    from pend_id.diagnosis.session import DEFAULT_STATES
     config = {'n': a.n, 'pairs': a.pairs, 'seed': a.seed, 'jobs': a.jobs, 'model': campaign.MODEL,
-              'cache': a.cache, 'cache_version': campaign.CACHE_VERSION}
+              'cache': a.cache, 'cache_version': campaign.CACHE_VERSION, 'states': DEFAULT_STATES}
     print(f'ladder campaign: {len(tasks)} realisations ({a.n} x {len(a.pairs)} pairs), {a.jobs} jobs, '
           f'cache {a.cache}', flush=True)
 
