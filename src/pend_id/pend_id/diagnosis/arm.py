@@ -15,6 +15,8 @@ repeat while the held-out error falls. What differs is the error measured, for a
 * the nuisance parameter is the propeller's thrust coefficient (:data:`NUISANCE`): the document
   derives it from its own linearisation (``models/cefetmg2024.yaml``), a real rig's differs, and
   every model compared is given its best thrust, so an effect is not credited for a wrong thrust.
+  The thrust is first scanned over 0.5-2 x its value and fitted on all the runs
+  (:func:`calibrate`): every later fit starts there.
 
 Held-out error: runs in three groups by position (i mod 3), each group held out in turn and the
 model fitted on the others; two runs: each in turn; one run: its last 30 %. ``cv_gain`` of a
@@ -292,7 +294,7 @@ def fit_params(model, runs, names, starts=(), *, step_s=STEP_S, max_nfev=60):
 NUISANCE_SCAN = np.geomspace(0.5, 2.0, 25)
 """Factors of the nominal thrust scanned before any fit (6 % apart): the simulation error is sharp
 in the thrust (a run near the end stop turns a 1 % error into a large one) and least squares
-started 9 % off stopped in a kink of it (none realisation 101 of tests/test_arm_diagnosis.py)."""
+started 9 % off stopped in a kink of it (none realisation 101 of test/test_arm_diagnosis.py)."""
 
 
 def calibrate(model, runs, step_s=STEP_S):
@@ -429,9 +431,10 @@ def rank(cands):
 def diagnose(runs, model, *, include=None, exclude=(), step_s=STEP_S, progress=None, _baseline=None):
     """Rank the catalog's arm effects the model lacks by the held-out error each removes.
 
-    Returns {'best', 'needed', 'baseline': {'fit_pct' held-out, 'params'}, 'candidates': ranked
-    [{effect, params, std, cv_gain, fold_gains, needed, n_params, heldout_fit_pct, explanation,
-    alike, tell_apart}], 'margin'}."""
+    Returns {'best', 'needed', 'alike_best', 'baseline': {'heldout_fit_pct', 'heldout_sse'} (the
+    model as it is, thrust fitted), 'candidates': ranked [{effect, params, std, cv_gain, fold_gains,
+    needed, n_params, heldout_fit_pct, explanation, alike, alike_in_data, tell_apart}], 'margin',
+    'parsimony', 'nuisance', 'elapsed_s'}."""
     t0 = time.monotonic()
     runs, model = check_runs(runs), arm_model(model)
     if _baseline is None:
