@@ -2,7 +2,8 @@
 data prefer another model to the truth?
 
 Data: the ladder campaign's realisations (labsim's PyBullet engine, no code shared with the
-estimator), three closed-loop runs of 20 s each (``bench/results/ladder_campaign.json``):
+estimator), three closed-loop runs of 20 s each (``bench/results/ladder_campaign_states_smoothed.json``;
+the first two are misses of the re-run with the refitted origins too, ``ladder_campaign.json``):
 ``input_delay+cart_coulomb`` seed 100004 (the ladder added an extra 2.2 ms actuator lag with the
 delay read 27.5 ms for a true 31.3 ms) and seed 100008 (only the delay, not a 0.056 N friction);
 ``actuator_lag+pole_coulomb`` seed 100005 (pivot viscous friction instead of 1.6 mN m of pivot
