@@ -7,7 +7,6 @@ those that only mean something for the cart-pole's k-step windows (``--horizon-s
 """
 import html
 import json
-import math
 import os
 import sys
 from pathlib import Path
@@ -40,10 +39,6 @@ def cartpole_options(args):
         return (f'{", ".join(given)}: cart-pole options; the arm is compared by simulation over each '
                 'whole run (docs/helicopter.md)')
     return None
-
-
-def _deg(v):
-    return f'{math.degrees(v):.2f} deg'
 
 
 def plot_runs(runs, models, path, max_runs=3):
