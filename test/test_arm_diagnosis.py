@@ -36,7 +36,8 @@ DELAY_LAG_TIE = pytest.mark.xfail(strict=True, reason=(
     'measured: a 59 ms delay (0.6 Ts): actuator_lag removes 96.7 % of the held-out error, input_delay '
     '96.6 %; at Ts = 0.1 s the data cannot tell them apart (reported as alike, docs/helicopter.md)'))
 QUICK = [pytest.param(e, 101, marks=DELAY_LAG_TIE) if e == 'input_delay' else (e, 101) for e in LOOK_ALIKES]
-FULL = [pytest.param(e, s, marks=pytest.mark.campaign) for e in LOOK_ALIKES for s in (101, 102, 103)]
+FULL = [pytest.param(e, s, marks=[pytest.mark.campaign] + ([DELAY_LAG_TIE] if (e, s) == ('input_delay', 101) else []))
+        for e in LOOK_ALIKES for s in (101, 102, 103)]
 
 
 def _check(effect, truth, d):
