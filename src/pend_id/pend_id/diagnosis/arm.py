@@ -34,9 +34,9 @@ predicted angle is clipped to the potentiometer's travel; the ADC's quantisation
 Everything is numpy in, dict out (JSON-ready; arrays for plots under keys starting with ``_``).
 Units: SI (rad, V, s, N*m); degrees only in printed text.
 """
+import itertools
 import math
 import time
-from dataclasses import replace
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -45,7 +45,9 @@ from pend_plant import arm_kernel
 from pend_plant.arm import ARM_CATALOG, ArmModel
 from pend_plant.model import load_model
 
+from ..identification.metrics import fit_pct
 from .candidates import HELDOUT_MARGIN
+from .session import _segment
 
 SETTLE_S = 2.0
 """s at the start of each run left out of every error (the unmeasured motor states settle)."""
@@ -181,12 +183,6 @@ def scored(run):
     return run.t - run.t[0] >= SETTLE_S - 1e-9
 
 
-def fit_pct(y, yhat):
-    """NRMSE fit, % (100 = perfect, 0 = no better than the mean): 100 (1 - |y - yhat| / |y - mean y|)."""
-    den = np.linalg.norm(y - np.mean(y))
-    return float(100.0 * (1.0 - np.linalg.norm(y - yhat) / den)) if den > 0 else float('nan')
-
-
 def _residuals(model, runs, step_s=STEP_S):
     out = []
     for r in runs:
@@ -312,12 +308,6 @@ def calibrate(model, runs, step_s=STEP_S):
 
 
 # --- held-out error -------------------------------------------------------------------------------
-def _segment(run, a, b):
-    sp = None if run.setpoint is None else run.setpoint[a:b]
-    return replace(run, name=f'{run.name}[{a}:{b}]', t=run.t[a:b] - run.t[a], u=run.u[a:b],
-                   theta=run.theta[a:b], setpoint=sp)
-
-
 def folds(runs):
     """[(estimation runs, held-out runs)]: three groups by position held out in turn (3 runs or
     more), each run in turn (2), the last 30 % of the run (1)."""
@@ -338,12 +328,13 @@ def cross_validate(model, runs, names, starts=(), step_s=STEP_S):
     sse, fold_sse, fold_params, ys, hs = 0.0, [], [], [], []
     for est, val in folds(runs):
         f = fit_params(model, est, names, starts, step_s=step_s)
+        e = 0.0
         for r in val:
             m = scored(r)
             h = simulate(f['model'], r, step_s=step_s)[m]
             ys.append(r.theta[m])
             hs.append(h)
-        e = float(sum(((hs[-k - 1] - ys[-k - 1]) ** 2).sum() for k in range(len(val))))
+            e += float(((h - r.theta[m]) ** 2).sum())
         fold_sse.append(e)
         fold_params.append(f['params'])
         sse += e
@@ -361,14 +352,15 @@ def _free(model, extra=()):
     return tuple(dict.fromkeys(NUISANCE + tuple(model.free) + tuple(extra)))
 
 
-def regimes(model, runs, step_s=STEP_S):
+def regimes(model, runs, step_s=STEP_S, sims=None):
     """Residual rms (deg) where the measured arm is at rest (|rate| < 2 ADC-sized steps per sample)
     and where it moves, with their share of the scored samples: dry friction shows at rest, drag
     and timing where it moves."""
     rest, move = [], []
-    for r in runs:
+    sims = sims or [simulate(model, r, step_s=step_s) for r in runs]
+    for r, sim in zip(runs, sims):
         m = scored(r)
-        e = (simulate(model, r, step_s=step_s) - r.theta)[m]
+        e = (sim - r.theta)[m]
         d = np.abs(np.gradient(r.theta, r.Ts))[m]
         still = d < 2.0 * math.radians(0.18) / r.Ts
         rest.append(e[still])
@@ -389,7 +381,7 @@ def compare(runs, model, *, step_s=STEP_S, progress=None):
     _say(progress, f'compare: simulating {len(runs)} run(s) from their voltages')
     res = simulation_fit(model, runs, step_s)
     return {'command': 'compare', 'plant': 'arm', 'model': model.name, 'settle_s': SETTLE_S, **res,
-            'regimes': regimes(model, runs, step_s)}
+            'regimes': regimes(model, runs, step_s, res['_sim'])}
 
 
 def _explain(effect_id, params):
@@ -452,7 +444,7 @@ def diagnose(runs, model, *, include=None, exclude=(), step_s=STEP_S, progress=N
         m = model.with_effects(cls())
         grid = start_grid(eid, sc)
         pnames = [f'{eid}.{k}' for k in grid]
-        starts = [dict(zip(pnames, combo)) for combo in _product(*grid.values())]
+        starts = [dict(zip(pnames, combo)) for combo in itertools.product(*grid.values())]
         cv = cross_validate(m, runs, names0 + tuple(pnames), starts, step_s)
         gain = 1.0 - cv['sse'] / base['sse'] if base['sse'] > 0 else 0.0
         fold_gains = [1.0 - a / b if b > 0 else 0.0 for a, b in zip(cv['fold_sse'], base['fold_sse'])]
@@ -489,13 +481,6 @@ def diagnose(runs, model, *, include=None, exclude=(), step_s=STEP_S, progress=N
             'elapsed_s': time.monotonic() - t0, '_baseline': base}
 
 
-def _product(*lists):
-    out = [()]
-    for lst in lists:
-        out = [o + (v,) for o in out for v in lst]
-    return out
-
-
 def _parse_add(spec):
     eid, _, rest = str(spec).partition(':')
     values = {}
@@ -521,7 +506,7 @@ def fit(runs, model, add=(), *, step_s=STEP_S, progress=None):
         grid = start_grid(e.id, sc)
         names = [f'{e.id}.{k}' for k in grid]
         pnames += names
-        starts = [dict(s, **dict(zip(names, combo))) for s in starts for combo in _product(*grid.values())]
+        starts = [dict(s, **dict(zip(names, combo))) for s in starts for combo in itertools.product(*grid.values())]
     _say(progress, 'fit: held-out error of the model as it is')
     before = cross_validate(model, runs, _free(model), step_s=step_s)
     _say(progress, f'fit: held-out error with {", ".join(e.id for e in effects) or "nothing added"}')

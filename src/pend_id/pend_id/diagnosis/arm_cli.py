@@ -6,7 +6,6 @@ those that only mean something for the cart-pole's k-step windows (``--horizon-s
 (PNG), the HTML report and the fitted model file; the work is :mod:`pend_id.diagnosis.arm`.
 """
 import html
-import json
 import os
 import sys
 from pathlib import Path
@@ -14,14 +13,11 @@ from pathlib import Path
 import numpy as np
 
 from . import arm as core
+from .cli import _progress, _write_json
 from .report import _img, _plt, _save, _table
 
 CARTPOLE_ONLY = {'horizon_s': '--horizon-s', 'states': '--states', 'controller': '--controller',
                  'exclude_inconsistent': '--exclude-inconsistent'}
-
-
-def _progress(msg):
-    print(f'pend-id: {msg}', file=sys.stderr, flush=True)
 
 
 def cartpole_options(args):
@@ -109,12 +105,6 @@ def save_model(model, path, res, before_pct, after_pct, std):
     name = res['model'] + ''.join(f'+{str(a).partition(":")[0]}' for a in res['added'] if a)
     replace(model, name=name, meta=meta).save(path)
     return path
-
-
-def _write_json(args, res):
-    if getattr(args, 'json', None):
-        from .api import jsonable
-        Path(args.json).write_text(json.dumps(jsonable(res), indent=1))
 
 
 def _print_candidates(res, n=8):

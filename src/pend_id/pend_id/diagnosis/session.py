@@ -90,7 +90,7 @@ def fold_splits(runs):
 def _segment(run, a, b):
     sp = None if run.setpoint is None else run.setpoint[a:b]
     return replace(run, name=f'{run.name}[{a}:{b}]', t=run.t[a:b] - run.t[a], u=run.u[a:b],
-                   x=run.x[a:b], theta=run.theta[a:b], setpoint=sp)
+                   x=None if run.x is None else run.x[a:b], theta=run.theta[a:b], setpoint=sp)
 
 
 @dataclass
