@@ -151,7 +151,11 @@ def _setpoints(rng, n, period):
 def experiment(d, run_index, sub_seed=0):
     """Run ``run_index`` of draw ``d`` (see :func:`draw`) in its generator; returns the lab's arrays."""
     from . import bullet, hybrid
-    fac = {'hybrid': hybrid.factory, 'bullet': bullet.factory}[d['generator']]
+    engine = {'hybrid': hybrid.HybridEngine, 'bullet': bullet.BulletEngine}[d['generator']]
+    plant = d.get('plant') or None      # mechanical values other than the nominal ones (labsim.offnominal)
+
+    def fac(mech, state, tau):
+        return engine(mech, state, tau, plant)
     rng = np.random.default_rng([d['seed'], run_index, sub_seed, 7])
     n = int(round(DURATION / lab.TS))
     gb = d['lab_gain_belief']
