@@ -146,3 +146,24 @@ def test_diagnose_prints_the_drive_timing_it_read(capsys):
                    'run3': {'delay': 0.0, 'tau': 0.0, 'ratio': 1.0}})
     out = capsys.readouterr().out
     assert 'run1: 7.5 ms delay' in out and 'run2: 8.0 ms lag' in out and 'other 1 run(s): at once' in out
+
+
+def test_diagnose_points_at_a_nominal_value_that_beats_the_best_effect(capsys):
+    """Beside the headline, a nominal value that explains more than the best effect is named with
+    the fit command that re-estimates it (and that command's option exists); nothing when none does."""
+    from argparse import Namespace
+    from pend_id.diagnosis.cli import _print_nominal_first
+    args = Namespace(data='runs/', model='utfpr2022')
+    nom = {'candidate': 'pole_inertia', 'param': 'plant.pole_inertia', 'unit': 'kg m^2', 'value': 2.4e-3,
+           'nominal': 1.8e-3, 'heldout_gain': 0.93, 'alike': ['pole_mass', 'pole_com_distance'],
+           'beats_best_effect': True}
+    _print_nominal_first({'nominal_candidates': [dict(nom, beats_best_effect=False)]}, args)
+    assert capsys.readouterr().out == ''
+    _print_nominal_first({'nominal_candidates': [nom]}, args)
+    out = capsys.readouterr().out
+    assert 'a nominal value explains more than any effect: pole_inertia' in out and '93 %' in out
+    cmd = out.split('re-estimate it first: ')[1].split(';')[0].split()
+    assert cmd == ['pend-id', 'fit', 'runs/', '--model', 'utfpr2022', '--free', 'pole_inertia']
+    with pytest.raises(SystemExit) as e:      # the option exists and refuses what is not a candidate
+        main(['fit', 'runs/', '--model', 'utfpr2022', '--free', 'pole_colour'])
+    assert e.value.code == 2 and "invalid choice: 'pole_colour'" in capsys.readouterr().err

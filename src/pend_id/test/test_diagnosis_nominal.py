@@ -1,5 +1,6 @@
 """The "nominal value is wrong" candidates (pend_id.diagnosis.nominal)."""
 from dataclasses import replace
+from functools import lru_cache
 
 import numpy as np
 import pytest
@@ -74,3 +75,43 @@ def test_the_pole_inertia_candidate_recovers_a_wrong_nominal():
     assert lo < fit.params['plant.pole_inertia'] < hi           # not stopped on a bound
     assert fit.params['plant.pole_inertia'] == pytest.approx(1.35e-3, rel=0.1)
     assert fit.params['actuator.gain'] == pytest.approx(0.15, rel=0.1)
+
+
+@lru_cache(maxsize=None)
+def _inertia_runs():
+    true = NOMINAL.with_params({'actuator.gain': 0.15, 'plant.pole_inertia': 1.35e-3})
+    return tuple(synthetic.experiment(true, 6.0, nominal=NOMINAL, seed=90 + i, dt=1e-3) for i in range(3))
+
+
+def test_fit_frees_a_nominal_value_within_its_prior_and_records_it(tmp_path):
+    """``fit --free pole_inertia`` on data with I = 1.35e-3 (neither documented reading): the
+    estimate within 15 % of the truth, the held-out theta fit better than the nominal model's, the
+    parameter free in the written model and listed under ``freed`` (criterion fixed before the
+    run). An unknown name is refused with the known ones."""
+    from pend_id.diagnosis import api
+    runs = _inertia_runs()
+    out = tmp_path / 'fitted.yaml'
+    res = api.fit(runs, NOMINAL, free=['pole_inertia'], out=str(out))
+    assert res['freed'] == ['pole_inertia']
+    assert res['params']['plant.pole_inertia'] == pytest.approx(1.35e-3, rel=0.15)
+    assert res['after']['fit_pct']['theta'] > res['before']['fit_pct']['theta']
+    saved = load_model(str(out))
+    assert 'plant.pole_inertia' in saved.free
+    assert saved.get('plant.pole_inertia') == pytest.approx(res['params']['plant.pole_inertia'])
+    assert saved.meta['fit']['freed'] == ['pole_inertia']
+    with pytest.raises(ValueError, match="unknown nominal value.*known: cart_mass"):
+        api.fit(runs[:2], NOMINAL, free=['pole_colour'])
+
+
+def test_the_ladder_frees_a_nominal_value_as_a_step_of_its_own():
+    """``ladder --free pole_inertia``: the value is re-estimated first, as a step (``~pole_inertia``)
+    whose held-out theta fit is above the start's; the effects' steps follow (criterion fixed
+    before the run)."""
+    from pend_id.diagnosis import api
+    lad = api.ladder(list(_inertia_runs()), NOMINAL, free=['pole_inertia'], max_steps=1,
+                     include=['pole_viscous', 'cart_viscous'])
+    start, freed = lad['steps'][:2]
+    assert freed['freed'] == 'pole_inertia' and api.step_label(freed) == '~pole_inertia'
+    assert freed['fit_pct']['theta'] > start['fit_pct']['theta']
+    assert freed['params']['plant.pole_inertia'] == pytest.approx(1.35e-3, rel=0.15)
+    assert lad['freed'] == ['pole_inertia'] and None not in lad['added']

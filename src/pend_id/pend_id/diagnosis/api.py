@@ -14,7 +14,7 @@ from pend_plant.effects import CATALOG, make_effect
 from pend_plant.model import load_model
 
 from . import candidates as cand
-from . import consistency, smoothing
+from . import consistency, nominal, smoothing
 from .regimes import regime_table, worst_windows
 from .session import DEFAULT_STATES, HORIZON_S, HORIZONS_S, Session
 
@@ -165,6 +165,20 @@ def diagnose(runs, model, *, horizon_s=HORIZON_S, dt=2.5e-3, include=None, exclu
             '_ranked': ranked, '_session': s, '_base': base}
 
 
+def _check_nominal(free):
+    bad = [n for n in free if n not in nominal.fittable()]
+    if bad:
+        raise ValueError(f'unknown nominal value(s) {", ".join(map(repr, bad))}; known: {", ".join(nominal.fittable())}')
+
+
+def _free_nominal(s, current, name, predict=True):
+    """``current`` with nominal value ``name`` freed and refitted (its prior stays on for the fits
+    that follow: ``s.search_bounds``), and its held-out prediction (None unless ``predict``)."""
+    m, f = cand.fit_nominal(s, current, name)
+    s.search_bounds.update(m.meta['bounds'])
+    return f, (s.prediction(f.model) if predict else None)
+
+
 def _continuous(eid):
     """Names of the effect's parameters ``fit`` and the ladder free for LM. The input delay is held
     at its value (diagnose finds it by a grid search and a refinement within one grid step: its
@@ -227,10 +241,14 @@ def _with_added(model, effect_specs):
     return model
 
 
-def fit(runs, model, add=(), *, horizon_s=HORIZON_S, dt=2.5e-3, progress=None, session=None, out=None,
+def fit(runs, model, add=(), *, free=(), horizon_s=HORIZON_S, dt=2.5e-3, progress=None, session=None, out=None,
         exclude_inconsistent=False, states=DEFAULT_STATES):
     """Re-estimate the free parameters of ``model`` plus the effects ``add`` (ids); report the
     held-out H-step fit before (model as given, its free parameters refitted) and after.
+
+    ``free``: nominal values to re-estimate too, by the names of diagnose's nominal candidates
+    (:mod:`.nominal`: ``cart_mass``, ``pole_inertia``, ...), each within its prior range; they are
+    freed first, in the order given, before the effects are added.
 
     Each added effect starts from the best point of its grid (found on the estimation data).
     ``out``: path of a model YAML to write (loadable by plant_sim and the tuning tools).
@@ -239,11 +257,15 @@ def fit(runs, model, add=(), *, horizon_s=HORIZON_S, dt=2.5e-3, progress=None, s
     """
     t0 = time.perf_counter()
     model = load_model(model)
+    _check_nominal(free)
     check, runs = screen_runs(runs, model, exclude_inconsistent) if session is None else ({'checked': False}, runs)
     s = session or Session(runs, horizon_s=horizon_s, dt=dt, progress=progress, states=states)
     before, before_val = _base(s, model)
     current = before
-    scales = cand.data_scales(before.model, s.est_runs)
+    for name in free:
+        s.progress(f'fit: nominal value {name} free')
+        current, _ = _free_nominal(s, current, name, predict=False)
+    scales = cand.data_scales(current.model, s.est_runs)
     for spec in add:
         eid = spec.partition(':')[0]
         if eid not in CATALOG:
@@ -256,7 +278,8 @@ def fit(runs, model, add=(), *, horizon_s=HORIZON_S, dt=2.5e-3, progress=None, s
             current = _refit(s, f.model.with_free(*_continuous(eid)), f.s0, eid, scales, polish=cand.NONSMOOTH,
                              scan=True)
     after_val = s.prediction(current.model)
-    res = {'command': 'fit', 'model': model.name, 'added': list(add), 'horizon_s': horizon_s, 'states': s.states,
+    res = {'command': 'fit', 'model': model.name, 'added': list(add), 'freed': list(free), 'horizon_s': horizon_s,
+           'states': s.states,
            'before': _summary(s, before, before_val), 'after': _summary(s, current, after_val),
            'params': current.params, 'std': current.std, 'converged': current.converged,
            'message': current.message, 'consistency': check,
@@ -289,22 +312,26 @@ def save_model(model, path, result):
                 'heldout_fit_pct_after': result['after']['fit_pct']}
         std = result.get('std', {})
     meta['fit'] = {'by': 'pend-id ' + result['command'], 'from_model': result['model'],
-                   'added': [str(a) for a in added], 'horizon_s': result['horizon_s'], **fits,
+                   'added': [str(a) for a in added], 'freed': list(result.get('freed') or []),
+                   'horizon_s': result['horizon_s'], **fits,
                    'std': {k: float(v) for k, v in std.items() if v is not None}}
     name = result['model'] + ''.join(f'+{str(a).partition(":")[0]}' for a in added)
     replace(model, name=name, meta=meta).save(path)
     return path
 
 
-def ladder(runs, model, *, horizon_s=HORIZON_S, dt=2.5e-3, max_steps=4, include=None, progress=None,
+def ladder(runs, model, *, free=(), horizon_s=HORIZON_S, dt=2.5e-3, max_steps=4, include=None, progress=None,
            min_gain=cand.HELDOUT_MARGIN, exclude_inconsistent=False, states=DEFAULT_STATES):
     """Add the best effect, refit everything free, repeat while the held-out error falls.
 
-    Returns steps [{effect (None for the start), fit_pct (held-out, H-step), params, ...}], the
-    final model under ``_model``. ``states``: where the windows start (:data:`.session.STATES`).
+    Returns steps [{effect (None for the start and for a freed value), fit_pct (held-out,
+    H-step), params, ...}], the final model under ``_model``. ``free``: nominal values to
+    re-estimate first (as :func:`fit`'s), each a step of its own (``freed``: its name).
+    ``states``: where the windows start (:data:`.session.STATES`).
     """
     t0 = time.perf_counter()
     model = load_model(model)
+    _check_nominal(free)
     check, runs = screen_runs(runs, model, exclude_inconsistent)
     s = Session(runs, horizon_s=horizon_s, dt=dt, progress=progress, states=states)
     current, val = _base(s, model)
@@ -312,6 +339,17 @@ def ladder(runs, model, *, horizon_s=HORIZON_S, dt=2.5e-3, max_steps=4, include=
               'fit_pct_by_horizon': _fits(s, current.model, HORIZONS_S, 'val'),
               'heldout_sse': val['sse'] if val else None, 'params': current.params,
               'explanation': f'{model.name} with its free parameters refitted'}]
+    for name in free:
+        s.progress(f'ladder: nominal value {name} free')
+        current, new_val = _free_nominal(s, current, name)
+        gain = 1.0 - new_val['sse'] / val['sse'] if val and new_val and val['sse'] > 0 else None
+        val = new_val
+        steps.append({'effect': None, 'freed': name, 'fit_pct': val['fit_pct'] if val else None,
+                      'fit_pct_by_horizon': _fits(s, current.model, HORIZONS_S, 'val'),
+                      'heldout_sse': val['sse'] if val else None, 'heldout_gain': gain, 'params': current.params,
+                      'std': current.std, 'converged': current.converged,
+                      'explanation': f'nominal value {name} re-estimated within its prior: '
+                                     f'{nominal.BY_NAME[name].story}'})
     diagnoses = []
     for _ in range(max_steps):
         s.progress(f'ladder step {len(steps)}: ranking candidates')
@@ -334,7 +372,7 @@ def ladder(runs, model, *, horizon_s=HORIZON_S, dt=2.5e-3, max_steps=4, include=
                       'std': current.std, 'converged': current.converged,
                       'explanation': cand.explanation(eid, current.params, current.model),
                       'alike': best['alike']})
-    added = [st['effect'] for st in steps[1:]]
+    added = [st['effect'] for st in steps[1:] if st['effect'] is not None]
     if val is not None:
         for eid, f, v, gain in _backward(s, current, val, added, min_gain):
             s.progress(f'ladder: {eid} removes only {100 * gain:.0f} % of the held-out error beside the others: taken out')
@@ -347,7 +385,7 @@ def ladder(runs, model, *, horizon_s=HORIZON_S, dt=2.5e-3, max_steps=4, include=
                                           f'{100 * gain:.0f} % of the held-out error (an effect must '
                                           f'remove {100 * min_gain:.0f} % to be added)')})
     return {'command': 'ladder', 'model': model.name, 'horizon_s': horizon_s, 'states': s.states, 'steps': steps,
-            'added': added, 'removed': [st['effect'] for st in steps if st.get('removed')],
+            'added': added, 'freed': list(free), 'removed': [st['effect'] for st in steps if st.get('removed')],
             'final_params': current.params,
             'final_std': current.std, 'diagnoses': diagnoses, 'consistency': check,
             'blackbox': blackbox_beside(s, current.model, horizon_s),
@@ -357,8 +395,10 @@ def ladder(runs, model, *, horizon_s=HORIZON_S, dt=2.5e-3, max_steps=4, include=
 
 
 def step_label(step, model_name=None):
-    """How a ladder step reads in tables: ``start (model)``, ``+effect``, or ``-effect`` for one
-    taken out by the backward elimination."""
+    """How a ladder step reads in tables: ``start (model)``, ``+effect``, ``-effect`` for one
+    taken out by the backward elimination, or ``~value`` for a nominal value re-estimated."""
+    if step.get('freed'):
+        return '~' + step['freed']
     if step['effect'] is None:
         return f'start ({model_name})' if model_name else 'start'
     return ('-' if step.get('removed') else '+') + step['effect']

@@ -2,7 +2,8 @@
 
 :mod:`pend_id.diagnosis.cli` hands an arm model (``kind: arm``) here; the options are the same,
 those that only mean something for the cart-pole's k-step windows (``--horizon-s``, ``--states``,
-``--controller``, ``--exclude-inconsistent``) are refused with the reason. Printing, plots
+``--controller``, ``--exclude-inconsistent``) or its nominal values (``--free``) are refused with
+the reason. Printing, plots
 (PNG), the HTML report and the fitted model file; the work is :mod:`pend_id.diagnosis.arm`.
 """
 import html
@@ -17,7 +18,7 @@ from .cli import _progress, _write_json
 from .report import _img, _plt, _save, _table
 
 CARTPOLE_ONLY = {'horizon_s': '--horizon-s', 'states': '--states', 'controller': '--controller',
-                 'exclude_inconsistent': '--exclude-inconsistent'}
+                 'exclude_inconsistent': '--exclude-inconsistent', 'free': '--free'}
 
 
 def cartpole_options(args):
@@ -33,7 +34,7 @@ def cartpole_options(args):
             given.append(flag)
     if given:
         return (f'{", ".join(given)}: cart-pole options; the arm is compared by simulation over each '
-                'whole run (docs/helicopter.md)')
+                'whole run, and its nominal values are not candidates yet (docs/helicopter.md)')
     return None
 
 

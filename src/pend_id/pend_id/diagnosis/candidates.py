@@ -444,6 +444,22 @@ def _order(cands, parsimony=True):
     return refined + rest
 
 
+def fit_nominal(session, base_fit, name, max_iter=20):
+    """Free the parameter of nominal candidate ``name`` (:mod:`.nominal`) beside the model's free
+    ones and fit it within its prior range, from the model's value and the documents'
+    alternatives (the others profiled out at each). Returns (the model with it free and its prior
+    in ``meta``, the Fit)."""
+    from . import nominal
+    c = nominal.BY_NAME[name]
+    free = [n for n in base_fit.model.free if n != c.param]
+    m = nominal.nominal_candidate(base_fit.model, name)
+    fv = [base_fit.model.get(n) for n in free]
+    st = [np.array(fv + [v]) for v in m.meta['starts'].get(c.param, [])]
+    f = session.fit(m, names=tuple(free + [c.param]), starts=st, s0=base_fit.s0, bounds=m.meta['bounds'],
+                    max_iter=max_iter, profile=tuple(free) if st else None)
+    return m, f
+
+
 def rank_nominal(session, base_fit, scales, base_val=None):
     """The "this nominal value is wrong" candidates (:mod:`.nominal`) beside the effects: each
     frees one documented parameter (with the model's free ones), starts from the documents'
@@ -457,12 +473,7 @@ def rank_nominal(session, base_fit, scales, base_val=None):
         if c.param in free:
             continue
         session.progress(f'nominal value: {name}')
-        m = nominal.nominal_candidate(base_fit.model, name)
-        names = tuple(free + [c.param])
-        fv = [base_fit.model.get(n) for n in free]
-        st = [np.array(fv + [v]) for v in m.meta['starts'].get(c.param, [])]
-        f = session.fit(m, names=names, starts=st, s0=base_fit.s0, bounds=m.meta['bounds'], max_iter=SCREEN_ITER,
-                        profile=tuple(free) if st else None)
+        m, f = fit_nominal(session, base_fit, name, max_iter=SCREEN_ITER)
         val = session.prediction(f.model)
         gain = (1.0 - val['sse'] / base_val['sse']) if val is not None and base_val and base_val['sse'] > 0 else None
         value = float(f.model.get(c.param))

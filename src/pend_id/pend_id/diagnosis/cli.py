@@ -218,6 +218,22 @@ def _print_candidates(cands, n=8):
             print(f'      looks alike to the data: {a["effect"]} - tell apart by: {a["tell_apart"]}')
 
 
+def _print_nominal_first(res, args):
+    """When a nominal value explains more of the held-out error than the best effect, say so
+    beside the headline, with the command that re-estimates it: an effect found on a plant whose
+    masses or inertia the model has wrong may only stand in for them (docs/diagnosis.md,
+    "Off-nominal plants")."""
+    beat = [c for c in res.get('nominal_candidates') or () if c.get('beats_best_effect')]
+    if not beat:
+        return
+    c = beat[0]
+    print(f'  but a nominal value explains more than any effect: {c["candidate"]} ({c["param"]} = '
+          f'{c["value"]:.4g} {c["unit"]} against {c["nominal"]:.4g}; held-out gain {100 * c["heldout_gain"]:.0f} %)'
+          + (f'; it looks alike to {", ".join(c["alike"])}' if c.get('alike') else ''))
+    print(f'  re-estimate it first: pend-id fit {args.data} --model {args.model} --free {c["candidate"]}'
+          f'; then diagnose the model it writes (--out)')
+
+
 def _print_nominal(noms, n=4):
     if not noms:
         return
@@ -256,6 +272,7 @@ def _run_diagnose(args):
     _print_timing(res.get('drive_timing') or {})
     print(f'{res["model"]}: ' + (f'missing effect found: {res["best"]}' if res['needed']
                                  else 'no candidate effect is worth adding'))
+    _print_nominal_first(res, args)
     hint = res.get('below_margin')
     if hint:
         print(f'  seen below the margin: {hint["effect"]} removes {100 * hint["gain"]:.0f} % of the held-out '
@@ -294,7 +311,16 @@ def _add_fit(p):
     _add_controller(p)
     p.add_argument('--add', action='append', default=[], metavar='EFFECT',
                    help='effect to add (repeatable); EFFECT or EFFECT:param=value,... to start there')
+    _add_free(p)
     p.add_argument('--out', metavar='YAML', help='write the fitted model (plant_sim and tuning tools load it)')
+
+
+def _add_free(p):
+    from .nominal import fittable
+    p.add_argument('--free', action='append', default=[], metavar='VALUE', choices=fittable(),
+                   help="a nominal value to re-estimate within its documented prior (repeatable): a name "
+                        f"of diagnose's nominal candidates ({', '.join(fittable())}); freed before the "
+                        "effects are added")
 
 
 def _run_fit(args):
@@ -303,7 +329,7 @@ def _run_fit(args):
         return code
     from . import api
     runs = _runs(args)
-    res = api.fit(runs, args.model, args.add, out=args.out, progress=_progress,
+    res = api.fit(runs, args.model, args.add, free=args.free, out=args.out, progress=_progress,
                   exclude_inconsistent=args.exclude_inconsistent, **_kw(args))
     _print_consistency(res)
     b, a = res['before']['fit_pct'], res['after']['fit_pct']
@@ -325,6 +351,7 @@ def _run_fit(args):
 def _add_ladder(p):
     _common(p)
     _add_controller(p)
+    _add_free(p)
     p.add_argument('--max-steps', type=int, default=4)
     p.add_argument('--report', metavar='HTML', help='write the self-contained HTML report')
     p.add_argument('--out', metavar='YAML', help='write the final model')
@@ -337,7 +364,7 @@ def _run_ladder(args):
         return code
     from . import api, report
     runs = _runs(args)
-    res = api.ladder(runs, args.model, max_steps=args.max_steps, include=args.include,
+    res = api.ladder(runs, args.model, free=args.free, max_steps=args.max_steps, include=args.include,
                      progress=_progress, exclude_inconsistent=args.exclude_inconsistent, **_kw(args))
     _print_consistency(res)
     print(f'{"step":22s} {"fit x %":>8s} {"fit theta %":>11s}   (held-out, {res["horizon_s"]:g} s ahead)')
