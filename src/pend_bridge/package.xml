@@ -15,8 +15,11 @@
   <exec_depend>pend_plant</exec_depend>
   <exec_depend>pend_control</exec_depend>
   <exec_depend>python3-serial</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <!-- pend_bridge.fuzz (the protocol fuzzing of the tests and bench/fuzz_protocol.py) -->
+  <test_depend>python3-hypothesis</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -16,8 +16,10 @@
   <exec_depend>pend_plant</exec_depend>
   <exec_depend>pend_id</exec_depend>
   <exec_depend>python3-websockets</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>pend_control</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

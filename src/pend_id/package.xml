@@ -23,8 +23,9 @@
   <exec_depend>python3-numba</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-ruamel.yaml</exec_depend>
-  <!-- rosbags (MCAP/sqlite3 rosbag2 reading and writing) has no rosdep key: it is installed from
-       PyPI with the pinned requirements.txt (make venv). -->
+  <!-- rosbags (MCAP/sqlite3 rosbag2 reading and writing) has no system package: rosdep installs it
+       from PyPI through its pip key; here the pinned requirements.txt does (make venv). -->
+  <exec_depend>python3-rosbags-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 
