@@ -210,3 +210,32 @@ def _result(ws, rid):
         m = json.loads(ws.recv())
         if m['type'] == 'result' and m['id'] == rid:
             return m
+
+
+def test_the_ladder_report_opens_from_the_page_once_the_identifier_names_it(server, tmp_path):
+    """After an experiment and its diagnosis the identifier names the report on /diagnostics; the
+    page's link (``/report``) then serves it, and its figures beside it (``/report/NAME``); nothing
+    outside the report's folder."""
+    web, state, _ = server
+    base = f'http://127.0.0.1:{web.port}'
+    folder = tmp_path / 'id_1' / 'diagnosis'
+    folder.mkdir(parents=True)
+    (folder / 'report.html').write_text('<html><img src="report/fit.png"></html>')
+    (folder / 'fit.png').write_bytes(b'\x89PNG\r\n\x1a\n')
+    (tmp_path / 'id_1' / 'model.json').write_text('{}')
+    with pytest.raises(urllib.error.HTTPError) as err:
+        urllib.request.urlopen(base + '/report')
+    assert err.value.code == 404 and 'no diagnosis report yet' in err.value.read().decode()
+    with state.lock:
+        state.set_graph('plant_sim', ['lqr'], 'identifier')
+        state.diagnostic('identifier: diagnosis', b'\x00', 'ladder done',
+                         {'bag': str(tmp_path / 'id_1'), 'report': str(folder / 'report.html')})
+        assert state.status()['identifier']['report'] == str(folder / 'report.html')   # the page's link
+    page = urllib.request.urlopen(base + '/report')
+    assert page.headers['Content-Type'].startswith('text/html') and b'fit.png' in page.read()
+    fig = urllib.request.urlopen(base + '/report/fit.png')
+    assert fig.headers['Content-Type'] == 'image/png' and fig.read().startswith(b'\x89PNG')
+    for outside in ('/report/model.json', '/report/../model.json', '/report/%2e%2e%2fmodel.json'):
+        with pytest.raises(urllib.error.HTTPError) as err:
+            urllib.request.urlopen(base + outside)
+        assert err.value.code == 404, outside
