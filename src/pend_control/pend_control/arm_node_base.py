@@ -1,8 +1,9 @@
 """What the helicopter-arm controller nodes share: the cart-pole nodes' conventions on the arm.
 
 Topics: subscribes ``joint_states`` (sensor_msgs/JointState, joint ``arm``: position rad, velocity
-rad/s) and ``setpoint`` (std_msgs/Float64, arm angle in rad); publishes ``voltage_cmd``
-(std_msgs/Float64, V) once per state message, and ``/diagnostics`` at 2 Hz and on every change.
+rad/s; sensor-data QoS, depth 1, as the cart-pole's: only the newest state counts) and ``setpoint``
+(std_msgs/Float64, arm angle in rad); publishes ``voltage_cmd`` (std_msgs/Float64, V) once per
+state message, and ``/diagnostics`` at 2 Hz and on every change.
 
 Services: ``~/enable`` (std_srvs/SetBool), ``~/reset`` (std_srvs/Trigger), as for the cart-pole
 (:mod:`pend_control.node_base`): the node starts disabled and sends 0 V; leaving
@@ -20,7 +21,7 @@ from std_msgs.msg import Float64
 
 from .control_loop import ArmLoop, Spec
 from .node_base import run
-from .supervised_node import SupervisedNode
+from .supervised_node import STATE_QOS, SupervisedNode
 from .supervisor import ArmLimits, ArmSupervisor
 
 
@@ -34,7 +35,7 @@ class ArmControllerNode(SupervisedNode):
 
     def connect(self):
         self._pub = self.create_publisher(Float64, 'voltage_cmd', 10)
-        self.create_subscription(JointState, 'joint_states', self._on_state, 10)
+        self.create_subscription(JointState, 'joint_states', self._on_state, STATE_QOS)
         self.create_subscription(Float64, 'setpoint', self._on_setpoint, 10)
 
     def _on_state(self, msg):

@@ -28,14 +28,13 @@ The node maps topics, parameters and services onto its ROS-free core,
 arm's nodes (:class:`pend_control.supervised_node.SupervisedNode`).
 """
 from rclpy.duration import Duration
-from rclpy.qos import qos_profile_sensor_data, QoSProfile
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
 from pend_plant import ros_run
 
 from .control_loop import CartPoleLoop, Spec
-from .supervised_node import SupervisedNode
+from .supervised_node import STATE_QOS, SupervisedNode
 
 
 class ControllerNode(SupervisedNode):
@@ -53,9 +52,7 @@ class ControllerNode(SupervisedNode):
         # this order, so the state is answered with the set-point sent before it (the identifier
         # sends each one a sample ahead): the same command every run.
         self.create_subscription(Float64, 'setpoint', self._on_setpoint, 10)
-        # only the newest state matters to a controller: a queue would feed it old states late
-        self.create_subscription(JointState, 'joint_states', self._on_state,
-                                 QoSProfile(**{**_qos_fields(qos_profile_sensor_data), 'depth': 1}))
+        self.create_subscription(JointState, 'joint_states', self._on_state, STATE_QOS)
 
     def _on_state(self, msg):
         try:
@@ -90,10 +87,6 @@ class ControllerNode(SupervisedNode):
             self.get_logger().info('shutting down: published pwm_cmd 0 %')
         except Exception as exc:   # never hide it: the bridge's command_timeout is the fallback
             print(f'{self.get_name()}: could not publish the final 0 %: {exc}', flush=True)
-
-
-def _qos_fields(profile):
-    return {k: getattr(profile, k) for k in ('history', 'reliability', 'durability')}
 
 
 def run(node_class, args=None):

@@ -11,10 +11,18 @@ ROS-free loop (:mod:`pend_control.control_loop`). The plant's topics are its sub
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterType
 from rclpy.node import Node
+from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from std_srvs.srv import SetBool, Trigger
 
 from pend_plant.model import load_model
 from pend_plant.ros_params import describe, set_result
+
+
+STATE_QOS = QoSProfile(**{k: getattr(qos_profile_sensor_data, k) for k in ('history', 'reliability', 'durability')},
+                       depth=1)
+"""The ``joint_states`` subscription of every controller: sensor-data QoS, depth 1. Only the newest
+state matters to a controller: a queue would feed a stalled one old states late, and it would answer
+each with a stale command."""
 
 
 def descriptor(spec):
