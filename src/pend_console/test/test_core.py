@@ -239,3 +239,13 @@ def test_the_ladder_report_opens_from_the_page_once_the_identifier_names_it(serv
         with pytest.raises(urllib.error.HTTPError) as err:
             urllib.request.urlopen(base + outside)
         assert err.value.code == 404, outside
+
+
+def test_go_to_position_is_taken_in_percent_of_the_rail_or_metres():
+    """The go-to field (the thesis' goTo, for serial_bridge's cart_goto) in the user's unit, as the
+    set-point: % of the rail or m, converted through pend_plant.units (the bridge checks the range
+    before it sends the firmware's POSX); a read-only page refused."""
+    assert check_request({'op': 'goto', 'value': '50', 'unit': '%'}, True) == ('goto', {'x': pytest.approx(0.433)})
+    assert check_request({'op': 'goto', 'value': 0.2, 'unit': 'm'}, True) == ('goto', {'x': pytest.approx(0.2)})
+    with pytest.raises(CommandError, match='read-only'):
+        check_request({'op': 'goto', 'value': '50', 'unit': '%'}, False)
