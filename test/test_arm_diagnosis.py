@@ -164,6 +164,13 @@ def test_cart_pole_options_and_runs_are_refused_with_the_reason(delay_data, caps
     folder, _ = delay_data
     assert main(['diagnose', str(folder), '--model', 'cefetmg2024', '--horizon-s', '0.5']) == 2
     assert '--horizon-s: cart-pole options' in capsys.readouterr().err
+    assert main(['fit', str(folder), '--model', 'cefetmg2024', '--free', 'pole_inertia']) == 2
+    assert '--free: cart-pole options' in capsys.readouterr().err
+    # effect specs through pend_plant's one parser, with the arm's own catalog
+    assert main(['fit', str(folder), '--model', 'cefetmg2024', '--add', 'cart_coulomb']) == 2
+    assert "'cart_coulomb' does not apply to the arm" in capsys.readouterr().err
+    assert main(['fit', str(folder), '--model', 'cefetmg2024', '--add', 'pole_coulomb:b_c=lots']) == 2
+    assert "b_c = 'lots' is not a number" in capsys.readouterr().err
     cart = ROOT / 'data' / 'tcc_identification'
     assert main(['compare', str(cart), '--model', 'cefetmg2024']) == 2
     assert 'not a helicopter-arm run' in capsys.readouterr().err

@@ -42,7 +42,8 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from pend_plant import arm_kernel
-from pend_plant.arm import ARM_CATALOG, ArmModel
+from pend_plant.arm import ARM_CATALOG, ArmModel, make_arm_effect
+from pend_plant.effect_spec import parse_effect
 from pend_plant.model import load_model
 
 from ..identification.metrics import fit_pct
@@ -481,24 +482,13 @@ def diagnose(runs, model, *, include=None, exclude=(), step_s=STEP_S, progress=N
             'elapsed_s': time.monotonic() - t0, '_baseline': base}
 
 
-def _parse_add(spec):
-    eid, _, rest = str(spec).partition(':')
-    values = {}
-    for kv in filter(None, rest.split(',')):
-        k, _, v = kv.partition('=')
-        values[k.strip()] = float(v)
-    if eid not in ARM_CATALOG:
-        raise ValueError(f'effect {eid!r} does not apply to the arm; it takes: {", ".join(ARM_CATALOG)}')
-    return ARM_CATALOG[eid](**values)
-
-
 def fit(runs, model, add=(), *, step_s=STEP_S, progress=None):
     """Add effects (ids, or ``id:param=value,...`` to start there), fit their parameters with the
     model's free ones and the thrust on all the runs; held-out fit before and after."""
     runs, model = check_runs(runs), arm_model(model)
+    effects = [parse_effect(a, make=make_arm_effect) for a in add]   # the one parser of effect specs
     _say(progress, f'fit: scanning {", ".join(NUISANCE)}')
     model = calibrate(model, runs, step_s)
-    effects = [_parse_add(a) for a in add]
     new = model.with_effects(*effects)
     sc = data_scales(model, runs)
     pnames, starts = [], [{}]
