@@ -90,6 +90,20 @@ def test_select_cuts_at_first_excursion():
             assert abs(full.theta[len(r)]) > lim
 
 
+def test_select_keeps_a_run_that_starts_hanging_whole():
+    """A free swing of the hanging pole (theta near 180 deg from the first sample) is not a
+    balancing run that fell: the angle cut would drop all of it; it is kept whole. A balancing run
+    beside it is still cut."""
+    from dataclasses import replace
+    up = load_runs(DATA)[0]
+    n = len(up)
+    hanging = replace(up, name='swing', theta=np.pi - 0.5 * np.cos(np.linspace(0, 60, n)))
+    fell = replace(up, name='fell', theta=np.linspace(0.0, 1.5, n))
+    out = {r.name: r for r in select([hanging, fell])}
+    assert len(out['swing']) == n
+    assert len(out['fell']) < n and np.all(np.abs(out['fell'].theta) <= THESIS_ANGLE_LIMIT_PCT / 100 * math.pi)
+
+
 # ------------------------------------------------------------------------- bags
 
 TS = get_typestore(Stores.ROS2_JAZZY)

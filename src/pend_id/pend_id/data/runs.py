@@ -141,11 +141,16 @@ def select(runs, angle_limit_pct=THESIS_ANGLE_LIMIT_PCT, *, min_samples=MIN_SAMP
 
     ``angle_limit_pct`` is in % of 180 degrees (the thesis' unit; 18.64 % = 33.6 deg). Runs left with
     fewer than ``min_samples`` samples are dropped. Returns new Run objects.
+
+    The cut is for balancing runs (the pole falls, the run is over). A run that *starts* with the
+    pole below the horizontal (|theta| > 90 deg: a free swing of the hanging pole, the experiment
+    that shows the pivot's friction and drag large, or a swing-up) is kept whole.
     """
     limit_rad = float(angle_pct_to_rad(angle_limit_pct))
     out = []
     for run in runs:
-        if run.plant != 'cartpole':      # the cut is the cart-pole thesis' own
+        swing = run.plant == 'cartpole' and len(run) and abs(run.theta[0]) > np.pi / 2
+        if run.plant != 'cartpole' or swing:      # the cut is the cart-pole thesis' balancing runs' own
             if len(run) >= min_samples:
                 out.append(run)
             continue
