@@ -121,3 +121,53 @@ def test_hybrid_and_bullet_agree_on_a_swing_with_friction(hidden):
     free = _run(hybrid.factory(lab.Mechanics({}), SWING.copy(), 0.0), 300)
     assert np.max(np.abs(a[:, 2] - free[:, 2])) > 0.05     # the friction matters over these 3 s
     assert np.max(np.abs(a[:, 2] - b[:, 2])) < 5e-3
+
+
+def test_an_off_nominal_draw_is_the_campaigns_draw_on_another_plant():
+    """labsim.offnominal: reproducible; the value off within its factor range (cart mass only up);
+    everything else the campaign's own draw of the same (effect, seed, engine)."""
+    from labsim import offnominal
+    for kind in ('nominal', 'effect'):
+        lo, hi = offnominal.FACTORS[kind]
+        for case in offnominal.cases(kind):
+            d = offnominal.draw(kind, case, 7, 'hybrid')
+            assert d == offnominal.draw(kind, case, 7, 'hybrid')
+            f = d['plant_factor']
+            assert lo - 1e-12 <= max(f, 1 / f) <= hi + 1e-12
+            sym, nominal, dirs = offnominal.PLANT_VALUES[d['plant_value']]
+            assert d['plant'] == {sym: pytest.approx(nominal * f)}
+            if d['plant_value'] == 'cart_mass':
+                assert f > 1
+            same = realise.draw('none' if kind == 'nominal' else case, 7, 'hybrid')
+            assert {k: v for k, v in d.items() if k in same} == same
+
+
+def test_the_engines_run_the_plant_values_they_are_given():
+    """A heavier pole (labsim.offnominal's ``plant``) changes the free swing in both engines alike."""
+    def swing(factory_params):
+        out = []
+        for eng in (hybrid.HybridEngine, bullet.BulletEngine):
+            e = eng(lab.Mechanics({}), np.array([0.4, 0.0, math.pi - 0.5, 0.0]), 0.0, factory_params)
+            out.append([e.advance([(lab.TS, 0.0)])[2] for _ in range(60)][-1])
+        return out
+    nominal, heavy = swing(None), swing({'I': 2.5 * lab.I})
+    assert nominal[0] == pytest.approx(nominal[1], abs=2e-3) and heavy[0] == pytest.approx(heavy[1], abs=2e-3)
+    assert abs(heavy[0] - nominal[0]) > 0.05
+
+
+def test_a_free_swing_starts_hanging_with_the_motor_off_and_is_loaded_whole(tmp_path):
+    """labsim.swing: 3 runs of 20 s from the drawn deflections of the hanging rest, 0 % PWM; the
+    loader keeps every sample (the balancing runs' angle cut does not apply); with pivot viscous
+    friction the swing decays, without it it does not."""
+    from pend_id.data import THESIS_ANGLE_LIMIT_PCT, load_runs, select
+    from labsim import swing
+    amp = {}
+    for effect in ('none', 'pole_viscous'):
+        truth = swing.realise_swing(effect, 3, tmp_path / effect, 'hybrid')
+        runs = select(load_runs(tmp_path / effect), THESIS_ANGLE_LIMIT_PCT)
+        assert len(runs) == 3 and all(len(r) == 2000 and not np.any(r.u) for r in runs)
+        for r, defl in zip(runs, truth['deflections']):
+            assert r.theta[0] == pytest.approx(math.pi + defl, abs=5e-3)
+        dev = np.abs(runs[0].theta - math.pi)
+        amp[effect] = dev[-300:].max() / dev[:300].max()
+    assert amp['none'] > 0.97 and amp['pole_viscous'] < 0.95
