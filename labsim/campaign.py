@@ -342,6 +342,9 @@ def parser():
                         "smoothed measured states corrected within their uncertainty; 'refitted': each "
                         "prediction window's origin refitted on its lookback; 'estimated': each window's "
                         "origin a free unknown, the first release's, as an ablation)")
+    p.add_argument('--ts', type=float, metavar='S',
+                   help='the lab samples, commands and logs at this period instead of 0.01 s (its own '
+                        'cache folder); the diagnosis reads the rate off the recordings, as a user\'s would')
     p.add_argument('--resume', metavar='RESULTS',
                    help='keep the records of an interrupted run (its results JSON, same --n, --effects, '
                         '--seed, --states, --horizon-s and --no-fit) and run only the realisations it lacks')
@@ -368,10 +371,14 @@ def main(argv=None):
         return _add_visibility(a.add_visibility)
     if a.redo_errors:
         return _redo_errors(a.redo_errors, a.redo or ())
+    if a.ts:      # before the workers fork: they inherit the lab's rate
+        from . import lab
+        lab.TS = a.ts
+        a.cache = str(Path(a.cache) / f'ts{1000 * a.ts:g}ms')
     tasks = [(e, s, g, a.cache, not a.no_fit, a.horizon_s, a.states) for e, s, g in plan(a.effects, a.n, a.seed)]
     config = {'n': a.n, 'effects': a.effects, 'seed': a.seed, 'jobs': a.jobs, 'model': MODEL,
               'fit': not a.no_fit, 'cache': a.cache, 'cache_version': CACHE_VERSION, 'horizon_s': a.horizon_s,
-              'states': a.states}
+              'states': a.states, 'ts': a.ts}
     done, elapsed = [], 0.0
     if a.resume:
         done, elapsed, earlier = _resumed(a.resume, config)
@@ -397,7 +404,7 @@ def main(argv=None):
     return 0
 
 
-RESUME_KEYS = ('n', 'effects', 'seed', 'fit', 'horizon_s', 'states')
+RESUME_KEYS = ('n', 'effects', 'seed', 'fit', 'horizon_s', 'states', 'ts')
 """What a resumed run must share with the run it continues (the draws and the method)."""
 
 

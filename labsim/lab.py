@@ -58,8 +58,9 @@ def linearisation(gain=MODEL_GAIN):
     return A, B
 
 
-def zoh(A, B, Ts=TS):
+def zoh(A, B, Ts=None):
     """Zero-order-hold discretisation (exact, via the matrix exponential)."""
+    Ts = TS if Ts is None else Ts   # read at the call: a lab run at another rate sets lab.TS
     n, k = B.shape
     big = np.zeros((n + k, n + k))
     big[:n, :n] = A
@@ -68,9 +69,10 @@ def zoh(A, B, Ts=TS):
     return e[:n, :n], e[:n, n:]
 
 
-def lqr_gain(q, r, gain=MODEL_GAIN, Ts=TS):
+def lqr_gain(q, r, gain=MODEL_GAIN, Ts=None):
     """Discrete LQR u[k] = -K s[k] on the nominal linearisation: weights q on (x m, xdot m/s,
     theta rad, thetadot rad/s), r on the command in % PWM. Returns K (1 x 4, % per SI unit)."""
+    Ts = TS if Ts is None else Ts   # read at the call: a lab run at another rate sets lab.TS
     Ad, Bd = zoh(*linearisation(gain), Ts)
     Q = np.diag(np.asarray(q, float))
     R = np.array([[float(r)]])
@@ -79,9 +81,10 @@ def lqr_gain(q, r, gain=MODEL_GAIN, Ts=TS):
 
 
 # --- excitation --------------------------------------------------------------------------------------
-def multisine(n, rms, rng, Ts=TS, n_freq=12, band=(0.15, 4.0)):
+def multisine(n, rms, rng, Ts=None, n_freq=12, band=(0.15, 4.0)):
     """Random-level multi-sine: ``n_freq`` random frequencies (log-uniform in ``band`` Hz), random
     phases and random component levels, scaled to ``rms`` % PWM."""
+    Ts = TS if Ts is None else Ts   # read at the call: a lab run at another rate sets lab.TS
     t = np.arange(n) * Ts
     f = np.exp(rng.uniform(math.log(band[0]), math.log(band[1]), n_freq))
     a = rng.uniform(0.2, 1.0, n_freq)
@@ -112,9 +115,10 @@ def deadband(u, width):
     return math.copysign(max(abs(u) - width, 0.0), u) if width > 0 else u
 
 
-def delayed_pieces(u_hist, k, delay, Ts=TS):
+def delayed_pieces(u_hist, k, delay, Ts=None):
     """The command in force at the motor over [k Ts, (k+1) Ts) when it arrives ``delay`` s late (any
     value, not only multiples of Ts): [(duration s, u %)], one or two pieces."""
+    Ts = TS if Ts is None else Ts   # read at the call: a lab run at another rate sets lab.TS
     n = int(math.floor(delay / Ts + 1e-12))
     frac = delay - n * Ts
     cur = u_hist[k - n] if k - n >= 0 else 0.0
