@@ -171,6 +171,13 @@ def _check_nominal(free):
         raise ValueError(f'unknown nominal value(s) {", ".join(map(repr, bad))}; known: {", ".join(nominal.fittable())}')
 
 
+def _freed_explanation(name, fitted, model):
+    c = nominal.BY_NAME[name]
+    v, v0 = fitted.get(c.param), model.get(c.param)
+    return (f'nominal value {name} re-estimated within its prior: {c.param} = {v:.4g} {c.unit} against '
+            f'{v0:.4g} ({100 * (v / v0 - 1):+.0f} %)')
+
+
 def _free_nominal(s, current, name, predict=True):
     """``current`` with nominal value ``name`` freed and refitted (its prior stays on for the fits
     that follow: ``s.search_bounds``), and its held-out prediction (None unless ``predict``)."""
@@ -348,8 +355,7 @@ def ladder(runs, model, *, free=(), horizon_s=HORIZON_S, dt=2.5e-3, max_steps=4,
                       'fit_pct_by_horizon': _fits(s, current.model, HORIZONS_S, 'val'),
                       'heldout_sse': val['sse'] if val else None, 'heldout_gain': gain, 'params': current.params,
                       'std': current.std, 'converged': current.converged,
-                      'explanation': f'nominal value {name} re-estimated within its prior: '
-                                     f'{nominal.BY_NAME[name].story}'})
+                      'explanation': _freed_explanation(name, current.model, model)})
     diagnoses = []
     for _ in range(max_steps):
         s.progress(f'ladder step {len(steps)}: ranking candidates')
