@@ -6,7 +6,9 @@ import time
 import pytest
 from ament_index_python.packages import get_package_prefix
 
-PACKAGES = ['pend_plant', 'pend_control', 'pend_bridge', 'pend_id']
+PACKAGES = ['pend_plant', 'pend_control', 'pend_bridge', 'pend_id', 'pend_console']
+ARGS = {'console': ['--ros-args', '-p', 'port:=0']}
+"""Arguments a node starts with here: the console on any free port (8080 may be taken on a shared host)."""
 
 
 def executables():
@@ -24,7 +26,8 @@ def test_all_packages_are_in_the_ament_index():
         assert os.path.exists(os.path.join(prefix, 'share', pkg, 'package.xml'))
     names = {name for _, name in executables()}
     assert {'plant_sim', 'pend-plant', 'pend-demo', 'pend-id', 'pend-tune', 'identifier', 'recorder',
-            'replay', 'cascade_pidf', 'lqr', 'smc'} <= names
+            'replay', 'cascade_pidf', 'lqr', 'smc', 'arm_pid', 'arm_state_feedback', 'serial_bridge',
+            'firmware_emulator', 'pend-graph', 'console'} <= names
 
 
 @pytest.mark.parametrize('pkg, name', executables())
@@ -39,7 +42,7 @@ def test_executable_starts(ros_domain, tmp_path, pkg, name):
     # nodes: start (their first log line: imports done, node up, on a loaded machine that may take
     # long), stay up for a moment, stop cleanly on Ctrl-C
     log = open(tmp_path / 'log.txt', 'w')
-    proc = subprocess.Popen([path], stdout=log, stderr=subprocess.STDOUT,
+    proc = subprocess.Popen([path, *ARGS.get(name, [])], stdout=log, stderr=subprocess.STDOUT,
                             env=dict(os.environ, PYTHONUNBUFFERED='1', RCUTILS_LOGGING_BUFFERED_STREAM='0'))
     end = time.monotonic() + 120
     # (a ROS log line has '[': the firmware emulator is no node and prints its own first line)
