@@ -1,8 +1,9 @@
 """The launch files and ``pend-graph`` start the same graphs: same executables, YAML files, remappings.
 
 The launch files are read as source (``ast``): ``launch`` is not installable here, so they are
-imported only where it exists. Every YAML file they name is installed, keyed ``/**:`` (renamed nodes
-still match), and holds only parameters the node declares. ``pend-graph balance`` really starts the
+imported only where it exists. Every node has a YAML parameter file installed in its package's
+``share/<pkg>/config`` (:data:`NODE_FILES`), keyed ``/**:`` (renamed nodes still match), holding only
+parameters the node declares (a controller is started with the file, in this process, and asked). ``pend-graph balance`` really starts the
 graph from those files and the pole stays up.
 """
 import ast
@@ -19,7 +20,28 @@ from std_srvs.srv import SetBool
 
 from pend_id import graph as runner
 
-PACKAGES = ['pend_plant', 'pend_control', 'pend_bridge', 'pend_id']
+PACKAGES = ['pend_plant', 'pend_control', 'pend_bridge', 'pend_id', 'pend_console']
+NODE_FILES = {
+    ('pend_plant', 'plant_sim'): [('pend_plant', 'plant_sim.yaml')],
+    ('pend_bridge', 'serial_bridge'): [('pend_control', 'serial_bridge.yaml')],
+    ('pend_control', 'cascade_pidf'): [('pend_control', 'cascade_armax.yaml'), ('pend_control', 'cascade_whitebox.yaml')],
+    ('pend_control', 'lqr'): [('pend_control', 'lqr.yaml')],
+    ('pend_control', 'smc'): [('pend_control', 'smc.yaml')],
+    ('pend_control', 'arm_pid'): [('pend_control', 'arm_pid.yaml')],
+    ('pend_control', 'arm_state_feedback'): [('pend_control', 'arm_state_feedback.yaml')],
+    ('pend_id', 'identifier'): [('pend_id', 'identifier.yaml')],
+    ('pend_id', 'recorder'): [('pend_id', 'recorder.yaml')],
+    ('pend_id', 'replay'): [('pend_id', 'replay.yaml')],
+    ('pend_console', 'console'): [('pend_console', 'console.yaml')],
+}
+"""The parameter files of every node (the firmware emulator is no node), as installed."""
+IN_PROCESS = {'cascade_pidf': ('pend_control.cascade_node', 'CascadeNode', None),
+              'lqr': ('pend_control.lqr_node', 'LQRNode', None), 'smc': ('pend_control.smc_node', 'SMCNode', None),
+              'arm_pid': ('pend_control.arm_nodes', 'ArmPIDNode', None),
+              'arm_state_feedback': ('pend_control.arm_nodes', 'ArmStateFeedbackNode', None),
+              'recorder': ('pend_id.nodes.recorder_node', 'Recorder', 'close'),
+              'replay': ('pend_id.nodes.replay_node', 'Replay', 'stop')}
+"""Nodes without a table of their parameters: (module, class, method that stops it) to make one here."""
 
 
 def _text(node):
@@ -64,8 +86,29 @@ def test_launch_file_and_runner_name_the_same_graph(name):
         assert module.generate_launch_description().entities
 
 
-def declared(package, executable):
-    """Parameter names a node declares, read from its --help-free source of truth: its table."""
+def _node_parameters(executable, params_file):
+    """The parameters a node declares when started with ``params_file`` (a cascade's ``preset``
+    decides which gains it has): the node is made in this process and asked."""
+    import importlib
+    import rclpy
+    module, cls, stop = IN_PROCESS[executable]
+    node_class = getattr(importlib.import_module(module), cls)
+    rclpy.init(args=['--ros-args'] + (['--params-file', params_file] if params_file else []))
+    try:
+        node = node_class()
+        try:
+            return set(node.list_parameters([], 0).names)
+        finally:
+            if stop:
+                getattr(node, stop)()
+            node.destroy_node()
+    finally:
+        rclpy.shutdown()
+
+
+def declared(package, executable, params_file=None):
+    """Parameter names a node declares: its table, or for a controller, the node started with
+    ``params_file`` (its parameters depend on it)."""
     if executable == 'plant_sim':
         from pend_plant.sim_loop import PARAMS
         return set(PARAMS)
@@ -75,10 +118,15 @@ def declared(package, executable):
     if executable == 'identifier':
         from pend_id.identifier.core import PARAMS
         return set(PARAMS)
+    if executable == 'console':
+        from pend_console.console_node import PARAMS
+        return {name for name, _, _ in PARAMS}
+    if executable in IN_PROCESS:
+        return _node_parameters(executable, params_file)
     return None
 
 
-def test_every_yaml_file_is_installed_keyed_for_any_node_name_and_known():
+def test_every_yaml_file_is_installed_keyed_for_any_node_name_and_known(ros_domain):
     seen = 0
     for pkg in PACKAGES:
         folder = os.path.join(get_package_share_directory(pkg), 'config')
@@ -95,9 +143,30 @@ def test_every_yaml_file_is_installed_keyed_for_any_node_name_and_known():
                 for ctrl, cf in runner.CONTROLLER_FILES.items():
                     path = runner.config_file(pkg, f.format(controller_file=cf))
                     params = yaml.safe_load(open(path))['/**']['ros__parameters']
-                    known = declared(s.package, s.executable)
+                    known = declared(s.package, s.executable, path)
                     if known is not None:
                         assert set(params) <= known, (path, set(params) - known)
+
+
+def test_every_node_has_a_yaml_file_of_parameters_it_declares(ros_domain):
+    from test_executables import executables
+    nodes = {(pkg, name) for pkg, name in executables()
+             if not name.startswith('pend-') and name != 'firmware_emulator'}
+    assert nodes == set(NODE_FILES), f'nodes without a parameter file here: {nodes - set(NODE_FILES)}'
+    installed = {(pkg, name) for pkg in PACKAGES
+                 for name in (os.listdir(os.path.join(get_package_share_directory(pkg), 'config'))
+                              if os.path.isdir(os.path.join(get_package_share_directory(pkg), 'config')) else [])
+                 if name.endswith('.yaml')}
+    assert installed == {f for files in NODE_FILES.values() for f in files}, 'a YAML file of no node'
+    for (package, executable), files in NODE_FILES.items():
+        for pkg, name in files:
+            path = os.path.join(get_package_share_directory(pkg), 'config', name)
+            data = yaml.safe_load(open(path))
+            assert list(data) == ['/**'] and list(data['/**']) == ['ros__parameters'], path
+            params = set(data['/**']['ros__parameters'])
+            known = declared(package, executable, path)
+            assert known is not None, f'{executable}: no source of its declared parameters'
+            assert params and params <= known, (path, params - known)
 
 
 @pytest.mark.ros

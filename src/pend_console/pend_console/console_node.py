@@ -31,21 +31,25 @@ def _desc(text, lo=None, hi=None, integer=False, read_only=True):
     return describe(text, lo=lo, hi=hi, integer=integer, read_only=read_only)
 
 
+PARAMS = [
+    ('port', 8080, _desc('TCP port of the page (0: any free port, logged)', 0, 65535, True)),
+    ('bind', '127.0.0.1', _desc('address to serve on; another than loopback only when asked')),
+    ('rate_hz', 25.0, _desc('updates sent to the pages per second', 20.0, 60.0)),
+    ('window_s', 30.0, _desc('span of the live plots, s', 5.0, 120.0)),
+    ('plants', ['plant_sim', 'serial_bridge'], _desc('plant node names, first running wins')),
+    ('controllers', ['cascade_pidf', 'lqr', 'smc'], _desc('controller node names')),
+    ('identifier', 'identifier', _desc('identifier node name')),
+    ('model', '', _desc('model drawn over the plant at start ("" none; the page changes it)',
+                        read_only=False)),
+    ('prediction_period', 3.0, _desc('s between model overlay updates', 0.5, 60.0)),
+    ('prediction_span', 6.0, _desc('s of the latest samples the overlay predicts', 1.0, 30.0))]
+"""(name, default, descriptor) of the console's parameters (config/console.yaml lists them)."""
+
+
 class Console(Node):
     def __init__(self):
         super().__init__('console')
-        p = {n: self.declare_parameter(n, v, d).value for n, v, d in [
-            ('port', 8080, _desc('TCP port of the page (0: any free port, logged)', 0, 65535, True)),
-            ('bind', '127.0.0.1', _desc('address to serve on; another than loopback only when asked')),
-            ('rate_hz', 25.0, _desc('updates sent to the pages per second', 20.0, 60.0)),
-            ('window_s', 30.0, _desc('span of the live plots, s', 5.0, 120.0)),
-            ('plants', ['plant_sim', 'serial_bridge'], _desc('plant node names, first running wins')),
-            ('controllers', ['cascade_pidf', 'lqr', 'smc'], _desc('controller node names')),
-            ('identifier', 'identifier', _desc('identifier node name')),
-            ('model', '', _desc('model drawn over the plant at start ("" none; the page changes it)',
-                                read_only=False)),
-            ('prediction_period', 3.0, _desc('s between model overlay updates', 0.5, 60.0)),
-            ('prediction_span', 6.0, _desc('s of the latest samples the overlay predicts', 1.0, 30.0))]}
+        p = {n: self.declare_parameter(n, v, d).value for n, v, d in PARAMS}
         self.p = p
         self.state = State(p['window_s'])
         self.state.overlay['model'] = p['model']
