@@ -8,7 +8,11 @@ node's reason shown next to the field, and a valid one is applied; a second brow
 same live data, is read-only and its requests are refused; the model picked in the page has
 its k-step prediction drawn with a fit over 50 % for x (the plant is the model); a cart limit
 moved below the cart from the page shows
-TRIPPED with the reason and the motor at 0 % on the page (and 0 % on pwm_cmd). Screenshots go to
+TRIPPED with the reason and the motor at 0 % on the page (and 0 % on pwm_cmd); Reset then clears
+the trip (the page shows the controller disabled, no longer tripped), and after Reset plant and a
+set-point inside the new limit, Enable runs control again and Disable stops it: the page shows it
+disabled and the motor at 0 % (and 0 % on pwm_cmd). The Diagnose button's round trip: the page asks
+the identifier's diagnose job and its report link then opens the ladder's report. Screenshots go to
 test-artifacts/console/.
 """
 import math
@@ -153,6 +157,37 @@ def test_console_drives_the_loop_refuses_bad_gains_shows_a_trip_and_locks_a_seco
     assert page.is_visible('#safety-card.tripped')
     page.evaluate('window.scrollTo(0, 0)')
     page.screenshot(path=os.path.join(ARTIFACTS, 'console-tripped.png'))
+
+    # Reset clears the trip (to disabled); Reset plant puts the cart back mid-rail (0.433 m, inside
+    # the 0.45 m limit) with the pole upright, a set-point of 50 % keeps it there; Enable runs
+    # control again, Disable stops it with the motor at 0 %
+    page.click('#reset')
+    r = last_result(page, 'reset')
+    assert r['ok'], r
+    page.wait_for_function('document.querySelector("#safety-state").textContent === "disabled"', timeout=15000)
+    assert not page.is_visible('#safety-card.tripped')
+    page.click('#plant-reset')
+    assert last_result(page, 'plant_reset')['ok']
+    page.fill('#setpoint', '50')
+    n = page.evaluate('window.__pend.results.filter(r => r.op === "setpoint").length')
+    page.click('#setpoint-go')
+    page.wait_for_function(f'window.__pend.results.filter(r => r.op === "setpoint").length > {n}', timeout=20000)
+    assert last_result(page, 'setpoint')['ok']
+    n = page.evaluate('window.__pend.results.filter(r => r.op === "enable").length')
+    page.click('#enable')
+    page.wait_for_function(f'window.__pend.results.filter(r => r.op === "enable").length > {n}', timeout=20000)
+    enabled = last_result(page, 'enable')
+    assert enabled['ok'], (enabled.get('message'), console.output())
+    page.wait_for_function('document.querySelector("#safety-state").textContent === "running"', timeout=10000)
+    page.click('#disable')
+    page.wait_for_function(f'window.__pend.results.filter(r => r.op === "enable").length > {n + 1}', timeout=20000)
+    disabled = last_result(page, 'enable')
+    assert disabled['ok'], disabled
+    page.wait_for_function('document.querySelector("#safety-state").textContent === "disabled"', timeout=10000)
+    pwm = probe.collect(Float64, 'pwm_cmd')
+    page.wait_for_function('document.querySelector("#u-now").textContent === "0.0 %"', timeout=10000)
+    assert probe.spin_until(lambda: len(pwm) >= 10 and all(m.data == 0.0 for m in pwm[-10:]), timeout=20), \
+        [m.data for m in pwm[-10:]]
     assert not errors and not other_errors, errors + other_errors
     assert math.isfinite(page.evaluate('window.__pend.latency.length'))
 
@@ -265,4 +300,69 @@ def test_console_rig_controls_drive_the_serial_bridge_and_its_firmware(launch, b
     assert r['ok'] and 'disabled' in r['message'], r
     page.evaluate('window.scrollTo(0, 0)')
     page.screenshot(path=os.path.join(ARTIFACTS, 'console-rig.png'))
+    assert not errors, errors
+
+
+@pytest.mark.timeout(1200)
+def test_console_diagnose_button_runs_the_identifiers_job_and_its_link_opens_the_ladder_report(
+        launch, probe, browser, tmp_path):
+    """The Diagnose button's round trip, in the browser, against real plant_sim and identifier
+    nodes. Pass criteria (written before the run): an experiment started from the page records a
+    bag the page names; after it ended, Diagnose is answered at once ('diagnose started': the
+    identifier's job, not a call that blocks for minutes); once the identifier names the report on
+    /diagnostics, the page shows the report link, and the page it opens is the ladder's report of
+    that bag (its 'Ladder from' section, served by the console's /report). The recording is short
+    (3 s) and the ladder tiny (one step, one candidate effect), as in test_id_nodes' job test."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    launch('pend_plant', 'plant_sim', {'initial_state': [-1.0, 0.0, 0.0, 0.0], 'lockstep': True,
+                                       'watchdog_timeout': 1.0, 'noise_std': [1e-4, 1e-3], 'seed': 3})
+    idn = launch('pend_id', 'identifier', {'bag_folder': str(tmp_path), 'duration': 3.0, 'amplitude': 10.0,
+                                           'levels': 8, 'min_hold': 0.1, 'seed': 0,
+                                           'diagnose.max_steps': 1, 'diagnose.include': ['cart_viscous'],
+                                           'sensor_timeout': 3.0, 'command_timeout': 3.0})
+    console = launch('pend_console', 'console', {'port': 0})
+    assert console.wait_for_output('console at http://', timeout=60), console.output()
+    port = re.search(r'console at http://127\.0\.0\.1:(\d+)/', console.output()).group(1)
+    diags = probe.collect(DiagnosticArray, '/diagnostics')
+    page = browser.new_context(viewport={'width': 1400, 'height': 1050}).new_page()
+    errors = []
+    page.on('pageerror', lambda e: errors.append(str(e)))
+    page.goto(f'http://127.0.0.1:{port}/')
+    page.wait_for_function('window.__pend && window.__pend.status && window.__pend.status.graph.identifier === '
+                           '"identifier" && window.__pend.status.graph.plant === "plant_sim"', timeout=60000)
+    assert page.is_hidden('#report')
+
+    def result(op, act):
+        n = page.evaluate(f'window.__pend.results.filter(r => r.op === "{op}").length')
+        act()
+        page.wait_for_function(f'window.__pend.results.filter(r => r.op === "{op}").length > {n}',
+                               timeout=60000)
+        return page.evaluate(f'window.__pend.results.filter(r => r.op === "{op}").pop()')
+
+    deadline = time.monotonic() + 60
+    while True:        # until the identifier hears plant_sim (discovery on a loaded machine)
+        r = result('id_start', lambda: page.click('#id-start'))
+        if r['ok'] or 'no fresh joint_states' not in r['message'] or time.monotonic() > deadline:
+            break
+    assert r['ok'] and r['message'].startswith('recording to ' + str(tmp_path)), (r, idn.output())
+    bag = r['message'][len('recording to '):]
+    page.wait_for_function(f'document.querySelector("#bag").textContent === {bag!r}', timeout=10000)
+
+    def ended():
+        return [s for d in diags for s in d.status
+                if s.name == 'identifier: experiment' and 'experiment ended' in s.message]
+    assert probe.spin_until(ended, 300), idn.output()
+    r = result('id_diagnose', lambda: page.click('#id-diagnose'))
+    assert r['ok'] and 'diagnose started' in r['message'], (r, idn.output())
+    page.wait_for_function('!document.getElementById("report").hidden', timeout=600000)
+    report = page.evaluate('window.__pend.status.identifier.report')
+    assert report.startswith(os.path.join(bag, 'diagnosis')) and os.path.isfile(report), report
+    with page.context.expect_page() as opened:
+        page.click('#report')
+    shown = opened.value
+    shown.wait_for_load_state()
+    assert shown.url == f'http://127.0.0.1:{port}/report', shown.url
+    heads = shown.eval_on_selector_all('h2', 'hs => hs.map(h => h.textContent)')
+    assert any(h.startswith('Ladder from ') for h in heads), heads
+    assert shown.content().count('<h2>') == open(report).read().count('<h2>')
     assert not errors, errors
