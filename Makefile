@@ -5,7 +5,7 @@ PYTHON ?= python3
 VENV ?= .venv
 STAMP := $(VENV)/.installed
 ACTIVATE := source env.sh
-PKG_SOURCES := $(shell find src -type f \( -name '*.py' -o -name '*.yaml' -o -name '*.xml' -o -name '*.cfg' -o -name '*.html' -o -name '*.js' -o -name '*.css' \) -not -path '*/__pycache__/*' 2>/dev/null)
+PKG_SOURCES := $(shell find src -type f \( -name '*.py' -o -name '*.yaml' -o -name '*.xml' -o -name '*.cfg' -o -name '*.html' -o -name '*.js' -o -name '*.css' -o -name '*.action' -o -name CMakeLists.txt \) -not -path '*/__pycache__/*' 2>/dev/null)
 
 .PHONY: demo test test-campaign build venv clean bench lint
 
@@ -17,8 +17,12 @@ $(STAMP): requirements.txt constraints.txt
 	touch $(STAMP)
 
 build: install/.built
+# pend_interfaces is built with CMake: ament_cmake and the rosidl generators are the venv's wheels,
+# found through AMENT_PREFIX_PATH / CMAKE_PREFIX_PATH (a C compiler and cmake from the OS)
 install/.built: $(STAMP) colcon.meta $(PKG_SOURCES)
-	source $(VENV)/bin/activate && colcon --log-base log build --base-paths src \
+	source $(VENV)/bin/activate && AMENT_PREFIX_PATH="$(CURDIR)/$(VENV)$${AMENT_PREFIX_PATH:+:$$AMENT_PREFIX_PATH}" \
+	  CMAKE_PREFIX_PATH="$(CURDIR)/$(VENV)$${CMAKE_PREFIX_PATH:+:$$CMAKE_PREFIX_PATH}" \
+	  colcon --log-base log build --base-paths src \
 	  --build-base build --install-base install --metas colcon.meta --event-handlers console_cohesion- summary+
 	touch install/.built
 

@@ -28,7 +28,8 @@ repository's ``data`` linked into it) on the test's own DDS domain, its lines ch
 * ``ros2 service call NAME TYPE`` / ``ros2 topic echo NAME`` / ``ros2 topic pub NAME TYPE DATA``:
   the ``ros2`` command line tool is not installed here, so the line is checked against the running
   nodes of its block: NAME must be offered by them (a topic published or subscribed), with that
-  TYPE; DATA's fields must be the message's;
+  TYPE; DATA's fields must be the message's; ``ros2 action send_goal NAME TYPE GOAL`` likewise:
+  the action offered with that TYPE, GOAL's fields the goal's;
 * ``ros2 launch PKG FILE``: the launch file is installed in ``share/PKG/launch``;
 * ``make TARGET``: the target is in the Makefile (running ``make test`` from a test would recurse);
   ``source FILE``: the file exists in the repository;
@@ -274,6 +275,14 @@ def test_command_lines_run(where, lines, launch, tmp_path, probe):
             assert os.path.isfile(os.path.join(get_package_share_directory(argv[2]), 'launch', argv[3])), line
         elif argv[:3] in (['ros2', 'service', 'call'], ['ros2', 'topic', 'echo']):
             graph_checks.append((line, argv))
+        elif argv[:3] == ['ros2', 'action', 'send_goal']:
+            name, kind, data = [a for a in argv[3:] if not a.startswith('-')]
+            import yaml
+            pkg, _, cls = kind.split('/')
+            import importlib
+            fields = getattr(importlib.import_module(f'{pkg}.action'), cls).Goal.get_fields_and_field_types()
+            assert set(yaml.safe_load(data) or {}) <= set(fields), f'{line}: {kind} goals have the fields {sorted(fields)}'
+            graph_checks.append((line, ['ros2', 'action', 'send_goal', name, kind]))
         elif argv[:3] == ['ros2', 'topic', 'pub']:
             name, kind, data = [a for a in argv[3:] if not a.startswith('-')]
             import yaml
@@ -292,10 +301,13 @@ def test_command_lines_run(where, lines, launch, tmp_path, probe):
             if argv[1] == 'service':
                 _msg_type(argv[4])
                 found = lambda: dict(probe.node.get_service_names_and_types()).get(name)  # noqa: E731
+            elif argv[1] == 'action':
+                from rclpy.action import get_action_names_and_types
+                found = lambda: dict(get_action_names_and_types(probe.node)).get(name)  # noqa: E731
             else:
                 found = lambda: dict(probe.node.get_topic_names_and_types()).get(name)  # noqa: E731
             assert probe.spin_until(lambda: found(), 60), f'{line}: {name} is not offered by the block\'s nodes'
-            if argv[1] == 'service' or argv[2] == 'pub':
+            if argv[1] in ('service', 'action') or argv[2] == 'pub':
                 assert argv[4] in found(), f'{line}: {name} has type {found()}'
         time.sleep(0.5)
         for line, proc in nodes:

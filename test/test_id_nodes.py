@@ -232,6 +232,56 @@ def test_conditioned_prmls_experiment_is_recorded_fitted_and_diagnosed(launch, p
 
 
 @pytest.mark.timeout(1200)
+def test_diagnose_action_gives_progress_and_the_report_across_processes(launch, probe, tmp_path):
+    """The identifier's Diagnose action (pend_interfaces, built here by colcon) from this process to
+    the identifier's. Pass criteria (written before the run): before any recording a goal is
+    aborted at once with the reason; after a 3 s experiment a goal gets the job's start and the
+    ladder's progress as feedback and succeeds with the bag, a report in <bag>/diagnosis/ and the
+    summary, the same outcome the job topic (~/job, kept for the console) carries. A one-step ladder
+    over one candidate effect, as in the service's test."""
+    from action_msgs.msg import GoalStatus
+    from pend_interfaces.action import Diagnose
+    from rclpy.action import ActionClient
+    launch('pend_plant', 'plant_sim', {'initial_state': [-1.0, 0.0, 0.0, 0.0], 'lockstep': True,
+                                       'watchdog_timeout': 1.0, 'noise_std': [1e-4, 1e-3], 'seed': 3})
+    idn = launch('pend_id', 'identifier', {'bag_folder': str(tmp_path), 'duration': 3.0, 'amplitude': 10.0,
+                                           'levels': 8, 'min_hold': 0.1, 'seed': 0, 'diagnose.max_steps': 1,
+                                           'diagnose.include': ['cart_viscous'], **LOCKSTEP})
+    client = ActionClient(probe.node, Diagnose, '/identifier/diagnose')
+    assert probe.spin_until(client.server_is_ready, 120), idn.output()
+
+    def goal(feedback, timeout):
+        sent = client.send_goal_async(Diagnose.Goal(), feedback_callback=lambda m: feedback.append(m.feedback.message))
+        assert probe.spin_until(sent.done, 60), idn.output()
+        assert sent.result().accepted
+        result = sent.result().get_result_async()
+        assert probe.spin_until(result.done, timeout), idn.output()
+        return result.result()
+
+    early = goal([], 60)
+    assert early.status == GoalStatus.STATUS_ABORTED and not early.result.success
+    assert 'no recording yet' in early.result.message, early.result.message
+    diags = probe.collect(DiagnosticArray, '/diagnostics')
+    jobs = probe.collect(DiagnosticStatus, '/identifier/job')
+    reply = start(probe)
+    assert reply.success, reply.message + idn.output()
+    ended(probe, diags, timeout=300.0)
+    bag = Path(reply.message.split('recording to ')[1])
+    feedback = []
+    done = goal(feedback, 600)
+    assert done.status == GoalStatus.STATUS_SUCCEEDED and done.result.success, done.result.message
+    assert done.result.bag == str(bag) and done.result.message.startswith(f'diagnosis of {bag} ')
+    report = Path(done.result.report)
+    assert report.is_file() and report.is_relative_to(bag / 'diagnosis'), report
+    assert done.result.added_effects in ('none', 'cart_viscous'), done.result.added_effects
+    # feedback and result travel on different topics: wait for the feedback sent before the result
+    assert probe.spin_until(lambda: len(feedback) >= 2, 30), feedback
+    assert feedback[0].startswith(f'diagnose started on {bag}'), feedback
+    outcome, _ = job_outcome(probe, jobs, 'diagnose', 60)
+    assert outcome.level == DiagnosticStatus.OK and outcome.message == done.result.message
+
+
+@pytest.mark.timeout(1200)
 def test_on_controller_adds_excitation_to_the_controller_output(launch, probe, controller, tmp_path):
     from pend_plant.model import load_model
     x_ref, model = 0.433, load_model('utfpr2022')

@@ -22,8 +22,9 @@ KEYS = {'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'matplotlib': 'pytho
         'pytest': 'python3-pytest', 'rosbags': 'python3-rosbags-pip'}
 """Third-party import -> rosdep key (rosdistro rosdep/python.yaml)."""
 ROS = {'rclpy', 'std_msgs', 'sensor_msgs', 'std_srvs', 'diagnostic_msgs', 'rcl_interfaces',
-       'rosgraph_msgs', 'ament_index_python'}
-"""ROS packages imported here: each is its own key."""
+       'rosgraph_msgs', 'ament_index_python', 'action_msgs', 'rosidl_default_runtime'}
+"""ROS packages imported or depended on here (pend_interfaces: the action's messages, the generated
+code's runtime): each is its own key."""
 TEST_HELPERS = {'pend_bridge/fuzz.py'}
 """Package modules used only by tests and benchmarks: their imports may be test_depends."""
 

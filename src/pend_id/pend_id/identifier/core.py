@@ -442,10 +442,12 @@ class IdentifierCore:
         t.start()
         return t
 
-    def job(self, what, status, work):
+    def job(self, what, status, work, done=None):
         """Start ``work(bag, progress) -> (text, values)`` on the last recording in a thread; returns
         ``(ok, message)`` at once. Progress lines and the outcome are reported as ``job``; the
-        outcome also as ``status``; errors (bad or too short data, ...) are reported, nothing raises."""
+        outcome also as ``status``; errors (bad or too short data, ...) are reported, nothing raises.
+        ``done(ok, text, values)``, if given, is called with the outcome after it is reported (from
+        the job's thread; the identifier's Diagnose action answers with it)."""
         with self.lock:
             if self.state != 'idle':
                 return False, 'an experiment is running: call it after the experiment ends'
@@ -455,10 +457,10 @@ class IdentifierCore:
                 return False, 'no recording yet: run an experiment (start) first'
             self.busy, bag = what, self.last_bag
         self._report('job', 'ok', f'{what} running on {bag}', {'job': what, 'state': 'running', 'bag': bag})
-        self._spawn(self._run_job, (what, status, work, bag), what)
+        self._spawn(self._run_job, (what, status, work, bag, done), what)
         return True, f'{what} started on {bag}: progress and result on /diagnostics ({status}, job)'
 
-    def _run_job(self, what, status, work, bag):
+    def _run_job(self, what, status, work, bag, done=None):
         def progress(text):
             self._report('job', 'ok', f'{what}: {text}', {'job': what, 'state': 'running', 'bag': bag})
         try:
@@ -472,3 +474,5 @@ class IdentifierCore:
             self.busy = None
         self._report(status, level, text, values)
         self._report('job', level, text, {'job': what, 'state': state, 'bag': bag})
+        if done is not None:
+            done(state == 'done', text, values)

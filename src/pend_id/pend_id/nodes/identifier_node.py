@@ -24,15 +24,24 @@ diagnosis ladder on the last recording -> report in ``<bag>/diagnosis/``, summar
 the outcome are published on ``~/job`` (diagnostic_msgs/DiagnosticStatus, value ``state`` = running |
 done | failed) and /diagnostics (``identifier: job``, then ``identifier: model`` / ``identifier: diagnosis``).
 
+Action ``~/diagnose`` (``pend_interfaces/action/Diagnose``): the same diagnose job as a ROS action, for
+a client that wants its own progress and result: every progress line as feedback, the result (success,
+summary, bag, report, added effects) when the ladder ends. A goal the job cannot start (an experiment
+running, another job running, no recording yet) is accepted and aborted at once with the reason in
+the result's ``message``. The ladder cannot be cancelled (cancel requests are refused).
+
 Ctrl-C / SIGTERM: 0 % PWM is published, the bag closed, then the node exits.
 """
 from functools import partial
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from pend_interfaces.action import Diagnose
+from rclpy.action import ActionServer, CancelResponse
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
+from rclpy.task import Future
 from std_srvs.srv import Trigger
 
 from pend_plant import ros_run
@@ -82,11 +91,38 @@ class Identifier(Node):
         for name, what, job in (('fit', 'model', fit_job), ('diagnose', 'diagnosis', diagnose_job)):
             self.create_service(Trigger, f'~/{name}', lambda q, r, n=name, w=what, j=job: reply(
                 r, *self.core.job(n, w, lambda bag, progress: j(bag, self.params(), progress))))
+        self._diagnose_action = ActionServer(self, Diagnose, '~/diagnose', self._on_diagnose_goal,
+                                             cancel_callback=lambda goal: CancelResponse.REJECT)
         self.add_on_set_parameters_callback(self._on_params)
         self.create_timer(WATCH, lambda: self.core.watch(self._now()))
         self.create_timer(1.0, self._heartbeat)
         self.get_logger().info(f'identifier ready ({self.p("mode")}, {self.p("excitation")}); '
                                'call ~/start to run an experiment')
+
+    async def _on_diagnose_goal(self, goal):
+        """The Diagnose action: the diagnose job, its progress lines as feedback, its outcome as the
+        result (a coroutine: the executor goes on while the job's thread runs the ladder)."""
+        outcome = Future()
+
+        def feedback(text):
+            goal.publish_feedback(Diagnose.Feedback(message=text))
+
+        def work(bag, progress):
+            return diagnose_job(bag, self.params(), lambda text: (progress(text), feedback(text)))
+
+        ok, message = self.core.job('diagnose', 'diagnosis', work,
+                                    done=lambda *result: outcome.set_result(result))
+        if not ok:
+            goal.abort()
+            return Diagnose.Result(success=False, message=message)
+        feedback(message)
+        ok, text, values = await outcome
+        if ok:
+            goal.succeed()
+        else:
+            goal.abort()
+        return Diagnose.Result(success=ok, message=text, bag=values.get('bag', ''),
+                               report=values.get('report', ''), added_effects=values.get('added_effects', ''))
 
     def p(self, name):
         return self.get_parameter(name).value
