@@ -7,7 +7,17 @@ feeds it to a :class:`~pend_bridge.protocol.FrameParser` and hands every good fr
 port and the thread goes back to reconnecting. ``on_connect()`` runs after each successful open,
 in the reader thread, before any frame of the new connection is delivered. With
 ``heartbeat_period`` the reader thread also sends ``<HB>`` that often while the port is open.
+
+pyserial opens, configures and closes the port; reads and writes go to its file descriptor
+directly (``select`` + ``os.read`` of whatever is there, ``os.write``), because this is the
+latency path of every control cycle (bench/bridge_latency.py): pyserial's ``read(max(1,
+in_waiting))`` took two passes of the reader loop per frame (the first returned the ``<`` alone)
+with an ioctl, Timeout objects and a ``select`` each, and its ``write`` a ``select`` after every
+write. A write the port does not take whole (a full output buffer) still goes through pyserial's,
+with its write timeout.
 """
+import os
+import select
 import threading
 import time
 
@@ -84,7 +94,12 @@ class SerialLink:
             if ser is None:
                 return False
             try:
-                ser.write(data)
+                try:
+                    n = os.write(ser.fd, data)
+                except BlockingIOError:
+                    n = 0
+                if n < len(data):        # the output buffer is full: wait (write_timeout)
+                    ser.write(data[n:])
                 return True
             except (serial.SerialException, OSError) as exc:
                 self.error = f'write failed: {exc}'
@@ -149,8 +164,16 @@ class SerialLink:
             self._next_hb = time.monotonic() + self.heartbeat_period
             self.send('HB')
         try:
-            data = ser.read(max(1, ser.in_waiting))
-        except (serial.SerialException, OSError, TypeError) as exc:
+            fd = ser.fd
+            if not select.select([fd], [], [], self.read_timeout)[0]:
+                return
+            try:
+                data = os.read(fd, 4096)
+            except BlockingIOError:      # readiness without data (spurious): read again
+                return
+            if not data:                 # readable but empty: the device went away (pyserial's rule)
+                raise serial.SerialException('device reports readiness to read but returned no data')
+        except (serial.SerialException, OSError, TypeError, ValueError) as exc:
             self._close(f'read failed: {exc}')
             return
         if data:
