@@ -10,6 +10,9 @@ Shared by the fast slice in ``test/test_protocol_fuzz.py`` and the long run in
   than the original or a ``VER``: the CRC catches it; the frames after it are not lost.
 * :func:`check_garbage` - arbitrary bytes never raise; the error counters stay keyed by
   :data:`~pend_bridge.protocol.REASONS` and add up to ``malformed``.
+* :func:`check_same_as_bytewise` - any mix of frames, corrupted frames, stray ``<`` / ``>``,
+  over-long bodies and garbage, cut anywhere: :meth:`FrameParser.feed` (runs of bytes at a time)
+  gives the frames and counters :meth:`FrameParser.feed_bytewise` (one byte at a time) gives.
 * :func:`check_encode` - arbitrary values (huge, NaN, negative) either encode to a frame the
   parser accepts back, or raise FrameError: the encoder never makes a frame the receiver drops.
 """
@@ -104,6 +107,36 @@ def check_garbage(data):
 
 
 @st.composite
+def mixed_streams(draw):
+    """Byte chunks of frames, frames with a byte changed, delimiters, long runs and garbage."""
+    parts = []
+    for _ in range(draw(st.integers(1, 10))):
+        kind = draw(st.sampled_from(['frame', 'corrupt', 'garbage', 'delims', 'long']))
+        if kind == 'frame':
+            parts.append(draw(frames()).encode() + draw(st.sampled_from([b'', b'\r\n', b' '])))
+        elif kind == 'corrupt':
+            parts.append(draw(corruptions())[1])
+        elif kind == 'garbage':
+            parts.append(draw(st.binary(max_size=40)))
+        elif kind == 'delims':
+            parts.append(bytes(draw(st.lists(st.sampled_from(b'<>\r\n \tA*#,'), max_size=12))))
+        else:                  # around the body limit: MAX_FRAME_LEN - 2 ... + 2 bytes, maybe closed
+            n = MAX_FRAME_LEN + draw(st.integers(-2, 2))
+            parts.append(b'<' + b'A' * n + draw(st.sampled_from([b'', b'>', b'<'])))
+    return _chunks(draw, b''.join(parts))
+
+
+def check_same_as_bytewise(chunks):
+    fast, ref = FrameParser(), FrameParser()
+    for c in chunks:
+        assert fast.feed(c) == ref.feed_bytewise(c), c
+        assert (fast.frames, fast.malformed, fast.skipped_bytes, fast.errors, fast.last_error,
+                fast._in_frame, bytes(fast._buf)) == (ref.frames, ref.malformed, ref.skipped_bytes,
+                                                      ref.errors, ref.last_error, ref._in_frame,
+                                                      bytes(ref._buf)), c
+
+
+@st.composite
 def raw_values(draw):
     spec = COMMANDS[draw(st.sampled_from(sorted(COMMANDS)))]
     n = len(spec.fields) + draw(st.sampled_from([0, 0, 0, -1, 1]))
@@ -127,6 +160,7 @@ PROPERTIES = (
     ('round_trip', streams(), check_round_trip),
     ('corruption', corruptions(), check_corruption),
     ('garbage', st.binary(max_size=300), check_garbage),
+    ('same_as_bytewise', mixed_streams(), check_same_as_bytewise),
     ('encode', raw_values(), check_encode),
 )
 """(name, strategy, check) of every property."""

@@ -21,6 +21,7 @@ Firmware -> host: VER (answer to START and VER), INFO (every Ts), GAIN (echo of 
 malformed without losing the good frames around it; its error counters are keyed by a fixed set of
 reasons (:data:`REASONS`), so they stay bounded on any line.
 """
+import binascii
 import enum
 import math
 import re
@@ -77,7 +78,15 @@ _CRC_TABLE = _crc_table()
 def crc16(data):
     """CRC-16/CCITT-FALSE of ``data`` (bytes): poly 0x1021, init 0xFFFF, no reflection, no xor-out.
 
-    ``crc16(b'123456789') == 0x29B1`` (the catalogue check value)."""
+    ``crc16(b'123456789') == 0x29B1`` (the catalogue check value). Computed by
+    ``binascii.crc_hqx`` (C; the same polynomial, unreflected, started at 0xFFFF): this runs on every
+    frame of the control cycle. :func:`crc16_table` is the byte-wise table form the firmware uses."""
+    return binascii.crc_hqx(bytes(data), 0xFFFF)
+
+
+def crc16_table(data):
+    """:func:`crc16` the firmware's way, one table look-up per byte (the reference it is tested
+    against)."""
     crc = 0xFFFF
     for byte in bytes(data):
         crc = ((crc << 8) & 0xFFFF) ^ _CRC_TABLE[(crc >> 8) ^ byte]
@@ -308,6 +317,55 @@ class FrameParser:
         self.last_error = message
 
     def feed(self, chunk):
+        # Whole runs of bytes at a time (bytes.find, slices): the same outcome, frames and counters
+        # as :meth:`feed_bytewise`, which takes one byte per step (test_protocol checks the two
+        # agree), at a fraction of the cost per frame on the control cycle's path.
+        data = bytes(chunk)
+        out, i, n, buf = [], 0, len(data), self._buf
+        while i < n:
+            if not self._in_frame:
+                j = data.find(b'<', i)
+                end = n if j < 0 else j
+                if end > i:                        # between frames: all but CR, LF, space, tab
+                    gap = data[i:end]
+                    self.skipped_bytes += len(gap.translate(None, b'\r\n \t'))
+                if j < 0:
+                    break
+                buf.clear()
+                self._in_frame = True
+                i = j + 1
+                continue
+            lt, gt = data.find(b'<', i), data.find(b'>', i)
+            lt, gt = n if lt < 0 else lt, n if gt < 0 else gt
+            stop = lt if lt < gt else gt
+            room = MAX_FRAME_LEN - len(buf)
+            if stop - i > room:                    # the byte after the room overflows the body
+                buf += data[i:i + room]
+                self._bad('too_long', f'frame longer than {MAX_FRAME_LEN} bytes')
+                buf.clear()
+                self._in_frame = False
+                self.skipped_bytes += 1
+                i += room + 1
+                continue
+            buf += data[i:stop]
+            if stop == n:
+                break
+            if stop == lt:                         # '<' restarts an unfinished frame
+                self._bad('truncated', f'truncated frame {bytes(buf[:20])!r}')
+                buf.clear()
+            else:                                  # '>'
+                self._in_frame = False
+                try:
+                    out.append(decode(buf, self.version))
+                    self.frames += 1
+                except FrameError as exc:
+                    self._bad(exc.reason if exc.reason in self.errors else 'syntax', str(exc))
+                buf.clear()
+            i = stop + 1
+        return out
+
+    def feed_bytewise(self, chunk):
+        """:meth:`feed` one byte per step: the reference :meth:`feed` is tested against."""
         out = []
         for byte in bytes(chunk):
             if byte == 0x3C:                       # '<'

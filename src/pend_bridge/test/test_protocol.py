@@ -6,7 +6,7 @@ import pytest
 
 from pend_bridge.kinematics import InfoToJoint, wrap_pct
 from pend_bridge.protocol import (COMMANDS, MAX_FRAME_LEN, PROTOCOL_VERSION, REASONS, Flags,
-                                  Frame, FrameError, FrameParser, Info, crc16, decode, encode,
+                                  Frame, FrameError, FrameParser, Info, crc16, crc16_table, decode, encode,
                                   flag_names)
 from pend_plant import units
 
@@ -35,6 +35,11 @@ def test_every_command_round_trips():
         assert data.startswith(b'<') and data.endswith(b'>')
         assert decode(data[1:-1]) == frame
     assert crc16(b'123456789') == 0x29B1                 # CRC-16/CCITT-FALSE check value
+    assert crc16_table(b'123456789') == 0x29B1
+    rng = np.random.default_rng(3)                       # binascii's CRC is the table's
+    for n in list(range(0, 140)) + [1000]:
+        data = bytes(rng.integers(0, 256, n, dtype=np.uint8))
+        assert crc16(data) == crc16_table(data), n
     assert encode('PWM', 10) == b'<PWM#10.00*F070>'
     assert encode('START') == f'<{crc("START")}>'.encode()
     assert encode('INFO', 1, 2, 3.14159, 0, 0, 50, 5) == f'<{crc("INFO#1,2,3.142,0.000,0.00,50.00,5")}>'.encode()
@@ -110,6 +115,8 @@ def test_parser_gives_the_same_frames_for_every_split_point():
         assert p.malformed == 0 and p.skipped_bytes == 0
     p = FrameParser()   # byte by byte
     assert [f for b in data for f in p.feed(bytes([b]))] == SAMPLES
+    p = FrameParser()   # the reference parser
+    assert p.feed_bytewise(data) == SAMPLES
 
 
 def test_malformed_frames_are_counted_and_skipped_keeping_the_good_ones():
@@ -117,20 +124,22 @@ def test_malformed_frames_are_counted_and_skipped_keeping_the_good_ones():
     data = (b'noise' + good[0].encode() + f'<{crc("PWM#x")}>'.encode() + b'<INFO#1,2'
             + good[1].encode() + f'<{crc("BOGUS#1")}>'.encode() + b'<' + b'A' * (MAX_FRAME_LEN + 10)
             + b'>' + b'>>' + good[2].encode() + f'<{crc("PWM#1,2")}>'.encode())
-    p = FrameParser()
-    frames = []
-    for i in range(0, len(data), 7):
-        frames += p.feed(data[i:i + 7])
-    assert frames == good
-    # PWM#x, truncated INFO, BOGUS, over-long, PWM with two fields
-    assert p.malformed == 5
-    assert p.frames == 3
-    # skipped outside frames: 'noise', the 10 extra A's, their '>' and '>>'
-    assert p.skipped_bytes == len(b'noise') + 10 + 1 + 2
-    assert 'needs 1' in p.last_error
-    assert p.errors['truncated'] == 1 and p.errors['too_long'] == 1
-    assert p.errors['field_value'] == 1 and p.errors['field_count'] == 1
-    assert p.errors['unknown_command'] == 1
+    for step, feed in ((7, FrameParser.feed), (1, FrameParser.feed), (len(data), FrameParser.feed),
+                       (7, FrameParser.feed_bytewise)):
+        p = FrameParser()
+        frames = []
+        for i in range(0, len(data), step):
+            frames += feed(p, data[i:i + step])
+        assert frames == good, step
+        # PWM#x, truncated INFO, BOGUS, over-long, PWM with two fields
+        assert p.malformed == 5
+        assert p.frames == 3
+        # skipped outside frames: 'noise', the 10 extra A's, their '>' and '>>'
+        assert p.skipped_bytes == len(b'noise') + 10 + 1 + 2
+        assert 'needs 1' in p.last_error
+        assert p.errors['truncated'] == 1 and p.errors['too_long'] == 1
+        assert p.errors['field_value'] == 1 and p.errors['field_count'] == 1
+        assert p.errors['unknown_command'] == 1
 
 
 def test_error_counters_stay_bounded_on_a_noisy_line():
