@@ -26,6 +26,7 @@ The logic lives in :class:`pend_bridge.bridge.Bridge` (no ROS); this node maps i
 services and parameters. See docs/bridge.md.
 """
 import threading
+from array import array
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
@@ -52,6 +53,11 @@ class SerialBridge(Node):
         self._pub_js = self.create_publisher(JointState, 'joint_states', 100)  # slow readers catch up
         self._pub_pwm = self.create_publisher(Float64, 'pwm_applied', 10)
         self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        # one message of each, refilled per INFO (publish copies it out at once; only the reader
+        # thread publishes them): this is the control cycle's path, and a message built anew,
+        # lists checked element by element by its setters, cost more than its publish
+        self._js = JointState(name=['cart', 'pole'])
+        self._pwm_msg = Float64()
         self.core = Bridge(p, force_per_pct=actuator.gain, sat_pct=actuator.saturation,
                            log=self.get_logger(), on_state=self._publish_state,
                            on_event=self._publish_diagnostics,
@@ -75,14 +81,14 @@ class SerialBridge(Node):
         self.core.start()
 
     def _publish_state(self, reading, stamp, effort):
-        msg = JointState()
+        msg = self._js
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(round(stamp * 1e9)), 1_000_000_000)
-        msg.name = ['cart', 'pole']
-        msg.position = [reading.x, reading.theta]
-        msg.velocity = [reading.xdot, reading.thetadot]
-        msg.effort = [effort, 0.0]
+        msg.position = array('d', (reading.x, reading.theta))
+        msg.velocity = array('d', (reading.xdot, reading.thetadot))
+        msg.effort = array('d', (effort, 0.0))
         self._pub_js.publish(msg)
-        self._pub_pwm.publish(Float64(data=reading.pwm_pct))
+        self._pwm_msg.data = reading.pwm_pct
+        self._pub_pwm.publish(self._pwm_msg)
 
     def _service(self, name, call):
         def work(request, response):
