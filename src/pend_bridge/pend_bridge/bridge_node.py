@@ -25,7 +25,9 @@ node keeps retrying every ``reconnect_period`` s and reports the reason as ERROR
 The logic lives in :class:`pend_bridge.bridge.Bridge` (no ROS); this node maps it onto topics,
 services and parameters. See docs/bridge.md.
 """
+import math
 import threading
+import time
 from array import array
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -42,6 +44,9 @@ from pend_plant.ros_params import declare, set_result
 from .bridge import ERROR, LIVE, OK, PARAMS, Bridge, check_param
 
 LEVELS = {OK: DiagnosticStatus.OK, 'WARN': DiagnosticStatus.WARN, ERROR: DiagnosticStatus.ERROR}
+DIAG_WAIT_S = 0.02
+"""s: pwm_cmd counts as flowing if one came this recently; the periodic diagnostics then wait for
+the next one (at most this long, else the watchdog sends them)."""
 
 
 class SerialBridge(Node):
@@ -66,7 +71,9 @@ class SerialBridge(Node):
                            host_time=lambda: self.get_clock().now().nanoseconds * 1e-9)
         self._last_diag_key = None
         self.failure = None        # an exception a service's work raised: ends the node (main)
-        self.create_subscription(Float64, 'pwm_cmd', lambda m: self.core.command(m.data), 10)
+        self._last_cmd = -math.inf     # monotonic s of the last pwm_cmd
+        self._diag_due = False         # the 2 Hz diagnostics wait for the next pwm_cmd (see _diag_tick)
+        self.create_subscription(Float64, 'pwm_cmd', self._on_pwm_cmd, 10)
         self.create_subscription(Float64, 'setpoint', lambda m: self.core.setpoint(m.data), 10)
         self.create_subscription(Float64, 'cart_goto', lambda m: self.core.goto(m.data), 10)
         one_at_a_time = threading.Lock()   # each waits for the firmware, in a thread of its own
@@ -77,7 +84,7 @@ class SerialBridge(Node):
             create_deferred_service(self, srv, f'~/{name}', self._service(name, call), one_at_a_time)
         self.add_on_set_parameters_callback(self._on_params)
         self.create_timer(0.01, self._watchdog)
-        self.create_timer(0.5, self._publish_diagnostics)
+        self.create_timer(0.5, self._diag_tick)
         self.core.start()
 
     def _publish_state(self, reading, stamp, effort):
@@ -89,6 +96,22 @@ class SerialBridge(Node):
         self._pub_js.publish(msg)
         self._pwm_msg.data = reading.pwm_pct
         self._pub_pwm.publish(self._pwm_msg)
+
+    def _on_pwm_cmd(self, msg):
+        self.core.command(msg.data)
+        self._last_cmd = time.monotonic()
+        if self._diag_due:           # the PWM frame is out: the next one is a period away
+            self._publish_diagnostics()
+
+    def _diag_tick(self):
+        # Building and publishing /diagnostics takes ~0.1 ms of this thread (35 values), at a
+        # phase of its own: landing on a pwm_cmd it delayed that PWM frame (bench/bridge_latency.py,
+        # once every 50 periods: the p99). While commands flow it waits for the next one, just
+        # forwarded; otherwise, or when it waited a whole tick, it goes out now.
+        if self._diag_due or time.monotonic() - self._last_cmd > DIAG_WAIT_S:
+            self._publish_diagnostics()
+        else:
+            self._diag_due = True
 
     def _service(self, name, call):
         def work(request, response):
@@ -110,10 +133,12 @@ class SerialBridge(Node):
 
     def _watchdog(self):
         self.core.watchdog(self.count_publishers('pwm_cmd'))
-        if self.core.status() != self._last_diag_key:
+        if self.core.status() != self._last_diag_key or (
+                self._diag_due and time.monotonic() - self._last_cmd > DIAG_WAIT_S):
             self._publish_diagnostics()
 
     def _publish_diagnostics(self):
+        self._diag_due = False
         level, message, values = self.core.diagnostics()
         self._last_diag_key = (level, message)
         status = DiagnosticStatus(level=LEVELS[level], name='pend_bridge: serial link',
