@@ -6,7 +6,11 @@ feeds it to a :class:`~pend_bridge.protocol.FrameParser` and hands every good fr
 ``on_frame(frame)``. A read or write error (cable pulled, board reset, emulator gone) closes the
 port and the thread goes back to reconnecting. ``on_connect()`` runs after each successful open,
 in the reader thread, before any frame of the new connection is delivered. With
-``heartbeat_period`` the reader thread also sends ``<HB>`` that often while the port is open.
+``heartbeat_period`` the reader thread also sends ``<HB>`` that often while the port is open,
+each once the line has been quiet for :data:`HB_QUIET` s (a few ms after the last bytes read: in
+the middle of a firmware period, not in the span between an INFO and the PWM answering it, where
+its write and the firmware's read of it competed with the control cycle), at most
+:data:`HB_LATEST` s after it fell due.
 
 pyserial opens, configures and closes the port; reads and writes go to its file descriptor
 directly (``select`` + ``os.read`` of whatever is there, ``os.write``), because this is the
@@ -24,6 +28,11 @@ import time
 import serial
 
 from .protocol import FrameParser, encode
+
+HB_QUIET = 0.004
+"""s of silence on the line after which a due heartbeat goes out."""
+HB_LATEST = 0.03
+"""s after it fell due a heartbeat goes out, quiet line or not (the firmware waits 0.5 s)."""
 
 NO_PORT = 'no port'
 CLOSED = 'closed'
@@ -44,6 +53,7 @@ class SerialLink:
         # must not starve the firmware's host watchdog
         self.heartbeat_period = heartbeat_period
         self._next_hb = 0.0
+        self._last_rx = 0.0              # monotonic s of the last bytes read
         self.parser = FrameParser()
         self.error = ''                  # why the port is not open, or the last I/O error
         self.opens = 0                   # successful opens (reconnections + 1)
@@ -160,12 +170,19 @@ class SerialLink:
         if ser is None:
             self._open()
             return
-        if self.heartbeat_period and time.monotonic() >= self._next_hb:
-            self._next_hb = time.monotonic() + self.heartbeat_period
-            self.send('HB')
+        timeout = self.read_timeout
+        if self.heartbeat_period:
+            now = time.monotonic()
+            if now >= self._next_hb:
+                quiet_at = self._last_rx + HB_QUIET
+                if now >= quiet_at or now >= self._next_hb + HB_LATEST:
+                    self._next_hb = now + self.heartbeat_period
+                    self.send('HB')
+                else:                    # due: wait (for data) until the line is quiet
+                    timeout = min(timeout, quiet_at - now)
         try:
             fd = ser.fd
-            if not select.select([fd], [], [], self.read_timeout)[0]:
+            if not select.select([fd], [], [], timeout)[0]:
                 return
             try:
                 data = os.read(fd, 4096)
@@ -173,6 +190,7 @@ class SerialLink:
                 return
             if not data:                 # readable but empty: the device went away (pyserial's rule)
                 raise serial.SerialException('device reports readiness to read but returned no data')
+            self._last_rx = time.monotonic()
         except (serial.SerialException, OSError, TypeError, ValueError) as exc:
             self._close(f'read failed: {exc}')
             return
