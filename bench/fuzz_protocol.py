@@ -1,8 +1,9 @@
 """Fuzz the serial protocol v2 with hypothesis: >= 1e5 examples over the properties of
 pend_bridge.fuzz (round trip through garbage and chunking, single-byte corruption caught by the
-CRC, bounded error counters, an encoder that never makes a frame the receiver drops).
+CRC, bounded error counters, the parser equal to its byte-wise reference, an encoder that never
+makes a frame the receiver drops).
 
-    python bench/fuzz_protocol.py [--examples N]    (N per property; default 25000 x 4 = 1e5)
+    python bench/fuzz_protocol.py [--examples N]    (N per property; default 25000 x 5 = 1.25e5)
 
 Prints examples per second per property and the ratio to the parser's throughput on clean frames
 measured in the same process (the baseline). Fails (exit 1) on the first falsified property,

@@ -160,7 +160,7 @@ PROPERTIES = (
     ('round_trip', streams(), check_round_trip),
     ('corruption', corruptions(), check_corruption),
     ('garbage', st.binary(max_size=300), check_garbage),
-    ('same_as_bytewise', mixed_streams(), check_same_as_bytewise),
+    ('vs_bytewise', mixed_streams(), check_same_as_bytewise),
     ('encode', raw_values(), check_encode),
 )
 """(name, strategy, check) of every property."""
