@@ -245,6 +245,17 @@ def test_ranking_prefers_the_simpler_law_unless_the_extra_parameter_predicts_bet
     assert _order([_cand('a', 0.95, -9000, 1), _cand('b', 0.99, -100, 2)])[0]['effect'] == 'b'
 
 
+def test_a_candidate_whose_prediction_diverged_ranks_last():
+    """A NaN held-out gain (a fold's prediction diverged) must not sort first: on 50 Hz PyBullet
+    data with a 35 ms input delay (campaign --ts 0.02, seed 100004) pole_viscous came first on a
+    NaN and the delay, 99.999 % across folds, behind it."""
+    from pend_id.diagnosis.candidates import _order
+    nan, delay = _cand('pole_viscous', float('nan'), -5, 1), _cand('input_delay', 0.99999, -90000, 1)
+    other = _cand('pole_air_drag', 0.02, -50, 1)
+    for cands in ([nan, delay, other], [delay, nan, other], [other, nan, delay]):
+        assert [c['effect'] for c in _order(cands)] == ['input_delay', 'pole_air_drag', 'pole_viscous']
+
+
 def test_the_backward_step_takes_out_an_effect_the_others_made_redundant():
     """The ladder's backward elimination (api._backward): a model that carries viscous rail
     friction beside the rail Coulomb friction the data have (as a forward ladder that took the

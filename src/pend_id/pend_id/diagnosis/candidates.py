@@ -415,7 +415,10 @@ def _cross_validate(session, base_fit, cands, base_val, folds, scales):
             session.progress(f'cross-validating {c["effect"]}')
             cf = f.fit(fit.model, names=fit.names, bounds=bounds(c['effect'], scales), max_iter=CV_ITER)
             v = f.prediction(cf.model)
-            sse.append(v['sse'] if v is not None else 0.0)
+            # a fold whose prediction diverged (non-finite) is the worst possible, not a NaN gain:
+            # a NaN sorted first (50 Hz campaign, PyBullet input delay 100004: pole_viscous ranked
+            # first on a NaN, the delay's 99.999 % behind it, "nothing needed")
+            sse.append(np.inf if v is not None and not np.isfinite(v['sse']) else (v['sse'] if v is not None else 0.0))
         total = sum(base_sse)
         c['cv_gain'] = float(1.0 - sum(sse) / total) if total > 0 else 0.0
         c['cv_fold_gains'] = [float(1.0 - a / b) if b > 0 else 0.0 for a, b in zip(sse, base_sse)]
@@ -428,7 +431,8 @@ def _order(cands, parsimony=True):
     ``parsimony`` False: by BIC alone, the rule before it, for bench/ranking_rules.py)."""
     def gain(c):
         g = c['cv_gain'] if c['cv_gain'] is not None else c['heldout_gain']
-        return -c['delta_bic'] * 1e-9 if g is None else g
+        g = -c['delta_bic'] * 1e-9 if g is None else g
+        return g if np.isfinite(g) else -np.inf     # a diverged candidate ranks last, never first
     refined = sorted([c for c in cands if c['refined']], key=lambda c: -gain(c))
     for _ in range(len(refined)):
         swapped = False
