@@ -20,9 +20,7 @@ The pass criteria are in docs/diagnosis.md ("Off-nominal plants"), written befor
 Nothing here uses ``pend_plant``'s kernel or the estimator: the engines take the plant values
 (``params`` of :class:`labsim.hybrid.HybridEngine`, :class:`labsim.bullet.BulletEngine`).
 """
-import json
 import math
-import os
 from pathlib import Path
 
 import numpy as np
@@ -73,31 +71,9 @@ def realise_off(kind, case, seed, folder, generator=None):
     """Generate realisation (kind, case, seed) into ``folder``; returns the truth dict (cached:
     a folder with ``truth.json`` is not generated again). A lab that fails is re-drawn with the
     campaign's re-draw, the value off kept."""
-    folder = Path(folder)
-    tj = folder / 'truth.json'
-    if tj.exists():
-        return json.loads(tj.read_text())
-    base = draw(kind, case, seed, generator)
-    failures = []
-    for redraw in range(realise.MAX_REDRAWS):
-        d = base if redraw == 0 else dict(realise.draw_again(base, redraw),
-                                          **{k: base[k] for k in ('kind', 'case', 'plant', 'plant_value',
-                                                                  'plant_factor')})
-        try:
-            runs = [realise.experiment(d, i, redraw) for i in range(realise.N_RUNS)]
-        except lab.LabFailure as e:
-            failures.append(str(e))
-            continue
-        folder.mkdir(parents=True, exist_ok=True)
-        for i, r in enumerate(runs):
-            realise.write_csv(folder / f'run{i + 1}.csv', r)
-        truth = dict(d, params={f'{e}.{k}': v for e, ps in realise.hidden_of(d).items() for k, v in ps.items()},
-                     redraws=redraw, failures=failures, n_runs=realise.N_RUNS, duration_s=realise.DURATION)
-        tmp = folder / 'truth.json.tmp'
-        tmp.write_text(json.dumps(truth, indent=1))
-        os.replace(tmp, tj)
-        return truth
-    raise lab.LabFailure(f'{kind} {case} seed {seed}: {realise.MAX_REDRAWS} draws all failed: {failures[-3:]}')
+    return realise.realise('none' if kind == 'nominal' else case, seed, folder, generator,
+                           base=draw(kind, case, seed, generator),
+                           keep=('kind', 'case', 'plant', 'plant_value', 'plant_factor'))
 
 
 def score_nominal(res, truth):

@@ -180,34 +180,43 @@ def write_csv(path, res):
             f.write(f'{int(round(res["t"][k] * 1000))},{res["u"][k]:.6f},{x[k]:.8f},{th[k]:.8f},{sp[k]:.6f}\n')
 
 
-def realise(effect, seed, folder, generator=None):
+def realise(effect, seed, folder, generator=None, base=None, keep=()):
     """Generate realisation (effect, seed) into ``folder`` (created); returns the truth dict.
-    A finished folder (``truth.json`` present) is not generated again."""
+    A finished folder (``truth.json`` present) is not generated again. ``base``: a draw made
+    elsewhere (default :func:`draw`'s), ``keep`` its keys a re-draw carries over
+    (:mod:`labsim.offnominal`: the plant value off)."""
     folder = Path(folder)
     tj = folder / 'truth.json'
     if tj.exists():
         return json.loads(tj.read_text())
-    base = draw(effect, seed, generator)
+    base = draw(effect, seed, generator) if base is None else base
     failures = []
     for redraw in range(MAX_REDRAWS):
-        d = base if redraw == 0 else draw_again(base, redraw)
+        d = base if redraw == 0 else dict(draw_again(base, redraw), **{k: base[k] for k in keep})
         try:
             runs = [experiment(d, i, redraw) for i in range(N_RUNS)]
         except lab.LabFailure as e:
             failures.append(str(e))
             continue
-        folder.mkdir(parents=True, exist_ok=True)
-        for i, r in enumerate(runs):
-            write_csv(folder / f'run{i + 1}.csv', r)
         truth = dict(d, params={f'{e}.{k}': v for e, ps in hidden_of(d).items() for k, v in ps.items()},
                      redraws=redraw, failures=failures, n_runs=N_RUNS, duration_s=DURATION,
                      units={'gain': 'N/%', 'excitation_rms_pct': '% PWM', 'q': 'x m, xdot m/s, theta rad, thetadot rad/s',
                             'r_force': 'per N^2', 'noise': 'm, rad'})
-        tmp = folder / 'truth.json.tmp'
-        tmp.write_text(json.dumps(truth, indent=1))
-        os.replace(tmp, tj)
-        return truth
+        return save(folder, runs, truth)
     raise lab.LabFailure(f'{effect} seed {seed}: {MAX_REDRAWS} draws all failed: {failures[-3:]}')
+
+
+def save(folder, runs, truth):
+    """Write the runs (``run1.csv``, ...) and then ``truth.json`` (atomically: its presence marks
+    a finished realisation) into ``folder``; returns ``truth``."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    for i, r in enumerate(runs):
+        write_csv(folder / f'run{i + 1}.csv', r)
+    tmp = folder / 'truth.json.tmp'
+    tmp.write_text(json.dumps(truth, indent=1))
+    os.replace(tmp, folder / 'truth.json')
+    return truth
 
 
 def draw_again(base, redraw):

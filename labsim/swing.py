@@ -16,7 +16,6 @@ loader keeps a run that starts hanging whole). Criterion: docs/diagnosis.md, "Fr
 """
 import json
 import math
-import os
 from pathlib import Path
 
 import numpy as np
@@ -72,15 +71,9 @@ def realise_swing(effect, seed, folder, generator):
         return json.loads(tj.read_text())
     d = draw(effect, seed, generator)
     runs = [swing_run(d, i) for i in range(realise.N_RUNS)]
-    folder.mkdir(parents=True, exist_ok=True)
-    for i, r in enumerate(runs):
-        realise.write_csv(folder / f'run{i + 1}.csv', r)
-    truth = dict(d, params={f'{effect}.{k}': v for k, v in d['params'].items()}, redraws=0,
-                 experiment='free swing, motor off', n_runs=realise.N_RUNS, duration_s=realise.DURATION)
-    tmp = folder / 'truth.json.tmp'
-    tmp.write_text(json.dumps(truth, indent=1))
-    os.replace(tmp, tj)
-    return truth
+    return realise.save(folder, runs, dict(d, params={f'{effect}.{k}': v for k, v in d['params'].items()},
+                                           redraws=0, experiment='free swing, motor off',
+                                           n_runs=realise.N_RUNS, duration_s=realise.DURATION))
 
 
 def task(args):
