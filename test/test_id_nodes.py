@@ -231,6 +231,10 @@ def test_conditioned_prmls_experiment_is_recorded_fitted_and_diagnosed(launch, p
     assert report.exists() and report.is_relative_to(bag / 'diagnosis')
 
 
+ACTION_SETTLE = 1.0
+"""Seconds a new action client spins after it sees the server, before its first goal (see the test)."""
+
+
 @pytest.mark.timeout(1200)
 def test_diagnose_action_gives_progress_and_the_report_across_processes(launch, probe, tmp_path):
     """The identifier's Diagnose action (pend_interfaces, built here by colcon) from this process to
@@ -249,6 +253,12 @@ def test_diagnose_action_gives_progress_and_the_report_across_processes(launch, 
                                            'diagnose.include': ['cart_viscous'], **LOCKSTEP})
     client = ActionClient(probe.node, Diagnose, '/identifier/diagnose')
     assert probe.spin_until(client.server_is_ready, 120), idn.output()
+    # server_is_ready is the client's view of the match; with rmw_fastrtps the identifier's reply
+    # writer may not have matched this client's reply reader yet, and then drops the goal response
+    # ("failed to send response (timeout)", the first goal never answered: one fresh-clone CI run).
+    # No rclpy call shows the server's side of the match, so the client settles after discovery as
+    # rosprobe.Probe.call's clients do (longer here: nothing in this test goes stale meanwhile).
+    probe.spin_for(ACTION_SETTLE)
 
     def goal(feedback, timeout):
         sent = client.send_goal_async(Diagnose.Goal(), feedback_callback=lambda m: feedback.append(m.feedback.message))
