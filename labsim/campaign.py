@@ -332,7 +332,10 @@ def parser():
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument('--n', type=int, default=10, help='realisations per effect (default 10)')
     p.add_argument('--effects', nargs='+', default=list(CASES), metavar='EFFECT',
-                   help='effects to hide, "none" for none (default: none and all 14)')
+                   help='effects to hide, "none" for none (default: none and all 15)')
+    p.add_argument('--only', nargs='+', metavar='EFFECT',
+                   help="run only these cases' realisations of the plan of --effects: the very draws "
+                        "(sizes, seeds, engines) the whole campaign makes of them, to compare with its record")
     common_args(p, 'diagnosis_campaign.json')
     p.add_argument('--no-fit', action='store_true', help='sizes from diagnose only (faster)')
     p.add_argument('--horizon-s', type=float, metavar='S',
@@ -364,7 +367,7 @@ def parser():
 def main(argv=None):
     p = parser()
     a = p.parse_args(argv)
-    bad = [e for e in a.effects if e not in CASES]
+    bad = [e for e in a.effects + (a.only or []) if e not in CASES]
     if bad:
         p.error(f'unknown effect(s) {bad}; known: {", ".join(CASES)}')
     if a.add_visibility:
@@ -375,8 +378,9 @@ def main(argv=None):
         from . import lab
         lab.TS = a.ts
         a.cache = str(Path(a.cache) / f'ts{1000 * a.ts:g}ms')
-    tasks = [(e, s, g, a.cache, not a.no_fit, a.horizon_s, a.states) for e, s, g in plan(a.effects, a.n, a.seed)]
-    config = {'n': a.n, 'effects': a.effects, 'seed': a.seed, 'jobs': a.jobs, 'model': MODEL,
+    tasks = [(e, s, g, a.cache, not a.no_fit, a.horizon_s, a.states) for e, s, g in plan(a.effects, a.n, a.seed)
+             if not a.only or e in a.only]
+    config = {'n': a.n, 'effects': a.effects, 'only': a.only, 'seed': a.seed, 'jobs': a.jobs, 'model': MODEL,
               'fit': not a.no_fit, 'cache': a.cache, 'cache_version': CACHE_VERSION, 'horizon_s': a.horizon_s,
               'states': a.states, 'ts': a.ts}
     done, elapsed = [], 0.0
@@ -404,7 +408,7 @@ def main(argv=None):
     return 0
 
 
-RESUME_KEYS = ('n', 'effects', 'seed', 'fit', 'horizon_s', 'states', 'ts')
+RESUME_KEYS = ('n', 'effects', 'only', 'seed', 'fit', 'horizon_s', 'states', 'ts')
 """What a resumed run must share with the run it continues (the draws and the method)."""
 
 

@@ -160,7 +160,7 @@ class Play:
 MECHANICAL = ('cart_viscous', 'cart_coulomb', 'cart_stribeck', 'pole_viscous', 'pole_coulomb',
               'pole_stribeck', 'pole_air_drag', 'cart_bias_force', 'motor_back_emf')
 ACTUATOR = ('pwm_deadband', 'actuator_lag', 'input_delay')
-SENSOR = ('belt_backlash', 'encoder_quantization')
+SENSOR = ('belt_backlash', 'pole_angle_offset', 'encoder_quantization')
 
 
 class Mechanics:
@@ -233,6 +233,9 @@ def run_experiment(engine_factory, hidden, *, gain, K, excitation, setpoints, x0
     pole_enc = Encoder(2 * math.pi / q.get('pole_counts_per_rev', POLE_COUNTS_PER_REV), encoder_phase[1])
     gap = h.get('belt_backlash', {}).get('gap', 0.0)
     play = Play(gap, x0) if gap > 0 else None
+    # the pole encoder's zero set off the true upright: every reading (the controller's too) is
+    # this much off; the lab balances on what it reads
+    zero = h.get('pole_angle_offset', {}).get('offset', 0.0)
 
     n = int(round(duration / TS))
     state = np.array([x0, 0.0, theta0, 0.0])
@@ -249,7 +252,7 @@ def run_experiment(engine_factory, hidden, *, gain, K, excitation, setpoints, x0
         true[k] = state
         xr = play.y if play is not None else state[0]
         xm = cart_enc.read(xr + noise[0] * rng.standard_normal())
-        thm = pole_enc.read(state[2] + noise[1] * rng.standard_normal())
+        thm = pole_enc.read(state[2] + zero + noise[1] * rng.standard_normal())
         xs[k], ths[k] = xm, thm
         pos = np.array([xm, thm])
         raw = np.zeros(2) if prev is None else (pos - prev) / TS

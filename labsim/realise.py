@@ -31,8 +31,9 @@ MAX_REDRAWS = 25
 
 EFFECTS = ('cart_viscous', 'cart_coulomb', 'cart_stribeck', 'pole_viscous', 'pole_coulomb',
            'pole_stribeck', 'pole_air_drag', 'cart_bias_force', 'motor_back_emf', 'pwm_deadband',
-           'actuator_lag', 'input_delay', 'belt_backlash', 'encoder_quantization')
-"""The 14 effects of the catalog (``pend-plant effects``), each implemented here on its own."""
+           'actuator_lag', 'input_delay', 'belt_backlash', 'encoder_quantization', 'pole_angle_offset')
+"""The 15 effects of the catalog (``pend-plant effects``), each implemented here on its own (the
+last added last: every other effect keeps its stream of random draws)."""
 
 EXC_RMS = (4.0, 12.0)
 """rms of the excitation added to the command, % PWM (uniform)."""
@@ -54,6 +55,7 @@ RANGES = {
     'belt_backlash': {'gap': ('log', 2e-4, 4e-3)},
     'encoder_quantization': {'cart_counts_per_m': ('log', 1000.0, 6000.0),
                              'pole_counts_per_rev': ('log', 400.0, 2000.0)},
+    'pole_angle_offset': {'offset': ('signed_log', 1.7e-3, 0.05)},
 }
 """Physical size ranges of the hidden effects (SI, the catalog's parameter names). Why these:
 
@@ -68,7 +70,9 @@ RANGES = {
 * bias 0.03-0.6 N either way (a rail tilt of 0.25-5 deg for the cart's 0.71 kg);
 * dead band 0.5-8 % PWM, actuator lag 3-60 ms, input delay 2-40 ms (any value, not on the 10 ms grid),
   belt play 0.2-4 mm, coarser encoders 1000-6000 counts/m and 400-2000 counts/rev (the nominal
-  11547 counts/m and 2400 counts/rev quantisation is always on).
+  11547 counts/m and 2400 counts/rev quantisation is always on);
+* the pole encoder's zero 0.1-3 deg either way off the true upright (``<SET0>`` with the pole held
+  by eye, or a bent pole; one encoder count is 0.15 deg).
 """
 
 

@@ -171,3 +171,19 @@ def test_a_free_swing_starts_hanging_with_the_motor_off_and_is_loaded_whole(tmp_
         dev = np.abs(runs[0].theta - math.pi)
         amp[effect] = dev[-300:].max() / dev[:300].max()
     assert amp['none'] > 0.97 and amp['pole_viscous'] < 0.95
+
+
+def test_a_pole_encoder_zero_off_upright_shifts_every_reading_and_the_lab_balances_on_it():
+    """labsim's own angle offset (no pend_plant code): the reading is the true angle plus the
+    offset to within a count. A plant at rest can only balance truly upright, so the controller
+    settles there with the reading at the offset (and the cart off its set-point, where the
+    feedback of both cancels)."""
+    K = lab.lqr_gain([200, 1, 100, 1], 0.05 * lab.MODEL_GAIN ** 2)
+    n, zero = 600, 0.03
+    res = lab.run_experiment(hybrid.factory, {'pole_angle_offset': {'offset': zero}}, gain=lab.MODEL_GAIN,
+                             K=K, excitation=np.zeros(n), setpoints=np.full(n, 0.4), x0=0.4,
+                             duration=n * lab.TS)
+    count = 2 * np.pi / lab.POLE_COUNTS_PER_REV
+    assert np.max(np.abs(res['theta'] - res['true'][:, 2] - zero)) <= count
+    assert abs(np.mean(res['true'][-200:, 2])) < 0.2 * zero
+    assert abs(np.mean(res['theta'][-200:]) - zero) < 0.2 * zero

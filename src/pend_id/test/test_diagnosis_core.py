@@ -34,6 +34,26 @@ def test_backlash_operator_matches_the_plant_sensor():
     assert np.allclose(ours, ref)
 
 
+def test_with_an_angle_offset_a_window_starts_in_the_encoders_frame():
+    """A window's state is as read: with the encoder's zero 0.05 rad off, a reading of 0.05 rad at
+    rest is the true upright, where the pole stays (no command); without the offset the same
+    reading is a pole leaning 0.05 rad, which falls. The predicted angle is again as read."""
+    runs = list(nominal_runs())[:1]
+    W = make_windows(runs, 0.25)
+    idx = np.array([0])
+    s0 = np.array([[0.4, 0.0, 0.05, 0.0]])
+    W.u[idx] = 0.0
+    off = NOMINAL.with_effects(make_effect('pole_angle_offset', offset=0.05))
+    y_off, X_off = Predictor(off).predict(W, s0, np.zeros((1, 0)), idx=idx)
+    np.testing.assert_allclose(y_off[0, :, 1], 0.05, atol=1e-9)
+    np.testing.assert_allclose(X_off[0, :, 2], 0.05, atol=1e-9)     # states in the same frame
+    y, _ = Predictor(NOMINAL).predict(W, s0, np.zeros((1, 0)), idx=idx)
+    assert y[0, -1, 1] > 0.1                                        # leaning: it falls
+    # the offset as an estimated parameter (a column of values) acts as the model's own
+    y_col, _ = Predictor(off, ('pole_angle_offset.offset',)).predict(W, s0, np.array([[0.05]]), idx=idx)
+    np.testing.assert_allclose(y_col, y_off)
+
+
 def test_a_window_of_a_moving_cart_starts_at_the_edge_of_the_play():
     """A cart moving toward +x drags the pulley from the play's +x edge: from a window origin read
     at the pulley, the reading follows at once (side +1), where a centred start (side 0) stalls it

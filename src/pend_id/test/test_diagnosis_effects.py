@@ -44,6 +44,7 @@ HIDDEN = {
     'actuator_lag': ({'tau': 0.03}, {'tau': 0.2}),
     'input_delay': ({'delay': 0.02}, {'delay': 0.15}),
     'belt_backlash': ({'gap': 2e-3}, {'gap': 0.25}),
+    'pole_angle_offset': ({'offset': -0.02}, {'offset': 0.1}),
 }
 COMPETITORS = ('cart_viscous', 'pole_viscous', 'cart_coulomb')
 
@@ -63,7 +64,7 @@ def _include(effect_id):
 
 def test_every_dynamic_effect_of_the_catalog_is_tested():
     dynamic = {e for e, cls in CATALOG.items() if cls.kind != 'output'}
-    assert dynamic | {'belt_backlash'} == set(HIDDEN)
+    assert dynamic | {'belt_backlash', 'pole_angle_offset'} == set(HIDDEN)
 
 
 KNOWN_FAILING = {}

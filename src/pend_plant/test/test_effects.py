@@ -180,3 +180,17 @@ def test_a_delay_between_two_integration_steps_acts_continuously():
     assert np.all(np.diff(v) < 0)
     line = np.polyval(np.polyfit(delays, v, 1), delays)
     assert np.max(np.abs(v - line)) < 0.01 * (v[0] - v[-1])
+
+
+def test_a_pole_angle_offset_shifts_the_angle_reading_only():
+    """Output effect: the encoder reads the true angle plus the offset (before quantisation);
+    the motion and the cart reading are those of the plant without it."""
+    u = np.r_[np.full(50, 8.0), np.full(50, -8.0)]
+    x0 = hanging()
+    plain = run([], u, x0)
+    off = run([make_effect('pole_angle_offset', offset=0.05)], u, x0)
+    np.testing.assert_array_equal(off.states, plain.states)
+    np.testing.assert_allclose(off.measured[:, 2], plain.measured[:, 2] + 0.05, atol=1e-12)
+    np.testing.assert_array_equal(off.measured[:, 0], plain.measured[:, 0])
+    with pytest.raises(EffectError, match='outside'):
+        make_effect('pole_angle_offset', offset=0.5)

@@ -31,6 +31,8 @@ its gravity torque m g l, the measured rms cart and pole speeds, and the sample 
 the data (:func:`resolution`), not a dynamic effect the prediction can be improved by.
 """
 
+import math
+
 import numpy as np
 
 from pend_plant.effects import CATALOG, make_effect
@@ -57,7 +59,9 @@ def data_scales(model, runs):
     w = np.concatenate([np.gradient(r.theta, r.Ts) for r in runs])
     res = resolution(runs)
     Ts = runs[0].Ts
+    th = float(np.median([np.mean(r.theta) for r in runs])) if runs else 0.0
     return {'F': max(model.actuator.gain * _rms(u), 1e-3), 'u_rms': max(_rms(u), 1e-3),
+            'theta_mean': th,
             'dv': max(res['x'], 1e-6) / Ts, 'dw': max(res['theta'], 1e-6) / Ts,
             'M': p.cart_mass + p.pole_mass, 'J': p.pole_inertia + p.pole_mass * p.pole_com_distance ** 2,
             'mgl': p.pole_mass * p.gravity * p.pole_com_distance, 'v': max(_rms(v), 1e-3),
@@ -95,6 +99,9 @@ def grid(effect_id, s, dt):
         # a play's cost has a valley per start region (an LM from 2 mm stopped at 1.8 mm for a
         # 3.6 mm play): starts about 1.6 x apart
         'belt_backlash': {'gap': [k * 1e-3 for k in (0.3, 0.5, 0.8, 1.3, 2.0, 3.2, 5.0)]},
+        # a balancing pole's mean reading is the offset, to first order (the plant balances at the
+        # true upright); the other starts either side of nought, one degree apart from it
+        'pole_angle_offset': {'offset': [_away_from_nought(s.get('theta_mean', 0.0)), -0.0175, 0.0175]},
     }
     if s.get('seen_lag', 0.0) > 0.0:
         g['actuator_lag']['tau'].append(s['seen_lag'])
@@ -109,6 +116,12 @@ def grid(effect_id, s, dt):
     # an effect this module has no specific scale for: its declared default, and 1/3, 3 times it
     cls = CATALOG[effect_id]
     return {p.name: [p.default * k for k in (1 / 3, 1.0, 3.0)] for p in cls.params}
+
+
+def _away_from_nought(v, least=1e-3):
+    """``v``, or ``least`` with its sign where it is smaller: a first start of exactly nought
+    would give the estimator no scale for the parameter (:func:`.session.param_scale`)."""
+    return float(v) if abs(v) >= least else math.copysign(least, v if v else 1.0)
 
 
 def bounds(effect_id, s):
@@ -184,6 +197,9 @@ def explanation(effect_id, params, model):
         'input_delay': lambda: f'the command acts {1e3 * q["delay"]:.0f} ms late: a dead time in the loop',
         'belt_backlash': lambda: (f'the cart reading stands still for {1e3 * q["gap"]:.2g} mm after a reversal: '
                                   'backlash between belt and encoder'),
+        'pole_angle_offset': lambda: (f'the pole balances where its angle reads {math.degrees(q["offset"]):+.2g} deg: '
+                                      'the encoder\'s zero is off the true upright (or the pole\'s centre '
+                                      'of mass off its line)'),
     }
     try:
         return t[effect_id]()
@@ -570,6 +586,10 @@ DRY = ('coulomb', 'stribeck', 'deadband')
 
 
 PAIRS = {
+    frozenset(('pole_angle_offset', 'cart_bias_force')):
+        ('both keep a balanced cart off its set-point; with the motor off let the pole hang at rest '
+         'and read its angle: it reads pi (180 deg) plus an offset of the encoder zero, and exactly pi '
+         'under a bias force (which instead pulls a free cart one way along the rail)'),
     frozenset(('actuator_lag', 'input_delay')):
         ('the drive timing diagnose reads off the positions (drive_timing: a delay or a lag, whichever '
          'bends the motion where it bends) tells them apart where each command step moves the cart by '

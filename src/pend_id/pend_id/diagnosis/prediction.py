@@ -19,7 +19,9 @@ Two uses of the same machinery, told apart by masks:
 Conventions: SI (m, rad, s), command in % PWM, measured signals ``y[..., 0] = x``,
 ``y[..., 1] = theta``. The simulation uses :func:`pend_plant.simulate.simulate_batch` (RK4 with
 step ``dt``, which must divide Ts) and applies the output effects the model carries
-(``belt_backlash``) to the predicted cart position; encoder quantisation is treated as
+(``belt_backlash`` to the predicted cart position, ``pole_angle_offset`` to the angle: a window's
+state is then read in the encoder's frame, the model simulated from the true angle, the state minus
+the offset); encoder quantisation is treated as
 measurement noise and not applied to predictions (it would make the cost piecewise constant).
 """
 from dataclasses import dataclass, field
@@ -225,6 +227,10 @@ def backlash_side(x, gap, y, rate_sign):
     return best
 
 
+OUTPUT_PARAMS = ('belt_backlash.gap', 'pole_angle_offset.offset')
+"""Parameters of output effects: applied to the simulated states here, not inside the kernel."""
+
+
 class Predictor:
     """Simulates windows of one model with per-window parameter overrides; counts simulations.
 
@@ -237,9 +243,11 @@ class Predictor:
         self.names = tuple(names)
         self.dt = self._dt = dt
         self.n_sim = 0
-        self.dyn_names = tuple(n for n in self.names if not n.startswith('belt_backlash.'))
+        self.dyn_names = tuple(n for n in self.names if n not in OUTPUT_PARAMS)
         self.dyn_cols = [self.names.index(n) for n in self.dyn_names]
         self.gap_col = self.names.index('belt_backlash.gap') if 'belt_backlash.gap' in self.names else None
+        self.offset_col = (self.names.index('pole_angle_offset.offset')
+                           if 'pole_angle_offset.offset' in self.names else None)
 
     def for_ts(self, Ts):
         """Simulate at the runs' sample time ``Ts``, with the RK4 step nearest ``dt`` that divides
@@ -288,10 +296,20 @@ class Predictor:
         M = s0.shape[0]
         if values.shape[0] != M:
             values = np.broadcast_to(values, (M, values.shape[1]))
+        offset = None
+        if self.offset_col is not None:
+            offset = values[:, self.offset_col]
+        elif self.model.has('pole_angle_offset'):
+            offset = np.full(M, self.model.effect('pole_angle_offset')['offset'])
+        if offset is not None:      # s0 is in the encoder's frame (as read); the plant turns in its own
+            s0 = np.array(s0, float)
+            s0[:, 2] -= offset
         X, _ = simulate_batch(self.model, s0, W.u[idx], names=self.dyn_names,
                               values=values[:, self.dyn_cols] if self.dyn_names else None,
                               dt=self.dt, k0=KPRE, fa0=self._lag_force(W, idx, values))
         self.n_sim += M
+        if offset is not None:      # back to the encoder's frame: states and predictions as read
+            X[:, :, 2] += offset[:, None]
         yhat = X[:, :, [0, 2]].copy()
         gap = None
         if self.gap_col is not None:

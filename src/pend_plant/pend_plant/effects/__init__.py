@@ -8,14 +8,14 @@ from .base import Effect, EffectError, Param
 from .friction import (CartBiasForce, CartCoulombFriction, CartStribeckFriction,
                        CartViscousFriction, MotorBackEMF, PoleAirDrag, PoleCoulombFriction,
                        PoleStribeckFriction, PoleViscousFriction)
-from .sensor import BeltBacklash, EncoderQuantization
+from .sensor import BeltBacklash, EncoderQuantization, PoleAngleOffset
 
 CATALOG = {cls.id: cls for cls in (
     CartViscousFriction, CartCoulombFriction, CartStribeckFriction,
     PoleViscousFriction, PoleCoulombFriction, PoleStribeckFriction, PoleAirDrag,
     CartBiasForce, MotorBackEMF,
     PWMDeadband, ActuatorLag, InputDelay,
-    BeltBacklash, EncoderQuantization,
+    BeltBacklash, PoleAngleOffset, EncoderQuantization,
 )}
 
 
@@ -32,4 +32,4 @@ __all__ = ['CATALOG', 'Effect', 'EffectError', 'Param', 'make_effect',
            'ActuatorLag', 'InputDelay', 'PWMDeadband', 'CartBiasForce', 'CartCoulombFriction',
            'CartStribeckFriction', 'CartViscousFriction', 'MotorBackEMF', 'PoleAirDrag',
            'PoleCoulombFriction', 'PoleStribeckFriction', 'PoleViscousFriction', 'BeltBacklash',
-           'EncoderQuantization']
+           'PoleAngleOffset', 'EncoderQuantization']

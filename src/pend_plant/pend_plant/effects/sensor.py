@@ -1,4 +1,4 @@
-"""Effects on what the encoders report: belt backlash and quantisation."""
+"""Effects on what the encoders report: belt backlash, the pole angle's zero, quantisation."""
 import math
 
 import numpy as np
@@ -26,6 +26,25 @@ class BeltBacklash(Effect):
             y[i] = last
         state['belt_backlash'] = last
         return y, theta
+
+
+class PoleAngleOffset(Effect):
+    id = 'pole_angle_offset'
+    kind = 'output'
+    story = ('the pole angle reads a constant amount off: the encoder\'s zero was set with the pole not '
+             'exactly upright, or the pole\'s centre of mass is not on the line the zero was set by')
+    params = (Param('offset', 'rad', 0.01, -0.35, 0.35,
+                    'measured minus true angle (the true upright reads this much); positive as theta'),)
+    # To the data a bent pole (its centre of mass off the encoder's line by this angle) and an
+    # encoder zero set off upright are one law: every term of the pole's equation sees the
+    # angle of the centre of mass, and the encoder reads it shifted by the same constant.
+    tell_apart = ('against a bias force on the cart (cart_bias_force), which also keeps a balanced '
+                  'cart off its set-point: let the pole hang at rest with the motor off and read the '
+                  'angle; it reads pi (180 deg) plus the offset, a bias force leaves it at pi. Balancing, '
+                  'an offset shows as a mean angle reading other than 0 at a mean PWM of 0')
+
+    def measure(self, t, x, theta, state):
+        return x, theta + self.values['offset']
 
 
 class EncoderQuantization(Effect):
