@@ -408,8 +408,10 @@ def main(argv=None):
     return 0
 
 
-RESUME_KEYS = ('n', 'effects', 'only', 'seed', 'fit', 'horizon_s', 'states', 'ts')
-"""What a resumed run must share with the run it continues (the draws and the method)."""
+RESUME_KEYS = ('n', 'effects', 'seed', 'fit', 'horizon_s', 'states', 'ts')
+"""What a resumed run must share with the run it continues (the draws and the method). Not
+``only``: a run of some cases' realisations (``--only``) is part of the same plan, so a whole
+campaign may resume from it."""
 
 
 def _resumed(path, config):

@@ -45,3 +45,25 @@ def test_resuming_another_campaign_is_refused_with_the_difference(tmp_path):
                        '--out', str(tmp_path / 'out.json')])
     with pytest.raises(SystemExit, match='cannot read it'):
         campaign.main(['--n', '1', '--resume', str(tmp_path / 'missing.json'), '--out', str(tmp_path / 'o.json')])
+
+
+def test_only_runs_some_cases_of_the_whole_plan_and_a_whole_campaign_resumes_from_it(tmp_path, capsys):
+    """``--only``: the realisations of those cases that the plan of ``--effects`` makes (the same
+    draws and engines), nothing else; its results file is part of the same campaign, so a run
+    with other ``--only`` cases (or none) resumes from it."""
+    path, rec = _one_case_campaign(tmp_path)
+    res = json.loads(path.read_text())
+    res['config'].update(effects=['none', 'cart_coulomb'], only=['none'])
+    path.write_text(json.dumps(res))
+    plan = campaign.plan(['none', 'cart_coulomb'], 1, res['config']['seed'])
+    assert (rec['effect'], rec['seed'], rec['generator']) == plan[0]    # the whole plan's own draw
+    out = tmp_path / 'out.json'
+    assert campaign.main(['--n', '1', '--effects', 'none', 'cart_coulomb', '--only', 'none', '--states', 'refitted',
+                          '--no-fit', '--jobs', '1', '--cache', str(tmp_path / 'cache'), '--resume', str(path),
+                          '--out', str(out)]) == 0
+    res = json.loads(out.read_text())
+    assert res['records'] == [rec] and res['done'] == res['planned'] == 1 and res['config']['only'] == ['none']
+    assert not (tmp_path / 'cache').exists()                      # cart_coulomb's draw not run
+    assert '0 realisations' in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        campaign.main(['--n', '1', '--only', 'no_such_effect', '--out', str(out)])

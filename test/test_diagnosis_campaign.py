@@ -29,7 +29,7 @@ SEEDS = (8000, 8001)
 CASES = [(eff, gen, s) for eff in campaign.CASES for gen in realise.GENERATORS for s in SEEDS]
 QUICK = [(eff, 'hybrid', 8000) for eff in ('none', 'cart_coulomb', 'pole_coulomb', 'cart_viscous')]
 """The cases ``make test`` runs (fixed before their first run): the dry-friction effects of issue 8,
-their viscous look-alike and "none", first seed, hybrid engine. The whole slice (CASES: 60
+their viscous look-alike and "none", first seed, hybrid engine. The whole slice (CASES: 64
 realisations, one to several minutes each on two cores) is marked ``campaign`` and run by
 ``make test-campaign``: it does not fit the suite's ten minutes."""
 
