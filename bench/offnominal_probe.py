@@ -53,8 +53,7 @@ def main(argv=None):
                 f'size err {se}')
     res = campaign.run_pool(offnominal.task, tasks, a.jobs, a.out, config, offnominal.summarise, line)
     print(offnominal.table(res['summary']))
-    print(f'run time {res["elapsed_s"]:.0f} s ({res["elapsed_s"] / max(res["done"], 1):.0f} s per realisation); '
-          f'results in {a.out}')
+    print(campaign.run_time(res, a.out))
     return 0
 
 

@@ -38,16 +38,9 @@ def main(argv=None):
     config = {'n': a.n, 'effects': a.effects, 'seed': a.seed, 'jobs': a.jobs, 'model': campaign.MODEL,
               'cache': a.cache, 'experiment': 'free swing, motor off', 'amplitude_rad': swing.AMPLITUDE}
     print(f'free-swing campaign: {len(tasks)} realisations, {a.jobs} jobs, cache {a.cache}', flush=True)
-
-    def line(rec):
-        if rec['effect'] == 'none':
-            return f'needed={rec["needed"]} best={rec["best"]}'
-        se = '-' if rec.get('size_err') is None else f'{100 * rec["size_err"]:.0f}%'
-        return f'top1={rec["top1"]} best={rec["best"]} size err {se}'
-    res = campaign.run_pool(swing.task, tasks, a.jobs, a.out, config, campaign.summarise, line)
+    res = campaign.run_pool(swing.task, tasks, a.jobs, a.out, config, campaign.summarise, campaign.record_line)
     print(campaign.table(res['summary']))
-    print(f'run time {res["elapsed_s"]:.0f} s ({res["elapsed_s"] / max(res["done"], 1):.0f} s per realisation); '
-          f'results in {a.out}')
+    print(campaign.run_time(res, a.out))
     return 0
 
 

@@ -393,19 +393,27 @@ def main(argv=None):
     print(f'campaign: {len(tasks)} realisations ({a.n} x {len(a.effects)} cases{", " + str(len(done)) + " kept" if done else ""}), '
           f'{a.jobs} jobs, cache {a.cache}', flush=True)
 
-    def line(rec):
-        if rec['effect'] == 'none':
-            return f'needed={rec["needed"]} best={rec["best"]}'
-        se = '-' if rec.get('size_err') is None else f'{100 * rec["size_err"]:.0f}%'
-        return f'top1={rec["top1"]} best={rec["best"]} size err {se}'
-    res = run_pool(_task, tasks, a.jobs, a.out, config, summarise, line, done=done, elapsed_s=elapsed)
+    res = run_pool(_task, tasks, a.jobs, a.out, config, summarise, record_line, done=done, elapsed_s=elapsed)
     print(table(res['summary']))
     rd = sum(s['redraws'] for s in res['summary'].values())
     nd = sum(s['n'] for s in res['summary'].values())
     print(f'lab re-draws: {rd} over {nd} realisations ({100 * rd / max(rd + nd, 1):.1f} % of draws failed)')
-    print(f'campaign run time {res["elapsed_s"]:.0f} s ({res["elapsed_s"] / max(res["done"], 1):.0f} s per '
-          f'realisation); results in {a.out}')
+    print('campaign ' + run_time(res, a.out))
     return 0
+
+
+def record_line(rec):
+    """One realisation's progress line (a record of :func:`evaluate`)."""
+    if rec['effect'] == 'none':
+        return f'needed={rec["needed"]} best={rec["best"]}'
+    se = '-' if rec.get('size_err') is None else f'{100 * rec["size_err"]:.0f}%'
+    return f'top1={rec["top1"]} best={rec["best"]} size err {se}'
+
+
+def run_time(res, out):
+    """The closing line of a campaign's run (:func:`run_pool`'s result), naming its results file."""
+    return (f'run time {res["elapsed_s"]:.0f} s ({res["elapsed_s"] / max(res["done"], 1):.0f} s per '
+            f'realisation); results in {out}')
 
 
 RESUME_KEYS = ('n', 'effects', 'seed', 'fit', 'horizon_s', 'states', 'ts')

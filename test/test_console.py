@@ -51,22 +51,40 @@ def start_console(launch):
     launch('pend_plant', 'plant_sim', {'initial_state': [-1.0, 0.0, 0.0, 0.0], 'watchdog_timeout': 0.5})
     # state_timeout: a loaded 2-core machine stalls the nodes for tens of ms now and then
     launch('pend_control', 'lqr', {'state_timeout': 1.0}, args=['--ros-args', '--params-file', config])
+    return launch_console(launch)
+
+
+def launch_console(launch):
+    """The console on this test's DDS domain, on a free port: (its URL, the process)."""
     console = launch('pend_console', 'console', {'port': 0})
     assert console.wait_for_output('console at http://', timeout=60), console.output()
     port = re.search(r'console at http://127\.0\.0\.1:(\d+)/', console.output()).group(1)
     return f'http://127.0.0.1:{port}/', console
 
 
-def open_page(browser, url):
+LQR_READY = ('window.__pend && window.__pend.status && window.__pend.status.controller === "lqr"'
+             ' && window.__pend.buf.t.length > 20 && window.__pend.status.params.length > 0'
+             # DDS discovery may find the controller before the plant: wait for both
+             ' && window.__pend.status.graph.plant !== null')
+
+
+def open_page(browser, url, ready=LQR_READY):
+    """A new page on ``url``, once the JavaScript condition ``ready`` holds: (page, its errors)."""
     page = browser.new_context(viewport={'width': 1400, 'height': 1050}).new_page()
     errors = []
     page.on('pageerror', lambda e: errors.append(str(e)))
     page.goto(url)
-    page.wait_for_function('window.__pend && window.__pend.status && window.__pend.status.controller === "lqr"'
-                           ' && window.__pend.buf.t.length > 20 && window.__pend.status.params.length > 0'
-                           # DDS discovery may find the controller before the plant: wait for both
-                           ' && window.__pend.status.graph.plant !== null', timeout=60000)
+    page.wait_for_function(ready, timeout=60000)
     return page, errors
+
+
+def answered(page, op, act, timeout_ms):
+    """Do ``act()`` and return the console's next result of ``op`` (within ``timeout_ms``)."""
+    n = page.evaluate(f'window.__pend.results.filter(r => r.op === "{op}").length')
+    act()
+    page.wait_for_function(f'window.__pend.results.filter(r => r.op === "{op}").length > {n}',
+                           timeout=timeout_ms)
+    return page.evaluate(f'window.__pend.results.filter(r => r.op === "{op}").pop()')
 
 
 def last_result(page, op):
@@ -203,9 +221,8 @@ def test_console_starts_and_stops_an_identification_experiment_and_names_the_bag
     # stop comes long before
     launch('pend_id', 'identifier', {'bag_folder': str(tmp_path), 'duration': 30.0, 'amplitude': 1.0,
                                      'limits.theta_max': 1.5, 'sensor_timeout': 1.0})
-    console = launch('pend_console', 'console', {'port': 0})
-    assert console.wait_for_output('console at http://', timeout=60), console.output()
-    port = re.search(r'console at http://127\.0\.0\.1:(\d+)/', console.output()).group(1)
+    url, console = launch_console(launch)
+    ws_url = 'ws' + url[len('http'):] + 'ws'
 
     def request(ws, op, rid, **fields):
         ws.send(json.dumps(dict(op=op, id=rid, **fields)))
@@ -222,8 +239,7 @@ def test_console_starts_and_stops_an_identification_experiment_and_names_the_bag
                 return m['status']
         raise AssertionError('condition not met')
 
-    with connect(f'ws://127.0.0.1:{port}/ws', max_size=None) as ws, \
-            connect(f'ws://127.0.0.1:{port}/ws', max_size=None) as viewer:
+    with connect(ws_url, max_size=None) as ws, connect(ws_url, max_size=None) as viewer:
         json.loads(viewer.recv())
         assert json.loads(ws.recv())['role'] == 'command'
         status_until(ws, lambda s: s['graph']['identifier'] == 'identifier' and s['graph']['plant'] == 'plant_sim')
@@ -256,24 +272,14 @@ def test_console_rig_controls_drive_the_serial_bridge_and_its_firmware(launch, b
     emu = launch('pend_bridge', 'firmware_emulator', args=['--link', link, '--initial-state', '0.433,0,0,0'])
     assert emu.wait_for_output('serving on', 30), emu.output()
     bridge = launch('pend_bridge', 'serial_bridge', {'port': link, 'sensor_timeout': 0.5, 'reply_timeout': 2.0})
-    console = launch('pend_console', 'console', {'port': 0})
-    assert console.wait_for_output('console at http://', timeout=60), console.output()
-    port = re.search(r'console at http://127\.0\.0\.1:(\d+)/', console.output()).group(1)
-    page = browser.new_context(viewport={'width': 1400, 'height': 1050}).new_page()
-    errors = []
-    page.on('pageerror', lambda e: errors.append(str(e)))
-    page.goto(f'http://127.0.0.1:{port}/')
-    page.wait_for_function('window.__pend && window.__pend.status && window.__pend.status.graph.plant === '
-                           '"serial_bridge" && window.__pend.buf.t.length > 20', timeout=60000)
+    url, _ = launch_console(launch)
+    page, errors = open_page(browser, url, 'window.__pend && window.__pend.status && window.__pend.status.graph.plant '
+                                           '=== "serial_bridge" && window.__pend.buf.t.length > 20')
     assert page.text_content('#plant') == 'plant: serial_bridge'
     assert page.is_visible('#reference') and page.is_visible('#onboard-gains')
 
     def result(op, act):
-        n = page.evaluate(f'window.__pend.results.filter(r => r.op === "{op}").length')
-        act()
-        page.wait_for_function(f'window.__pend.results.filter(r => r.op === "{op}").length > {n}',
-                               timeout=30000)
-        return page.evaluate(f'window.__pend.results.filter(r => r.op === "{op}").pop()')
+        return answered(page, op, act, 30000)
 
     r = result('reference', lambda: page.click('#reference'))
     assert r['ok'], (r, bridge.output())
@@ -320,24 +326,14 @@ def test_console_diagnose_button_runs_the_identifiers_job_and_its_link_opens_the
                                            'levels': 8, 'min_hold': 0.1, 'seed': 0,
                                            'diagnose.max_steps': 1, 'diagnose.include': ['cart_viscous'],
                                            'sensor_timeout': 3.0, 'command_timeout': 3.0})
-    console = launch('pend_console', 'console', {'port': 0})
-    assert console.wait_for_output('console at http://', timeout=60), console.output()
-    port = re.search(r'console at http://127\.0\.0\.1:(\d+)/', console.output()).group(1)
+    url, console = launch_console(launch)
     diags = probe.collect(DiagnosticArray, '/diagnostics')
-    page = browser.new_context(viewport={'width': 1400, 'height': 1050}).new_page()
-    errors = []
-    page.on('pageerror', lambda e: errors.append(str(e)))
-    page.goto(f'http://127.0.0.1:{port}/')
-    page.wait_for_function('window.__pend && window.__pend.status && window.__pend.status.graph.identifier === '
-                           '"identifier" && window.__pend.status.graph.plant === "plant_sim"', timeout=60000)
+    page, errors = open_page(browser, url, 'window.__pend && window.__pend.status && window.__pend.status.graph.identifier '
+                                           '=== "identifier" && window.__pend.status.graph.plant === "plant_sim"')
     assert page.is_hidden('#report')
 
     def result(op, act):
-        n = page.evaluate(f'window.__pend.results.filter(r => r.op === "{op}").length')
-        act()
-        page.wait_for_function(f'window.__pend.results.filter(r => r.op === "{op}").length > {n}',
-                               timeout=60000)
-        return page.evaluate(f'window.__pend.results.filter(r => r.op === "{op}").pop()')
+        return answered(page, op, act, 60000)
 
     deadline = time.monotonic() + 60
     while True:        # until the identifier hears plant_sim (discovery on a loaded machine)
@@ -361,7 +357,7 @@ def test_console_diagnose_button_runs_the_identifiers_job_and_its_link_opens_the
         page.click('#report')
     shown = opened.value
     shown.wait_for_load_state()
-    assert shown.url == f'http://127.0.0.1:{port}/report', shown.url
+    assert shown.url == f'{url}report', shown.url
     heads = shown.eval_on_selector_all('h2', 'hs => hs.map(h => h.textContent)')
     assert any(h.startswith('Ladder from ') for h in heads), heads
     assert shown.content().count('<h2>') == open(report).read().count('<h2>')
