@@ -3,6 +3,7 @@
 "Measured" data: pend_id.diagnosis.synthetic (0.25 ms RK4, noise and encoder quantisation, LQR
 designed on the nominal model plus a PRMLS excitation); the estimator integrates with 2.5 ms steps.
 """
+import math
 from functools import lru_cache
 
 import numpy as np
@@ -52,6 +53,23 @@ def test_with_an_angle_offset_a_window_starts_in_the_encoders_frame():
     # the offset as an estimated parameter (a column of values) acts as the model's own
     y_col, _ = Predictor(off, ('pole_angle_offset.offset',)).predict(W, s0, np.array([[0.05]]), idx=idx)
     np.testing.assert_allclose(y_col, y_off)
+
+
+def test_the_angle_offsets_first_start_is_read_from_the_nearest_rest_and_kept_within_its_bounds():
+    """A hanging pole (free swings, motor off) reads about pi: its offset's start is the reading
+    from pi, not pi itself, which the catalog refuses (the free-swing campaign's diagnose raised);
+    a mean reading beyond the catalog's bound starts at the bound."""
+    from pend_id.data import Run
+    from pend_id.diagnosis.candidates import data_scales, starts
+    t = np.arange(500) * 0.01
+    for mean, start in ((math.pi + 0.02, 0.02), (-math.pi - 0.03, -0.03), (0.6, 0.35)):
+        theta = mean + 0.05 * np.sin(2 * np.pi * t)
+        run = Run('r', t, np.zeros_like(t), np.full_like(t, 0.4), theta, np.full_like(t, 0.4), 0.01, 'test')
+        s = data_scales(NOMINAL, [run])
+        pts = starts('pole_angle_offset', s, 2.5e-3)
+        assert pts[0]['offset'] == pytest.approx(start, abs=1e-6)
+        for p in pts:
+            make_effect('pole_angle_offset', **p)          # every start is one the catalog accepts
 
 
 def test_a_window_of_a_moving_cart_starts_at_the_edge_of_the_play():

@@ -60,8 +60,9 @@ def data_scales(model, runs):
     res = resolution(runs)
     Ts = runs[0].Ts
     th = float(np.median([np.mean(r.theta) for r in runs])) if runs else 0.0
+    th -= math.pi * round(th / math.pi)      # from the nearest rest: upright (0) or hanging (+-pi)
     return {'F': max(model.actuator.gain * _rms(u), 1e-3), 'u_rms': max(_rms(u), 1e-3),
-            'theta_mean': th,
+            'theta_mean': th,     # rad from the nearest rest (upright 0 or hanging +-pi)
             'dv': max(res['x'], 1e-6) / Ts, 'dw': max(res['theta'], 1e-6) / Ts,
             'M': p.cart_mass + p.pole_mass, 'J': p.pole_inertia + p.pole_mass * p.pole_com_distance ** 2,
             'mgl': p.pole_mass * p.gravity * p.pole_com_distance, 'v': max(_rms(v), 1e-3),
@@ -100,8 +101,10 @@ def grid(effect_id, s, dt):
         # 3.6 mm play): starts about 1.6 x apart
         'belt_backlash': {'gap': [k * 1e-3 for k in (0.3, 0.5, 0.8, 1.3, 2.0, 3.2, 5.0)]},
         # a balancing pole's mean reading is the offset, to first order (the plant balances at the
-        # true upright); the other starts either side of nought, one degree apart from it
-        'pole_angle_offset': {'offset': [_away_from_nought(s.get('theta_mean', 0.0)), -0.0175, 0.0175]},
+        # true upright), and so is a hanging pole's from pi (theta_mean is taken from the nearest
+        # rest); the other starts either side of nought, one degree apart from it
+        'pole_angle_offset': {'offset': [_within(_away_from_nought(s.get('theta_mean', 0.0)), 'pole_angle_offset',
+                                                 'offset'), -0.0175, 0.0175]},
     }
     if s.get('seen_lag', 0.0) > 0.0:
         g['actuator_lag']['tau'].append(s['seen_lag'])
@@ -116,6 +119,12 @@ def grid(effect_id, s, dt):
     # an effect this module has no specific scale for: its declared default, and 1/3, 3 times it
     cls = CATALOG[effect_id]
     return {p.name: [p.default * k for k in (1 / 3, 1.0, 3.0)] for p in cls.params}
+
+
+def _within(v, effect_id, name):
+    """``v`` clipped into the catalog's bounds of the parameter (a start outside them is refused)."""
+    spec = next(p for p in CATALOG[effect_id].params if p.name == name)
+    return min(max(v, spec.lower), spec.upper)
 
 
 def _away_from_nought(v, least=1e-3):
