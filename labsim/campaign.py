@@ -27,6 +27,7 @@ one-law twin) ``api.fit`` with it gives the sizes. Scored per realisation:
   would not be worth adding for).
 """
 import argparse
+import hashlib
 import json
 import math
 import multiprocessing as mp
@@ -65,6 +66,16 @@ def plan(effects, n, seed):
 
 def folder_of(cache, effect, rseed, generator):
     return Path(cache) / f'v{CACHE_VERSION[generator]}' / f'{effect}_{generator}_{rseed}'
+
+
+def data_digest(folder):
+    """SHA-256 of the realisation's recordings (its ``run*.csv`` files, in name order): kept in every
+    record, so a re-run can tell "the estimator changed" from "the data regenerated differently"
+    (stored PyBullet records were once not reproduced byte for byte from their seeds)."""
+    h = hashlib.sha256()
+    for f in sorted(Path(folder).glob('run*.csv')):
+        h.update(f.name.encode() + b'\0' + f.read_bytes())
+    return h.hexdigest()
 
 
 def _rel(est, true):
@@ -117,7 +128,7 @@ def evaluate(folder, truth, *, do_fit=True, progress=None, horizon_s=None, state
            'needed': res['needed'], 'best': res['best'], 'first': order[0] if order else None,
            'ranking': order[:5], 'first_cv_gain': cands[0].get('cv_gain') if cands else None,
            'true_params': truth['params'], 'true_gain': truth['gain'],
-           'redraws': truth['redraws'], 'diagnose_s': res['elapsed_s'],
+           'redraws': truth['redraws'], 'diagnose_s': res['elapsed_s'], 'data_sha256': data_digest(folder),
            'nominal_beating_best': [c.get('param') for c in res.get('nominal_candidates', ())
                                     if c.get('beats_best_effect')]}
     base_gain = res['baseline']['params'].get('actuator.gain')

@@ -92,7 +92,8 @@ def evaluate(folder, truth, progress=None):
            'true_params': truth['params'], 'true_gain': truth['gain'], 'gain_est': gain,
            'gain_err': None if gain is None else campaign._rel(gain, truth['gain']),
            'fit_pct': {'start': lad['steps'][0]['fit_pct'], 'end': lad['steps'][-1]['fit_pct']},
-           'final_params': fp, 'redraws': truth['redraws'], 'ladder_s': lad['elapsed_s']}
+           'final_params': fp, 'redraws': truth['redraws'], 'ladder_s': lad['elapsed_s'],
+           'data_sha256': campaign.data_digest(folder)}
     rec['oracle_gain'] = visibility(runs, truth)
     rec['evaluate_s'] = time.perf_counter() - t0
     return rec

@@ -116,7 +116,7 @@ def evaluate(folder, truth):
         res = api.diagnose(runs, campaign.MODEL)
         rec = {'effect': 'none', 'generator': truth['generator'], 'seed': truth['seed'], 'folder': str(folder),
                'needed': res['needed'], 'best': res['best'], 'redraws': truth['redraws'],
-               'diagnose_s': res['elapsed_s'], 'true_gain': truth['gain'],
+               'diagnose_s': res['elapsed_s'], 'data_sha256': campaign.data_digest(folder), 'true_gain': truth['gain'],
                'gain_est': res['baseline']['params'].get('actuator.gain'),
                'nominal_ranking': [(c['candidate'], c['heldout_gain']) for c in res['nominal_candidates']],
                'ranking': [c['effect'] for c in res['candidates']][:5]}

@@ -67,3 +67,22 @@ def test_only_runs_some_cases_of_the_whole_plan_and_a_whole_campaign_resumes_fro
     assert '0 realisations' in capsys.readouterr().out
     with pytest.raises(SystemExit):
         campaign.main(['--n', '1', '--only', 'no_such_effect', '--out', str(out)])
+
+
+def test_a_record_keeps_a_digest_of_the_recordings_it_was_made_from(tmp_path):
+    """campaign.data_digest (kept in every record as ``data_sha256``). Criteria (before the run):
+    the same bytes give the same digest; one changed byte in one run changes it; a run renamed
+    changes it; files that are not recordings (truth.json) do not enter it."""
+    for i in (1, 2):
+        (tmp_path / f'run{i}.csv').write_text(f't_ms,pwm_pct\n0,{i}.0\n10,0.5\n')
+    (tmp_path / 'truth.json').write_text('{}')
+    d = campaign.data_digest(tmp_path)
+    assert len(d) == 64 and d == campaign.data_digest(tmp_path)
+    (tmp_path / 'truth.json').write_text('{"other": 1}')
+    assert campaign.data_digest(tmp_path) == d
+    (tmp_path / 'run2.csv').write_text('t_ms,pwm_pct\n0,2.0\n10,0.6\n')
+    assert campaign.data_digest(tmp_path) != d
+    (tmp_path / 'run2.csv').write_text('t_ms,pwm_pct\n0,2.0\n10,0.5\n')
+    assert campaign.data_digest(tmp_path) == d
+    (tmp_path / 'run2.csv').rename(tmp_path / 'run3.csv')
+    assert campaign.data_digest(tmp_path) != d

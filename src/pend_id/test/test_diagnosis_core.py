@@ -294,6 +294,22 @@ def test_a_candidate_whose_prediction_diverged_ranks_last():
         assert [c['effect'] for c in _order(cands)] == ['input_delay', 'pole_air_drag', 'pole_viscous']
 
 
+def test_a_fold_where_the_baseline_diverged_is_left_out_of_the_held_out_gain():
+    """The baseline's own prediction diverging on a fold (a NaN SSE) made every candidate's
+    cross-validated gain NaN. Criteria (before the run): that fold is left out of both sums and
+    reported as None; the other folds give the gain; a candidate diverging where the baseline did
+    not still scores -inf; with every fold's baseline finite nothing changes."""
+    from pend_id.diagnosis.candidates import cv_score
+    gain, folds = cv_score([10.0, float('nan'), 30.0], [5.0, 1.0, 15.0])
+    assert gain == 0.5 and folds == [0.5, None, 0.5]
+    gain, folds = cv_score([10.0, float('inf'), 30.0], [5.0, float('inf'), 15.0])
+    assert gain == 0.5 and folds[1] is None
+    gain, _ = cv_score([10.0, 30.0], [5.0, float('inf')])
+    assert gain == -np.inf
+    assert cv_score([10.0, 30.0], [5.0, 15.0]) == (0.5, [0.5, 0.5])
+    assert cv_score([float('nan')], [1.0]) == (0.0, [None])
+
+
 def test_the_backward_step_takes_out_an_effect_the_others_made_redundant():
     """The ladder's backward elimination (api._backward): a model that carries viscous rail
     friction beside the rail Coulomb friction the data have (as a forward ladder that took the

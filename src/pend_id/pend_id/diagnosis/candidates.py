@@ -432,7 +432,7 @@ def _cross_validate(session, base_fit, cands, base_val, folds, scales):
     for f in folds:
         b = f.fit(base_fit.model, max_iter=CV_ITER)
         v = f.prediction(b.model)
-        base_sse.append(v['sse'] if v is not None else 0.0)
+        base_sse.append(v['sse'] if v is not None else 0.0)      # a NaN here: see cv_score
     for c in cands:
         fit = c['_fit']
         sse = [c['_val_sse'] if c['_val_sse'] is not None else base_sse[0]]
@@ -444,10 +444,23 @@ def _cross_validate(session, base_fit, cands, base_val, folds, scales):
             # a NaN sorted first (50 Hz campaign, PyBullet input delay 100004: pole_viscous ranked
             # first on a NaN, the delay's 99.999 % behind it, "nothing needed")
             sse.append(np.inf if v is not None and not np.isfinite(v['sse']) else (v['sse'] if v is not None else 0.0))
-        total = sum(base_sse)
-        c['cv_gain'] = float(1.0 - sum(sse) / total) if total > 0 else 0.0
-        c['cv_fold_gains'] = [float(1.0 - a / b) if b > 0 else 0.0 for a, b in zip(sse, base_sse)]
+        c['cv_gain'], c['cv_fold_gains'] = cv_score(base_sse, sse)
     session.absorb(folds)
+
+
+def cv_score(base_sse, cand_sse):
+    """(cv_gain, gain per fold) of a candidate from its held-out SSEs and the baseline's, fold by
+    fold. A fold where the *baseline's* prediction diverged (non-finite SSE) has no reference to
+    measure a gain against: it is left out of both sums and its gain is None (counted in it, a
+    NaN would sort anywhere and an infinite reference would make any candidate look perfect).
+    A candidate that diverges where the baseline did not keeps its infinite SSE: the worst gain."""
+    ok = [bool(np.isfinite(b)) for b in base_sse]
+    total = sum(b for b, k in zip(base_sse, ok) if k)
+    mine = sum(a for a, k in zip(cand_sse, ok) if k)
+    gain = float(1.0 - mine / total) if total > 0 else 0.0
+    folds = [None if not k else (float(1.0 - a / b) if b > 0 else 0.0)
+             for a, b, k in zip(cand_sse, base_sse, ok)]
+    return gain, folds
 
 
 def _order(cands, parsimony=True):
