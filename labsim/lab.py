@@ -12,7 +12,7 @@ recorded as the command computed from that row's measurement (the thesis CSV con
 An engine (:class:`labsim.hybrid.HybridEngine`, :class:`labsim.bullet.BulletEngine`) integrates the
 mechanics with the hidden mechanical effects; this module applies the hidden actuator and sensor
 effects around it, in the catalog's order: command -> input delay -> dead band -> saturation ->
-gain -> first-order lag -> force on the cart; cart position -> belt play -> encoder counts.
+gain (direction-dependent under an asymmetry) -> first-order lag -> force on the cart; cart position -> belt play -> encoder counts.
 """
 import math
 
@@ -159,7 +159,7 @@ class Play:
 # --- the hidden effects, split by where they act -------------------------------------------------------
 MECHANICAL = ('cart_viscous', 'cart_coulomb', 'cart_stribeck', 'pole_viscous', 'pole_coulomb',
               'pole_stribeck', 'pole_air_drag', 'cart_bias_force', 'motor_back_emf')
-ACTUATOR = ('pwm_deadband', 'actuator_lag', 'input_delay')
+ACTUATOR = ('pwm_deadband', 'actuator_lag', 'input_delay', 'actuator_asymmetry')
 SENSOR = ('belt_backlash', 'pole_angle_offset', 'encoder_quantization')
 
 
@@ -228,6 +228,8 @@ def run_experiment(engine_factory, hidden, *, gain, K, excitation, setpoints, x0
     width = h.get('pwm_deadband', {}).get('width', 0.0)
     tau = h.get('actuator_lag', {}).get('tau', 0.0)
     delay = h.get('input_delay', {}).get('delay', 0.0)
+    # a drive stronger one way: the gain times (1 + asym) pushing toward +x, (1 - asym) toward -x
+    asym = h.get('actuator_asymmetry', {}).get('asym', 0.0)
     q = h.get('encoder_quantization', {})
     cart_enc = Encoder(1.0 / q.get('cart_counts_per_m', CART_COUNTS_PER_M), encoder_phase[0])
     pole_enc = Encoder(2 * math.pi / q.get('pole_counts_per_rev', POLE_COUNTS_PER_REV), encoder_phase[1])
@@ -262,8 +264,12 @@ def run_experiment(engine_factory, hidden, *, gain, K, excitation, setpoints, x0
         u = float(-(K @ err)[0]) + excitation[k]
         u = min(max(u, -limit), limit)
         u_hist[k] = u
-        pieces = [(d, gain * min(max(deadband(uu, width), -SATURATION), SATURATION))
-                  for d, uu in delayed_pieces(u_hist, k, delay)]
+        pieces = []
+        for d, uu in delayed_pieces(u_hist, k, delay):
+            sat = min(max(deadband(uu, width), -SATURATION), SATURATION)
+            if asym and sat:
+                sat *= 1.0 + (asym if sat > 0 else -asym)
+            pieces.append((d, gain * sat))
         state = eng.advance(pieces, play)
     return {'t': np.arange(n) * TS, 'u': u_hist, 'x': xs, 'theta': ths, 'setpoint': np.asarray(setpoints[:n]),
             'true': true}

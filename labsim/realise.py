@@ -31,9 +31,10 @@ MAX_REDRAWS = 25
 
 EFFECTS = ('cart_viscous', 'cart_coulomb', 'cart_stribeck', 'pole_viscous', 'pole_coulomb',
            'pole_stribeck', 'pole_air_drag', 'cart_bias_force', 'motor_back_emf', 'pwm_deadband',
-           'actuator_lag', 'input_delay', 'belt_backlash', 'encoder_quantization', 'pole_angle_offset')
-"""The 15 effects of the catalog (``pend-plant effects``), each implemented here on its own (the
-last added last: every other effect keeps its stream of random draws)."""
+           'actuator_lag', 'input_delay', 'belt_backlash', 'encoder_quantization', 'pole_angle_offset',
+           'actuator_asymmetry')
+"""The 16 effects of the catalog (``pend-plant effects``), each implemented here on its own (those
+added later last: every other effect keeps its stream of random draws)."""
 
 EXC_RMS = (4.0, 12.0)
 """rms of the excitation added to the command, % PWM (uniform)."""
@@ -56,6 +57,7 @@ RANGES = {
     'encoder_quantization': {'cart_counts_per_m': ('log', 1000.0, 6000.0),
                              'pole_counts_per_rev': ('log', 400.0, 2000.0)},
     'pole_angle_offset': {'offset': ('signed_log', 1.7e-3, 0.05)},
+    'actuator_asymmetry': {'asym': ('signed_log', 0.03, 0.4)},
 }
 """Physical size ranges of the hidden effects (SI, the catalog's parameter names). Why these:
 
@@ -72,7 +74,10 @@ RANGES = {
   belt play 0.2-4 mm, coarser encoders 1000-6000 counts/m and 400-2000 counts/rev (the nominal
   11547 counts/m and 2400 counts/rev quantisation is always on);
 * the pole encoder's zero 0.1-3 deg either way off the true upright (``<SET0>`` with the pole held
-  by eye, or a bent pole; one encoder count is 0.15 deg).
+  by eye, or a bent pole; one encoder count is 0.15 deg);
+* a drive 3-40 % stronger one way than the other (``asym`` either sign: gains (1 + asym) and
+  (1 - asym) times the nominal; the two halves of an H-bridge, brush timing and belt tension
+  differ by a few to tens of percent on hobby-grade drives).
 """
 
 

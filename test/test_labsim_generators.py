@@ -187,3 +187,23 @@ def test_a_pole_encoder_zero_off_upright_shifts_every_reading_and_the_lab_balanc
     assert np.max(np.abs(res['theta'] - res['true'][:, 2] - zero)) <= count
     assert abs(np.mean(res['true'][-200:, 2])) < 0.2 * zero
     assert abs(np.mean(res['theta'][-200:]) - zero) < 0.2 * zero
+
+
+def test_an_asymmetric_drive_in_the_lab_pushes_harder_one_way():
+    """labsim's own actuator asymmetry (no pend_plant code): from rest, with no feedback, equal +
+    and - command pulses of 0.1 s give cart speeds in the ratio (1 + asym) / (1 - asym) (the
+    pole's lean, under 0.1 rad by then, couples a little back: within 5 %); with asym 0 the two are
+    mirror images and the run is the lab's without the effect, bit for bit."""
+    n = 12
+    u = np.r_[np.full(10, 10.0), np.zeros(n - 10)]
+
+    def true(hidden, sign):
+        return lab.run_experiment(hybrid.factory, hidden, gain=lab.MODEL_GAIN, K=np.zeros((1, 4)),
+                                  excitation=sign * u, setpoints=np.full(n, 0.4), x0=0.4,
+                                  duration=n * lab.TS)['true']
+    up, down = true({'actuator_asymmetry': {'asym': 0.3}}, 1), true({'actuator_asymmetry': {'asym': 0.3}}, -1)
+    ratio = up[10, 1] / -down[10, 1]
+    assert abs(ratio / (1.3 / 0.7) - 1) < 0.05, ratio
+    up0, down0 = true({'actuator_asymmetry': {'asym': 0.0}}, 1), true({'actuator_asymmetry': {'asym': 0.0}}, -1)
+    np.testing.assert_allclose(up0[:, 1], -down0[:, 1], rtol=1e-9, atol=1e-12)
+    assert np.array_equal(up0, true({}, 1))

@@ -190,17 +190,13 @@ def test_the_experiment_that_tells_two_candidates_apart_is_about_that_pair():
     assert _tell_apart('cart_viscous', 'actuator_lag') != CATALOG['cart_viscous'].tell_apart
 
 
-def test_a_window_starts_with_the_lag_force_of_its_delayed_dead_banded_commands():
-    """Actuator lag (30 ms) behind an input delay (30 ms) and a dead band (3 %): windows cut from one
-    long simulation and predicted from its true states must follow it. Criteria (before the run):
-    the largest cart error over the windows is under 50 um, and under a tenth of what the same
-    windows give when their starting lag force ignores the delay and the dead band."""
+def _lagged_windows(model, seed=4):
+    """Windows cut from one long simulation of ``model`` under stepped commands of both signs,
+    with its true states as origins; (W, the starts, the largest cart error of the Predictor's
+    prediction, and that of the same windows started with the lag force ``raw(W)`` instead)."""
     from pend_id.diagnosis.prediction import KPRE, Windows
     from pend_plant.simulate import simulate_batch
-    model = load_model('utfpr2022').with_effects(make_effect('actuator_lag', tau=0.03),
-                                                 make_effect('input_delay', delay=0.03),
-                                                 make_effect('pwm_deadband', width=3.0))
-    rng = np.random.default_rng(4)
+    rng = np.random.default_rng(seed)
     u = np.repeat(rng.choice([-12.0, -6.0, -2.0, 2.0, 6.0, 12.0], 20), rng.integers(4, 9, 20))[:80]
     X, _ = simulate_batch(model, [0.43, 0.0, 0.0, 0.0], u[None, :], dt=2.5e-3)
     n, starts = 20, np.arange(KPRE, 60, 4)
@@ -211,13 +207,44 @@ def test_a_window_starts_with_the_lag_force_of_its_delayed_dead_banded_commands(
     pred = Predictor(model, (), dt=2.5e-3)
     yhat, _ = pred.predict(W, W.s0, np.zeros((len(starts), 0)))
     err = np.abs(yhat[:, :, 0] - W.y[:, :, 0]).max()
-    # the lag force of the raw commands (what the window start took before)
-    a, gain, sat = np.exp(-0.01 / 0.03), model.actuator.gain, model.actuator.saturation
-    f = np.zeros(len(starts))
+
+    def raw_error(f):
+        Xo, _ = simulate_batch(model, W.s0, W.u, dt=2.5e-3, k0=KPRE, fa0=f)
+        return np.abs(Xo[:, :, 0] - W.y[:, :, 0]).max()
+    return W, err, raw_error
+
+
+def _raw_lag_force(W, gain, sat, tau):
+    """The lag force of the raw commands (what a window start took before)."""
+    from pend_id.diagnosis.prediction import KPRE
+    a = np.exp(-0.01 / tau)
+    f = np.zeros(W.u.shape[0])
     for k in range(KPRE):
         f = a * f + (1 - a) * gain * np.clip(W.u[:, k], -sat, sat)
-    Xo, _ = simulate_batch(model, W.s0, W.u, dt=2.5e-3, k0=KPRE, fa0=f)
-    err_raw = np.abs(Xo[:, :, 0] - W.y[:, :, 0]).max()
+    return f
+
+
+def test_a_window_starts_with_the_lag_force_of_its_delayed_dead_banded_commands():
+    """Actuator lag (30 ms) behind an input delay (30 ms) and a dead band (3 %): windows cut from one
+    long simulation and predicted from its true states must follow it. Criteria (before the run):
+    the largest cart error over the windows is under 50 um, and under a tenth of what the same
+    windows give when their starting lag force ignores the delay and the dead band."""
+    model = load_model('utfpr2022').with_effects(make_effect('actuator_lag', tau=0.03),
+                                                 make_effect('input_delay', delay=0.03),
+                                                 make_effect('pwm_deadband', width=3.0))
+    W, err, raw_error = _lagged_windows(model)
+    err_raw = raw_error(_raw_lag_force(W, model.actuator.gain, model.actuator.saturation, 0.03))
+    assert err < 50e-6 and err < 0.1 * err_raw, (err, err_raw)
+
+
+def test_a_window_starts_with_the_lag_force_of_its_asymmetric_drive():
+    """Actuator lag (30 ms) behind a drive 30 % stronger toward +x (actuator_asymmetry 0.3).
+    Criteria (before the run), as for the dead band: the largest cart error under 50 um, and under
+    a tenth of the error with a starting lag force that ignores the asymmetry."""
+    model = load_model('utfpr2022').with_effects(make_effect('actuator_lag', tau=0.03),
+                                                 make_effect('actuator_asymmetry', asym=0.3))
+    W, err, raw_error = _lagged_windows(model)
+    err_raw = raw_error(_raw_lag_force(W, model.actuator.gain, model.actuator.saturation, 0.03))
     assert err < 50e-6 and err < 0.1 * err_raw, (err, err_raw)
 
 

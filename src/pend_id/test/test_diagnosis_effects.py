@@ -45,6 +45,7 @@ HIDDEN = {
     'input_delay': ({'delay': 0.02}, {'delay': 0.15}),
     'belt_backlash': ({'gap': 2e-3}, {'gap': 0.25}),
     'pole_angle_offset': ({'offset': -0.02}, {'offset': 0.1}),
+    'actuator_asymmetry': ({'asym': 0.2}, {'asym': 0.15}),
 }
 COMPETITORS = ('cart_viscous', 'pole_viscous', 'cart_coulomb')
 

@@ -45,7 +45,7 @@ NPAR = 4
 CART_VISCOUS, CART_COULOMB, CART_STRIBECK = 1, 2, 3
 POLE_VISCOUS, POLE_COULOMB, POLE_STRIBECK, POLE_AIR_DRAG = 4, 5, 6, 7
 CART_BIAS, MOTOR_BACK_EMF = 8, 9
-PWM_DEADBAND, ACTUATOR_LAG, INPUT_DELAY = 20, 21, 22
+PWM_DEADBAND, ACTUATOR_LAG, INPUT_DELAY, ACTUATOR_ASYMMETRY = 20, 21, 22, 23
 
 
 @compiled(inline='always')
@@ -233,6 +233,7 @@ def _input_params(codes, P):
     width = 0.0
     tau = 0.0
     delay = 0.0
+    asym = 0.0
     for j in range(codes.shape[0]):
         if codes[j] == PWM_DEADBAND:
             width += P[j, 0]
@@ -240,7 +241,9 @@ def _input_params(codes, P):
             tau = P[j, 0]
         elif codes[j] == INPUT_DELAY:
             delay += P[j, 0]
-    return width, tau, delay
+        elif codes[j] == ACTUATOR_ASYMMETRY:
+            asym += P[j, 0]
+    return width, tau, delay, asym
 
 
 @compiled()
@@ -258,8 +261,9 @@ def delayed_switch(k, i, Ts, h, delay):
 
 
 @compiled()
-def _drive_force(pl, cmd, width):
-    """Force (N) of one command (% PWM) through the dead band, the saturation and the gain."""
+def _drive_force(pl, cmd, width, asym):
+    """Force (N) of one command (% PWM) through the dead band, the saturation and the gain, which
+    is (1 + asym) times the nominal pushing toward +x and (1 - asym) times it toward -x."""
     if width > 0.0:
         cmd = 0.0 if abs(cmd) <= width else cmd - width * _sign(cmd)
     sat = pl[7]
@@ -267,6 +271,8 @@ def _drive_force(pl, cmd, width):
         cmd = sat
     elif cmd < -sat:
         cmd = -sat
+    if asym != 0.0:
+        cmd = cmd * (1.0 + asym * _sign(cmd))
     return pl[6] * cmd
 
 
@@ -278,7 +284,7 @@ def run(pl, codes, P, s0, fa0, u, k0, Ts, h, X, Fout):
     each period into X (rows 0..K, K = len(u) - k0) and the mean actuator force over each period
     into Fout (K rows). ``fa0`` is the actuator-lag force at the start. Returns the final lag force.
     """
-    width, tau, delay = _input_params(codes, P)
+    width, tau, delay, asym = _input_params(codes, P)
     n_sub = int(round(Ts / h))
     s = s0.copy()
     work = np.empty(4)
@@ -294,11 +300,11 @@ def run(pl, codes, P, s0, fa0, u, k0, Ts, h, X, Fout):
                 # the delayed command may switch inside this step: the time-weighted mean force
                 # (exact in impulse; the delay acts continuously, not rounded to the step h)
                 ka, kb, phi = delayed_switch(k, i, Ts, h, delay)
-                fc = _drive_force(pl, u[k0 + ka] if k0 + ka >= 0 else 0.0, width)
+                fc = _drive_force(pl, u[k0 + ka] if k0 + ka >= 0 else 0.0, width, asym)
                 if phi > 0.0:
-                    fc = (1.0 - phi) * fc + phi * _drive_force(pl, u[k0 + kb] if k0 + kb >= 0 else 0.0, width)
+                    fc = (1.0 - phi) * fc + phi * _drive_force(pl, u[k0 + kb] if k0 + kb >= 0 else 0.0, width, asym)
             else:
-                fc = _drive_force(pl, u[k0 + k], width)
+                fc = _drive_force(pl, u[k0 + k], width, asym)
             if tau > 0.0:  # exact first-order response to a constant target over the step
                 f = fc + (fa - fc) * (tau / h) * (1.0 - decay)
                 fa = fc + (fa - fc) * decay

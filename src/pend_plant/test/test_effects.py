@@ -194,3 +194,21 @@ def test_a_pole_angle_offset_shifts_the_angle_reading_only():
     np.testing.assert_array_equal(off.measured[:, 0], plain.measured[:, 0])
     with pytest.raises(EffectError, match='outside'):
         make_effect('pole_angle_offset', offset=0.5)
+
+
+def test_an_asymmetric_drive_pushes_harder_one_way():
+    """actuator_asymmetry 0.25: a +8 % pulse from rest gives 1.25 x the nominal force, a -8 % pulse
+    0.75 x (the kernel's mean force per period, Fout), the motion follows; nought is the plant
+    without it, bit for bit; the catalog refuses a gain difference of 100 % or more."""
+    u = np.r_[np.full(20, 8.0), np.zeros(20), np.full(20, -8.0)]
+    x0 = hanging()
+    plain = run([], u, x0)
+    asym = run([make_effect('actuator_asymmetry', asym=0.25)], u, x0)
+    gain = BASE.actuator.gain
+    np.testing.assert_allclose(asym.force[:20], 1.25 * 8.0 * gain, rtol=1e-12)
+    np.testing.assert_allclose(asym.force[40:], -0.75 * 8.0 * gain, rtol=1e-12)
+    np.testing.assert_allclose(plain.force[:20], 8.0 * gain, rtol=1e-12)
+    assert asym.states[20, 1] > 1.2 * plain.states[20, 1] > 0
+    np.testing.assert_array_equal(run([make_effect('actuator_asymmetry', asym=0.0)], u, x0).states, plain.states)
+    with pytest.raises(EffectError, match='outside'):
+        make_effect('actuator_asymmetry', asym=1.0)

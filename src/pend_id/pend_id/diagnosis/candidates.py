@@ -96,6 +96,8 @@ def grid(effect_id, s, dt):
         'pole_air_drag': {'c_d': [J * k / max(w, 1e-3) for k in (0.1, 0.5, 2.0)]},
         'cart_bias_force': {'f_b': [F * k for k in (-0.05, 0.05)]},
         'pwm_deadband': {'width': [s['u_rms'] * k for k in (0.03, 0.1, 0.3)]},
+        # either way: the force is nearly linear in asym (gain (u + asym |u|)), so two starts do
+        'actuator_asymmetry': {'asym': [-0.1, 0.1]},
         'actuator_lag': {'tau': [Ts * k for k in (0.5, 2.0, 6.0)]},
         # a play's cost has a valley per start region (an LM from 2 mm stopped at 1.8 mm for a
         # 3.6 mm play): starts about 1.6 x apart
@@ -202,6 +204,9 @@ def explanation(effect_id, params, model):
                                     'a tilted rail or cable pull'),
         'pwm_deadband': lambda: (f'commands below {q["width"]:.2g} % PWM do nothing: a dead band in the '
                                  'motor drive'),
+        'actuator_asymmetry': lambda: (f'the drive pushes {1 + q["asym"]:.2f} x the nominal gain toward +x and '
+                                       f'{1 - q["asym"]:.2f} x toward -x: an asymmetric motor drive (H-bridge, '
+                                       'brushes or belt)'),
         'actuator_lag': lambda: f'the force builds up with a {1e3 * q["tau"]:.0f} ms time constant: motor and belt lag',
         'input_delay': lambda: f'the command acts {1e3 * q["delay"]:.0f} ms late: a dead time in the loop',
         'belt_backlash': lambda: (f'the cart reading stands still for {1e3 * q["gap"]:.2g} mm after a reversal: '

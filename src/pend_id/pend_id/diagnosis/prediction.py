@@ -264,7 +264,7 @@ class Predictor:
         """Actuator-lag force at each window's start: the lag run over the KPRE commands before
         it (the window's state does not carry it, and a lag starting from zero force would look
         like a longer lag), each command through the model's input delay (to the nearest
-        sample) and dead band as the kernel applies them. None without an actuator lag."""
+        sample), dead band and asymmetry as the kernel applies them. None without an actuator lag."""
         def value(eid, name, default=0.0):
             full = f'{eid}.{name}'
             if full in self.names:
@@ -276,6 +276,7 @@ class Predictor:
         gain = (values[:, self.names.index('actuator.gain')] if 'actuator.gain' in self.names
                 else np.full(values.shape[0], self.model.actuator.gain))
         width = value('pwm_deadband', 'width')
+        asym = value('actuator_asymmetry', 'asym')
         shift = np.rint(value('input_delay', 'delay') / W.Ts).astype(int)
         sat = self.model.actuator.saturation
         a = np.exp(-W.Ts / np.maximum(tau, 1e-9))
@@ -284,7 +285,8 @@ class Predictor:
             j = k - shift                  # the command in force at this earlier sample
             cmd = np.where(j >= 0, W.u[idx, np.clip(j, 0, None)], 0.0)
             cmd = np.where(np.abs(cmd) <= width, 0.0, cmd - width * np.sign(cmd))
-            f = a * f + (1.0 - a) * gain * np.clip(cmd, -sat, sat)
+            cmd = np.clip(cmd, -sat, sat)
+            f = a * f + (1.0 - a) * gain * cmd * (1.0 + asym * np.sign(cmd))
         return f
 
     def predict(self, W, s0, values, idx=None):

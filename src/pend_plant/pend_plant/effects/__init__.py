@@ -3,7 +3,7 @@
 ``CATALOG`` maps each stable identifier to its class; ``make_effect('cart_coulomb', b_c=0.4)``
 builds one. ``pend-plant effects`` prints the catalog.
 """
-from .actuator import ActuatorLag, InputDelay, PWMDeadband
+from .actuator import ActuatorAsymmetry, ActuatorLag, InputDelay, PWMDeadband
 from .base import Effect, EffectError, Param
 from .friction import (CartBiasForce, CartCoulombFriction, CartStribeckFriction,
                        CartViscousFriction, MotorBackEMF, PoleAirDrag, PoleCoulombFriction,
@@ -14,7 +14,7 @@ CATALOG = {cls.id: cls for cls in (
     CartViscousFriction, CartCoulombFriction, CartStribeckFriction,
     PoleViscousFriction, PoleCoulombFriction, PoleStribeckFriction, PoleAirDrag,
     CartBiasForce, MotorBackEMF,
-    PWMDeadband, ActuatorLag, InputDelay,
+    PWMDeadband, ActuatorLag, InputDelay, ActuatorAsymmetry,
     BeltBacklash, PoleAngleOffset, EncoderQuantization,
 )}
 
@@ -29,7 +29,7 @@ def make_effect(effect_id, **values):
 
 
 __all__ = ['CATALOG', 'Effect', 'EffectError', 'Param', 'make_effect',
-           'ActuatorLag', 'InputDelay', 'PWMDeadband', 'CartBiasForce', 'CartCoulombFriction',
+           'ActuatorAsymmetry', 'ActuatorLag', 'InputDelay', 'PWMDeadband', 'CartBiasForce', 'CartCoulombFriction',
            'CartStribeckFriction', 'CartViscousFriction', 'MotorBackEMF', 'PoleAirDrag',
            'PoleCoulombFriction', 'PoleStribeckFriction', 'PoleViscousFriction', 'BeltBacklash',
            'PoleAngleOffset', 'EncoderQuantization']

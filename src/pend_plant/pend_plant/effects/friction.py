@@ -13,6 +13,7 @@ import math
 
 from ..jit import compiled
 
+from .actuator import ActuatorAsymmetry
 from .base import Effect, Param
 
 
@@ -130,6 +131,8 @@ class CartBiasForce(Effect):
     code = 8
     story = 'a constant push along the rail: a tilted rail or the pull of the cables drags the cart one way'
     params = (Param('f_b', 'N', 0.1, -50.0, 50.0, 'constant force on the cart, positive toward +x'),)
+    aliases = ('actuator_asymmetry',)
+    tell_apart = ActuatorAsymmetry.tell_apart
 
 
 class MotorBackEMF(Effect):
