@@ -132,7 +132,7 @@ class BulletEngine:
         if mech.pole_dry:
             pb.setJointMotorControl2(self.body, 1, pb.VELOCITY_CONTROL, targetVelocity=0.0,
                                      force=mech.pole_kinetic(om), physicsClientId=cid)
-        fx = F + mech.cart_smooth(v)
+        fx = F + mech.cart_smooth(v, x)
         pos = pb.getLinkState(self.body, 0, physicsClientId=cid)[0]
         pb.applyExternalForce(self.body, 0, [fx, 0.0, 0.0], pos, pb.WORLD_FRAME, physicsClientId=cid)
         tq = mech.pole_smooth(om)

@@ -62,7 +62,7 @@ class HybridEngine:
         """(xdd, thdd, D_cart, D_pole): accelerations and the drives on stuck bodies."""
         v, th, om = y[1], y[2], y[3]
         M, m, l, I, g, mech = self.M, self.m, self.l, self.I, self.g, self.mech
-        qx = mech.cart_smooth(v)
+        qx = mech.cart_smooth(v, y[0])
         qt = mech.pole_smooth(om)
         if cart is not None and cart != STUCK:
             qx -= cart * mech.cart_kinetic(v)

@@ -158,14 +158,15 @@ class Play:
 
 # --- the hidden effects, split by where they act -------------------------------------------------------
 MECHANICAL = ('cart_viscous', 'cart_coulomb', 'cart_stribeck', 'pole_viscous', 'pole_coulomb',
-              'pole_stribeck', 'pole_air_drag', 'cart_bias_force', 'motor_back_emf')
+              'pole_stribeck', 'pole_air_drag', 'cart_bias_force', 'motor_back_emf', 'cart_spring')
 ACTUATOR = ('pwm_deadband', 'actuator_lag', 'input_delay', 'actuator_asymmetry')
 SENSOR = ('belt_backlash', 'pole_angle_offset', 'encoder_quantization')
 
 
 class Mechanics:
     """The hidden mechanical effects as the engines read them (SI), from ``{effect: {param: v}}``
-    in the catalog's names: cart viscous + back-EMF braking (N s/m), bias (N), cart dry friction
+    in the catalog's names: cart viscous + back-EMF braking (N s/m), bias (N), cable pull (N/m
+    toward x0 m), cart dry friction
     (Coulomb level b_c N plus Stribeck excess b_s N fading as exp(-(v/eta)^2)); pole viscous
     (N m s/rad), quadratic drag (N m s^2/rad^2), pole dry friction likewise (N m, rad/s)."""
 
@@ -177,6 +178,8 @@ class Mechanics:
         self.cart_b = h.get('cart_viscous', {}).get('b_v', 0.0)
         self.back_emf = h.get('motor_back_emf', {}).get('k_e', 0.0)
         self.bias = h.get('cart_bias_force', {}).get('f_b', 0.0)
+        self.spring_k = h.get('cart_spring', {}).get('k', 0.0)
+        self.spring_x0 = h.get('cart_spring', {}).get('x0', 0.0)
         self.cart_bc = h.get('cart_coulomb', {}).get('b_c', 0.0)
         self.cart_bs = h.get('cart_stribeck', {}).get('b_s', 0.0)
         self.cart_eta = h.get('cart_stribeck', {}).get('eta_s', 1.0)
@@ -202,9 +205,13 @@ class Mechanics:
         """Dry friction magnitude on the turning pole, N m (at w = 0: the breakaway torque)."""
         return self.pole_bc + self.pole_bs * math.exp(-(w / self.pole_eta) ** 2)
 
-    def cart_smooth(self, v):
-        """Smooth forces on the cart along the rail, N: viscous rails, motor back-EMF, bias."""
-        return -self.cart_b * v - self.back_emf * v + self.bias
+    def cart_smooth(self, v, x):
+        """Smooth forces on the cart along the rail at speed v and position x, N: viscous rails,
+        motor back-EMF, bias, the cables' pull toward x0."""
+        f = -self.cart_b * v - self.back_emf * v + self.bias
+        if self.spring_k:
+            f -= self.spring_k * (x - self.spring_x0)
+        return f
 
     def pole_smooth(self, w):
         """Smooth torques at the pivot, N m: viscous bearing, quadratic air drag."""

@@ -32,8 +32,8 @@ MAX_REDRAWS = 25
 EFFECTS = ('cart_viscous', 'cart_coulomb', 'cart_stribeck', 'pole_viscous', 'pole_coulomb',
            'pole_stribeck', 'pole_air_drag', 'cart_bias_force', 'motor_back_emf', 'pwm_deadband',
            'actuator_lag', 'input_delay', 'belt_backlash', 'encoder_quantization', 'pole_angle_offset',
-           'actuator_asymmetry')
-"""The 16 effects of the catalog (``pend-plant effects``), each implemented here on its own (those
+           'actuator_asymmetry', 'cart_spring')
+"""The 17 effects of the catalog (``pend-plant effects``), each implemented here on its own (those
 added later last: every other effect keeps its stream of random draws)."""
 
 EXC_RMS = (4.0, 12.0)
@@ -58,6 +58,7 @@ RANGES = {
                              'pole_counts_per_rev': ('log', 400.0, 2000.0)},
     'pole_angle_offset': {'offset': ('signed_log', 1.7e-3, 0.05)},
     'actuator_asymmetry': {'asym': ('signed_log', 0.03, 0.4)},
+    'cart_spring': {'k': ('log', 0.5, 10.0), 'x0': ('uniform', 0.3 * lab.RAIL, 0.7 * lab.RAIL)},
 }
 """Physical size ranges of the hidden effects (SI, the catalog's parameter names). Why these:
 
@@ -77,7 +78,9 @@ RANGES = {
   by eye, or a bent pole; one encoder count is 0.15 deg);
 * a drive 3-40 % stronger one way than the other (``asym`` either sign: gains (1 + asym) and
   (1 - asym) times the nominal; the two halves of an H-bridge, brush timing and belt tension
-  differ by a few to tens of percent on hobby-grade drives).
+  differ by a few to tens of percent on hobby-grade drives);
+* cables pulling the cart toward a point 30-70 % along the rail with 0.5-10 N/m (the free cart
+  would swing at 0.8-3.7 rad/s; the balancing loop's own position feedback is some 10-30 N/m).
 """
 
 

@@ -207,3 +207,20 @@ def test_an_asymmetric_drive_in_the_lab_pushes_harder_one_way():
     up0, down0 = true({'actuator_asymmetry': {'asym': 0.0}}, 1), true({'actuator_asymmetry': {'asym': 0.0}}, -1)
     np.testing.assert_allclose(up0[:, 1], -down0[:, 1], rtol=1e-9, atol=1e-12)
     assert np.array_equal(up0, true({}, 1))
+
+
+def test_a_cables_pull_in_the_lab_draws_the_cart_toward_where_it_is_nil():
+    """labsim's own cable pull (no pend_plant code): released at rest 5 cm right of x0 with no
+    command, the cart accelerates toward x0 at k d / M_eff (M_eff = (M + m) - (m l)^2 / (I + m l^2),
+    the upright pole's share), within 2 % after 50 ms; at x0 it stays put."""
+    n, k, x0 = 6, 4.0, 0.40
+    def true(start):
+        return lab.run_experiment(hybrid.factory, {'cart_spring': {'k': k, 'x0': x0}}, gain=lab.MODEL_GAIN,
+                                  K=np.zeros((1, 4)), excitation=np.zeros(n), setpoints=np.full(n, start),
+                                  x0=start, duration=n * lab.TS)['true']
+    moved = true(x0 + 0.05)
+    J = lab.I + lab.m * lab.l ** 2
+    m_eff = (lab.M + lab.m) - (lab.m * lab.l) ** 2 / J
+    expected = -k * 0.05 / m_eff * 0.05
+    assert abs(moved[5, 1] / expected - 1) < 0.02, (moved[5, 1], expected)
+    assert np.all(true(x0)[:, 1] == 0.0)

@@ -43,7 +43,7 @@ VOLTAGE_DEADBAND = 23
 def _drive(pl, codes, P, th, om, w, cur):
     """(arm torque without dry friction N*m, motor speed rate rad/s^2, current rate A/s) at v = 0."""
     m, r, g = pl[0], pl[1], pl[3]
-    _, qt = _smooth(codes, P, 0.0, om)
+    _, qt = _smooth(codes, P, 0.0, 0.0, om)
     tau = pl[8] * r * w * abs(w) - m * g * r * math.sin(th) - pl[4] * om + qt
     wd = (pl[9] * cur - pl[6] * w - pl[7] * w * abs(w)) / pl[5]
     di = (-pl[12] * cur - pl[10] * w) / pl[11]

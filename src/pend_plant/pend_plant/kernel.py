@@ -36,7 +36,7 @@ from numba import prange
 import numpy as np
 
 from .jit import compiled
-from .effects.friction import coulomb_kinetic, quadratic_drag_law, stribeck_kinetic, viscous_law
+from .effects.friction import coulomb_kinetic, quadratic_drag_law, spring_law, stribeck_kinetic, viscous_law
 
 NPLANT = 8
 NPAR = 4
@@ -44,13 +44,13 @@ NPAR = 4
 # law codes, mirrored by the effect classes' ``code``
 CART_VISCOUS, CART_COULOMB, CART_STRIBECK = 1, 2, 3
 POLE_VISCOUS, POLE_COULOMB, POLE_STRIBECK, POLE_AIR_DRAG = 4, 5, 6, 7
-CART_BIAS, MOTOR_BACK_EMF = 8, 9
+CART_BIAS, MOTOR_BACK_EMF, CART_SPRING = 8, 9, 10
 PWM_DEADBAND, ACTUATOR_LAG, INPUT_DELAY, ACTUATOR_ASYMMETRY = 20, 21, 22, 23
 
 
 @compiled(inline='always')
-def _smooth(codes, P, v, om):
-    """Smooth generalised forces: (cart N, pole N*m)."""
+def _smooth(codes, P, x, v, om):
+    """Smooth generalised forces: (cart N, pole N*m) at cart position x, rates v and om."""
     qx = 0.0
     qt = 0.0
     for j in range(codes.shape[0]):
@@ -59,6 +59,8 @@ def _smooth(codes, P, v, om):
             qx -= viscous_law(v, P[j])
         elif c == CART_BIAS:
             qx += P[j, 0]
+        elif c == CART_SPRING:
+            qx -= spring_law(x, P[j])
         elif c == POLE_VISCOUS:
             qt -= viscous_law(om, P[j])
         elif c == POLE_AIR_DRAG:
@@ -92,7 +94,7 @@ def _accel(pl, codes, P, x, v, th, om, F, cart_stuck, pole_stuck, sx, st):
     l = pl[2]
     inertia = pl[3]
     g = pl[4]
-    qx, qt = _smooth(codes, P, v, om)
+    qx, qt = _smooth(codes, P, x, v, om)
     kx, kt = _dry(codes, P, v, om)
     sn = math.sin(th)
     cs = math.cos(th)

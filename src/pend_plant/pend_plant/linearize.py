@@ -1,7 +1,8 @@
 """Linearisation about the upright equilibrium and zero-order-hold discretisation.
 
 ``linearize(model)`` returns (A, B) of xdot = A x + B u for the state (x, xdot, theta, thetadot)
-about rest upright. Smooth effects (viscous friction, back-EMF) enter as damping; dry friction,
+about rest upright. Smooth effects (viscous friction, back-EMF) enter as damping, a cable's pull
+(``cart_spring``) as stiffness; dry friction,
 dead band, bias and quadratic drag have no derivative (or a zero one) at rest and are left out, as
 seed 003 does for its LQR design. ``input='force'`` (default) takes u in N, as the documents'
 A, B; ``input='pwm'`` takes u in % PWM through the actuator gain.
@@ -17,15 +18,16 @@ def linearize(model, input='force'):
     model = load_model(model)
     p = model.plant
     M, m, l, inertia, g = p.cart_mass, p.pole_mass, p.pole_com_distance, p.pole_inertia, p.gravity
-    bx = bt = 0.0
+    bx = bt = kx = 0.0
     for e in model.effects:
         dx, dt = e.linear_damping()
         bx += dx
         bt += dt
+        kx += e.linear_stiffness()
     mass = np.array([[M + m, m * l], [m * l, inertia + m * l * l]])
     inv = np.linalg.inv(mass)
-    # generalised forces linearised: Q = [F - bx xdot, m g l theta - bt thetadot]
-    dq_dstate = np.array([[0.0, -bx, 0.0, 0.0], [0.0, 0.0, m * g * l, -bt]])
+    # generalised forces linearised: Q = [F - kx x - bx xdot, m g l theta - bt thetadot]
+    dq_dstate = np.array([[-kx, -bx, 0.0, 0.0], [0.0, 0.0, m * g * l, -bt]])
     acc = inv @ dq_dstate
     A = np.zeros((4, 4))
     A[0, 1] = 1.0

@@ -212,3 +212,25 @@ def test_an_asymmetric_drive_pushes_harder_one_way():
     np.testing.assert_array_equal(run([make_effect('actuator_asymmetry', asym=0.0)], u, x0).states, plain.states)
     with pytest.raises(EffectError, match='outside'):
         make_effect('actuator_asymmetry', asym=1.0)
+
+
+def test_a_cables_pull_draws_the_cart_back_to_where_it_is_nil():
+    """cart_spring k = 4 N/m, x0 = 0.40 m: released at rest 0.10 m right of x0 (pole hanging,
+    motor off) the cart starts toward x0 with the acceleration of the linearisation's stiffness
+    (within 1 % over the first 20 ms), and released at x0 it stays put (to float rounding); k = 0 is the plant
+    without it, bit for bit; the linearisation's A[1, 0] is the stiffness over the effective mass."""
+    from pend_plant.linearize import linearize
+    spring = make_effect('cart_spring', k=4.0, x0=0.40)
+    u = np.zeros(2)
+    r = run([spring], u, np.array([0.50, 0.0, math.pi, 0.0]))
+    A, _ = linearize(BASE.with_effects(spring))
+    assert A[1, 0] < 0
+    a_lin = A[1, 0] * 0.10
+    assert abs(r.states[2, 1] / (a_lin * 0.02) - 1) < 0.01, (r.states[2, 1], a_lin * 0.02)
+    # (at math.pi the hanging pole's gravity torque is m g l sin(math.pi) = 1e-17 N m, not nought)
+    still = run([spring], u, np.array([0.40, 0.0, math.pi, 0.0]))
+    assert np.all(np.abs(still.states[:, 1]) < 1e-15)
+    plain = run([], u, np.array([0.50, 0.0, math.pi, 0.0]))
+    np.testing.assert_array_equal(run([make_effect('cart_spring', k=0.0, x0=0.4)], u,
+                                      np.array([0.50, 0.0, math.pi, 0.0])).states, plain.states)
+    np.testing.assert_array_equal(linearize(BASE.with_effects(make_effect('cart_spring', k=0.0)))[0], linearize(BASE)[0])

@@ -62,7 +62,7 @@ def data_scales(model, runs):
     th = float(np.median([np.mean(r.theta) for r in runs])) if runs else 0.0
     th -= math.pi * round(th / math.pi)      # from the nearest rest: upright (0) or hanging (+-pi)
     return {'F': max(model.actuator.gain * _rms(u), 1e-3), 'u_rms': max(_rms(u), 1e-3),
-            'theta_mean': th,     # rad from the nearest rest (upright 0 or hanging +-pi)
+            'theta_mean': th, 'x_mean': float(np.median([np.mean(r.x) for r in runs])) if runs else 0.0,     # rad from the nearest rest (upright 0 or hanging +-pi)
             'dv': max(res['x'], 1e-6) / Ts, 'dw': max(res['theta'], 1e-6) / Ts,
             'M': p.cart_mass + p.pole_mass, 'J': p.pole_inertia + p.pole_mass * p.pole_com_distance ** 2,
             'mgl': p.pole_mass * p.gravity * p.pole_com_distance, 'v': max(_rms(v), 1e-3),
@@ -95,6 +95,9 @@ def grid(effect_id, s, dt):
         'pole_stribeck': {'b_s': [mgl * k for k in (0.01, 0.03, 0.1)], 'eta_s': [w * k for k in (0.2, 1.0)]},
         'pole_air_drag': {'c_d': [J * k / max(w, 1e-3) for k in (0.1, 0.5, 2.0)]},
         'cart_bias_force': {'f_b': [F * k for k in (-0.05, 0.05)]},
+        # a pull that swings the free cart at 1 or 3 rad/s, nil where the cart stays on average
+        # (a balancing loop holds it near its set-points whatever pulls)
+        'cart_spring': {'k': [M * w ** 2 for w in (1.0, 3.0)], 'x0': [s.get('x_mean', 0.0)]},
         'pwm_deadband': {'width': [s['u_rms'] * k for k in (0.03, 0.1, 0.3)]},
         # either way: the force is nearly linear in asym (gain (u + asym |u|)), so two starts do
         'actuator_asymmetry': {'asym': [-0.1, 0.1]},
@@ -200,6 +203,8 @@ def explanation(effect_id, params, model):
         'pole_stribeck': lambda: (f'the pivot sticks {q["b_s"]:.2g} N m harder at rest than above '
                                   f'{q["eta_s"]:.2g} rad/s: Stribeck bearing friction'),
         'pole_air_drag': lambda: f'air drag on the pole, {q["c_d"]:.2g} N m per (rad/s)^2',
+        'cart_spring': lambda: (f'the cart is pulled back toward x = {q["x0"]:.3g} m with {q["k"]:.2g} N per m '
+                                'of distance: cables or a drag chain'),
         'cart_bias_force': lambda: (f'a constant {abs(q["f_b"]):.2g} N push toward {"+x" if q["f_b"] > 0 else "-x"}: '
                                     'a tilted rail or cable pull'),
         'pwm_deadband': lambda: (f'commands below {q["width"]:.2g} % PWM do nothing: a dead band in the '
@@ -613,6 +618,8 @@ DRY = ('coulomb', 'stribeck', 'deadband')
 
 
 PAIRS = {
+    frozenset(('actuator_asymmetry', 'cart_bias_force')): CATALOG['actuator_asymmetry'].tell_apart,
+    frozenset(('cart_spring', 'cart_bias_force')): CATALOG['cart_spring'].tell_apart,
     frozenset(('pole_angle_offset', 'cart_bias_force')):
         ('both keep a balanced cart off its set-point; with the motor off let the pole hang at rest '
          'and read its angle: it reads pi (180 deg) plus an offset of the encoder zero, and exactly pi '

@@ -5,7 +5,7 @@ builds one. ``pend-plant effects`` prints the catalog.
 """
 from .actuator import ActuatorAsymmetry, ActuatorLag, InputDelay, PWMDeadband
 from .base import Effect, EffectError, Param
-from .friction import (CartBiasForce, CartCoulombFriction, CartStribeckFriction,
+from .friction import (CartBiasForce, CartCoulombFriction, CartSpring, CartStribeckFriction,
                        CartViscousFriction, MotorBackEMF, PoleAirDrag, PoleCoulombFriction,
                        PoleStribeckFriction, PoleViscousFriction)
 from .sensor import BeltBacklash, EncoderQuantization, PoleAngleOffset
@@ -13,7 +13,7 @@ from .sensor import BeltBacklash, EncoderQuantization, PoleAngleOffset
 CATALOG = {cls.id: cls for cls in (
     CartViscousFriction, CartCoulombFriction, CartStribeckFriction,
     PoleViscousFriction, PoleCoulombFriction, PoleStribeckFriction, PoleAirDrag,
-    CartBiasForce, MotorBackEMF,
+    CartBiasForce, MotorBackEMF, CartSpring,
     PWMDeadband, ActuatorLag, InputDelay, ActuatorAsymmetry,
     BeltBacklash, PoleAngleOffset, EncoderQuantization,
 )}
@@ -29,7 +29,7 @@ def make_effect(effect_id, **values):
 
 
 __all__ = ['CATALOG', 'Effect', 'EffectError', 'Param', 'make_effect',
-           'ActuatorAsymmetry', 'ActuatorLag', 'InputDelay', 'PWMDeadband', 'CartBiasForce', 'CartCoulombFriction',
+           'ActuatorAsymmetry', 'ActuatorLag', 'InputDelay', 'PWMDeadband', 'CartBiasForce', 'CartCoulombFriction', 'CartSpring',
            'CartStribeckFriction', 'CartViscousFriction', 'MotorBackEMF', 'PoleAirDrag',
            'PoleCoulombFriction', 'PoleStribeckFriction', 'PoleViscousFriction', 'BeltBacklash',
            'PoleAngleOffset', 'EncoderQuantization']

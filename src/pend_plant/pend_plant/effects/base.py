@@ -88,6 +88,10 @@ class Effect:
         """(cart N*s/m, pole N*m*s/rad) this effect adds to a linearisation about rest."""
         return 0.0, 0.0
 
+    def linear_stiffness(self):
+        """Cart stiffness (N/m) this effect adds to a linearisation about rest."""
+        return 0.0
+
     def measure(self, t, x, theta, state):
         """Output effects: transform sampled cart position x (m) and angle theta (rad)."""
         return x, theta

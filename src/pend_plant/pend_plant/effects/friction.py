@@ -1,4 +1,4 @@
-"""Friction, drag and bias: forces on the cart along the rail and torques about the pole's pivot.
+"""Friction, drag, bias and cable pull: forces on the cart along the rail and torques about the pivot.
 
 Friction laws follow seed 003 eq. 35 (Chaoui & Yadav 2016): a Coulomb term b_c sgn(v), a viscous
 term b_v v and a Stribeck term b_s sgn(v) exp(-(v/eta_s)^2) that makes the breakaway force exceed
@@ -34,6 +34,12 @@ def stribeck_kinetic(rate, p):
     """Stribeck excess magnitude b_s exp(-(rate/eta_s)^2) (p[0] = b_s, p[1] = eta_s)."""
     r = rate / p[1]
     return p[0] * math.exp(-r * r)
+
+
+@compiled(inline='always')
+def spring_law(pos, p):
+    """Restoring force k (pos - x0) of a spring (p[0] = k, p[1] = x0), to be subtracted."""
+    return p[0] * (pos - p[1])
 
 
 @compiled(inline='always')
@@ -131,8 +137,27 @@ class CartBiasForce(Effect):
     code = 8
     story = 'a constant push along the rail: a tilted rail or the pull of the cables drags the cart one way'
     params = (Param('f_b', 'N', 0.1, -50.0, 50.0, 'constant force on the cart, positive toward +x'),)
-    aliases = ('actuator_asymmetry',)
-    tell_apart = ActuatorAsymmetry.tell_apart
+    aliases = ('actuator_asymmetry', 'cart_spring')
+    tell_apart = ('from an asymmetric drive: ' + ActuatorAsymmetry.tell_apart + '; from a cable\'s pull: '
+                  'let the cart go with the motor off at a few places along the rail: a bias pushes the '
+                  'same everywhere, a spring harder the farther the cart is from where it pulls nil')
+
+
+class CartSpring(Effect):
+    id = 'cart_spring'
+    kind = 'cart_force'
+    code = 10
+    story = ('the cables (motor leads, encoder cable, a drag chain) pull the cart back toward where '
+             'they hang slack: a force growing with its distance from there')
+    params = (Param('k', 'N/m', 1.0, 0.0, 1000.0, 'stiffness: force -k (x - x0) on the cart'),
+              Param('x0', 'm', 0.433, -2.0, 3.0, 'cart position where the pull is nil (from the rail\'s left end)'))
+    aliases = ('cart_bias_force',)
+    tell_apart = ('with the motor off, push the cart to a few places along the rail and let go (or '
+                  'balance at several set-points): a spring pulls harder the farther from x0 the cart '
+                  'is, a bias pushes the same everywhere')
+
+    def linear_stiffness(self):
+        return self.values['k']
 
 
 class MotorBackEMF(Effect):
