@@ -12,7 +12,8 @@ recorded as the command computed from that row's measurement (the thesis CSV con
 An engine (:class:`labsim.hybrid.HybridEngine`, :class:`labsim.bullet.BulletEngine`) integrates the
 mechanics with the hidden mechanical effects; this module applies the hidden actuator and sensor
 effects around it, in the catalog's order: command -> input delay -> dead band -> saturation ->
-gain (direction-dependent under an asymmetry) -> first-order lag -> force on the cart; cart position -> belt play -> encoder counts.
+gain (direction-dependent under an asymmetry) -> first-order lag -> force on the cart; cart
+position -> belt play -> encoder counts.
 """
 import math
 

@@ -62,7 +62,8 @@ def data_scales(model, runs):
     th = float(np.median([np.mean(r.theta) for r in runs])) if runs else 0.0
     th -= math.pi * round(th / math.pi)      # from the nearest rest: upright (0) or hanging (+-pi)
     return {'F': max(model.actuator.gain * _rms(u), 1e-3), 'u_rms': max(_rms(u), 1e-3),
-            'theta_mean': th, 'x_mean': float(np.median([np.mean(r.x) for r in runs])) if runs else 0.0,     # rad from the nearest rest (upright 0 or hanging +-pi)
+            'theta_mean': th,     # rad from the nearest rest (upright 0 or hanging +-pi)
+            'x_mean': float(np.median([np.mean(r.x) for r in runs])) if runs else 0.0,     # m
             'dv': max(res['x'], 1e-6) / Ts, 'dw': max(res['theta'], 1e-6) / Ts,
             'M': p.cart_mass + p.pole_mass, 'J': p.pole_inertia + p.pole_mass * p.pole_com_distance ** 2,
             'mgl': p.pole_mass * p.gravity * p.pole_com_distance, 'v': max(_rms(v), 1e-3),

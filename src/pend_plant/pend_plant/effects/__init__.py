@@ -29,7 +29,8 @@ def make_effect(effect_id, **values):
 
 
 __all__ = ['CATALOG', 'Effect', 'EffectError', 'Param', 'make_effect',
-           'ActuatorAsymmetry', 'ActuatorLag', 'InputDelay', 'PWMDeadband', 'CartBiasForce', 'CartCoulombFriction', 'CartSpring',
+           'ActuatorAsymmetry', 'ActuatorLag', 'InputDelay', 'PWMDeadband', 'CartBiasForce',
+           'CartCoulombFriction', 'CartSpring',
            'CartStribeckFriction', 'CartViscousFriction', 'MotorBackEMF', 'PoleAirDrag',
            'PoleCoulombFriction', 'PoleStribeckFriction', 'PoleViscousFriction', 'BeltBacklash',
            'PoleAngleOffset', 'EncoderQuantization']
