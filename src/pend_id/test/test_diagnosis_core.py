@@ -192,8 +192,8 @@ def test_the_experiment_that_tells_two_candidates_apart_is_about_that_pair():
 
 def _lagged_windows(model, seed=4):
     """Windows cut from one long simulation of ``model`` under stepped commands of both signs,
-    with its true states as origins; (W, the starts, the largest cart error of the Predictor's
-    prediction, and that of the same windows started with the lag force ``raw(W)`` instead)."""
+    with its true states as origins: (W, the largest cart error of the Predictor's prediction,
+    ``raw_error(f)``: the largest cart error of the same windows started with lag forces ``f``)."""
     from pend_id.diagnosis.prediction import KPRE, Windows
     from pend_plant.simulate import simulate_batch
     rng = np.random.default_rng(seed)

@@ -129,7 +129,7 @@ def grid(effect_id, s, dt):
 
 def _within(v, effect_id, name):
     """``v`` clipped into the catalog's bounds of the parameter (a start outside them is refused)."""
-    spec = next(p for p in CATALOG[effect_id].params if p.name == name)
+    spec = CATALOG[effect_id].param(name)
     return min(max(v, spec.lower), spec.upper)
 
 

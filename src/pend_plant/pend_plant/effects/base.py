@@ -56,9 +56,14 @@ class Effect:
         for name, value in values.items():
             self.set(name, value)
 
+    @classmethod
+    def param(cls, name):
+        """The declaration (:class:`Param`) of parameter ``name``, or None."""
+        return next((p for p in cls.params if p.name == name), None)
+
     def set(self, name, value):
         """Set one parameter, refusing NaN, infinities and values outside the declared bounds."""
-        spec = {p.name: p for p in self.params}.get(name)
+        spec = self.param(name)
         if spec is None:
             raise EffectError(f'{self.id}: unknown parameter {name!r}')
         try:

@@ -131,18 +131,6 @@ class PoleAirDrag(Effect):
     tell_apart = PoleViscousFriction.tell_apart
 
 
-class CartBiasForce(Effect):
-    id = 'cart_bias_force'
-    kind = 'cart_force'
-    code = 8
-    story = 'a constant push along the rail: a tilted rail or the pull of the cables drags the cart one way'
-    params = (Param('f_b', 'N', 0.1, -50.0, 50.0, 'constant force on the cart, positive toward +x'),)
-    aliases = ('actuator_asymmetry', 'cart_spring')
-    tell_apart = ('from an asymmetric drive: ' + ActuatorAsymmetry.tell_apart + '; from a cable\'s pull: '
-                  'let the cart go with the motor off at a few places along the rail: a bias pushes the '
-                  'same everywhere, a spring harder the farther the cart is from where it pulls nil')
-
-
 class CartSpring(Effect):
     id = 'cart_spring'
     kind = 'cart_force'
@@ -158,6 +146,17 @@ class CartSpring(Effect):
 
     def linear_stiffness(self):
         return self.values['k']
+
+
+class CartBiasForce(Effect):
+    id = 'cart_bias_force'
+    kind = 'cart_force'
+    code = 8
+    story = 'a constant push along the rail: a tilted rail or the pull of the cables drags the cart one way'
+    params = (Param('f_b', 'N', 0.1, -50.0, 50.0, 'constant force on the cart, positive toward +x'),)
+    aliases = ('actuator_asymmetry', 'cart_spring')
+    tell_apart = ('from an asymmetric drive: ' + ActuatorAsymmetry.tell_apart + '; from a cable\'s pull: '
+                  + CartSpring.tell_apart)
 
 
 class MotorBackEMF(Effect):
