@@ -26,7 +26,6 @@ An input delay that is not a multiple of the step is applied exactly in impulse:
 the delayed command switches gets the time-weighted mean force. An actuator lag is integrated
 exactly (exponential) over each step and applied as its mean over the step.
 """
-import math
 import os
 import tempfile
 
@@ -74,8 +73,7 @@ class BulletEngine:
         p.update(params or {})
         self.p = p
         self.mech = mech
-        self.tau = tau
-        self.f = 0.0            # lagged force, N
+        self.lag = lab.Lag(tau)
         self.cid = pb.connect(pb.DIRECT)
         pb.resetSimulation(physicsClientId=self.cid)
         pb.setGravity(0, 0, -p['g'], physicsClientId=self.cid)
@@ -114,15 +112,6 @@ class BulletEngine:
         (x, v, _, _), (th, om, _, _) = pb.getJointStates(self.body, [0, 1], physicsClientId=self.cid)
         return np.array([x, v, th, om])
 
-    def _lag_mean(self, Fcmd, h):
-        """Advance the lag over h s under constant command; return its mean force over h."""
-        if self.tau <= 0:
-            return Fcmd
-        a = math.exp(-h / self.tau)
-        mean = Fcmd + (self.f - Fcmd) * self.tau / h * (1.0 - a)
-        self.f = Fcmd + (self.f - Fcmd) * a
-        return mean
-
     def _step(self, F):
         pb, mech, cid = self.pb, self.mech, self.cid
         x, v, th, om = self.state()
@@ -143,29 +132,15 @@ class BulletEngine:
     def advance(self, pieces, play=None):
         """Integrate one sample given as pieces [(duration s, commanded force N)] summing to 10 ms
         (steps of DT); returns the state at its end; ``play`` is fed the cart position every step."""
-        bounds = np.cumsum([d for d, _ in pieces])
-        total = bounds[-1]
-        n = int(round(total / DT))
-        for i in range(n):
-            a, b = i * DT, (i + 1) * DT
-            # time-weighted mean of the (lagged) force over this step
-            imp, t0 = 0.0, a
-            for (d, F), end in zip(pieces, bounds):
-                lo, hi = max(t0, end - d), min(b, end)
-                if hi > lo + 1e-15:
-                    imp += self._lag_mean(F, hi - lo) * (hi - lo)
-                    t0 = hi
-            self._step(imp / DT)
+        for F in lab.step_forces(pieces, DT, self.lag):
+            self._step(F)
             if play is not None:
                 play(self.state()[0])
         return self.state()
 
     def energy(self):
-        x, v, th, om = self.state()
-        p = self.p
-        M, m, l, I, g = p['M'], p['m'], p['l'], p['I'], p['g']
-        kin = 0.5 * (M + m) * v * v + m * l * math.cos(th) * v * om + 0.5 * (I + m * l * l) * om * om
-        return kin + m * g * l * math.cos(th)
+        """Mechanical energy, J (:func:`labsim.lab.energy`)."""
+        return lab.energy(self.state(), **self.p)
 
 
 def factory(mech, state, tau):

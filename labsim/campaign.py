@@ -43,7 +43,7 @@ from . import realise
 CASES = ('none',) + realise.EFFECTS
 TWINS = {'cart_viscous': ('motor_back_emf',), 'motor_back_emf': ('cart_viscous',)}
 MODEL = 'utfpr2022'
-CACHE_VERSION = {'hybrid': 1, 'bullet': 2}
+CACHE_VERSION = {'hybrid': 1, 'bullet': 2, 'mujoco': 1}
 """Per generator, bumped whenever it changes what it produces (invalidates its cached data).
 bullet 2: the PyBullet step 1 ms -> 0.1 ms (see labsim.bullet)."""
 DEFAULT_CACHE = Path(__file__).resolve().parent.parent / '.labsim_cache'
@@ -53,13 +53,13 @@ def size_param(effect):
     return f'{effect}.{next(iter(realise.RANGES[effect]))}'
 
 
-def plan(effects, n, seed):
+def plan(effects, n, seed, generators=realise.GENERATORS):
     """The realisations: [(effect, realisation seed, generator)], round-robin over the effects so
     a partial campaign covers every effect; generators alternate (the first by the seed)."""
     out = []
     for i in range(n):
         for j, eff in enumerate(effects):
-            gen = realise.GENERATORS[(seed + i + j) % len(realise.GENERATORS)]
+            gen = generators[(seed + i + j) % len(generators)]
             out.append((eff, seed * 100003 + i, gen))
     return out
 
@@ -343,7 +343,7 @@ def parser():
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument('--n', type=int, default=10, help='realisations per effect (default 10)')
     p.add_argument('--effects', nargs='+', default=list(CASES), metavar='EFFECT',
-                   help='effects to hide, "none" for none (default: none and all 15)')
+                   help='effects to hide, "none" for none (default: none and every catalog effect)')
     p.add_argument('--only', nargs='+', metavar='EFFECT',
                    help="run only these cases' realisations of the plan of --effects: the very draws "
                         "(sizes, seeds, engines) the whole campaign makes of them, to compare with its record")
@@ -359,9 +359,13 @@ def parser():
     p.add_argument('--ts', type=float, metavar='S',
                    help='the lab samples, commands and logs at this period instead of 0.01 s (its own '
                         'cache folder); the diagnosis reads the rate off the recordings, as a user\'s would')
+    p.add_argument('--generators', nargs='+', choices=realise.ENGINES, default=list(realise.GENERATORS),
+                   metavar='ENGINE', help='the engines the realisations alternate over (default: hybrid bullet; '
+                                          '"--generators mujoco": every realisation in MuJoCo)')
     p.add_argument('--resume', metavar='RESULTS',
                    help='keep the records of an interrupted run (its results JSON, same --n, --effects, '
-                        '--seed, --states, --horizon-s and --no-fit) and run only the realisations it lacks')
+                        '--seed, --states, --horizon-s, --generators and --no-fit) and run only the '
+                        'realisations it lacks')
     p.add_argument('--add-visibility', metavar='RESULTS',
                    help='only add oracle_gain (see visibility) to the records of a results JSON made '
                         'before it existed, from the cached data, and print the table')
@@ -389,11 +393,11 @@ def main(argv=None):
         from . import lab
         lab.TS = a.ts
         a.cache = str(Path(a.cache) / f'ts{1000 * a.ts:g}ms')
-    tasks = [(e, s, g, a.cache, not a.no_fit, a.horizon_s, a.states) for e, s, g in plan(a.effects, a.n, a.seed)
-             if not a.only or e in a.only]
+    tasks = [(e, s, g, a.cache, not a.no_fit, a.horizon_s, a.states)
+             for e, s, g in plan(a.effects, a.n, a.seed, a.generators) if not a.only or e in a.only]
     config = {'n': a.n, 'effects': a.effects, 'only': a.only, 'seed': a.seed, 'jobs': a.jobs, 'model': MODEL,
               'fit': not a.no_fit, 'cache': a.cache, 'cache_version': CACHE_VERSION, 'horizon_s': a.horizon_s,
-              'states': a.states, 'ts': a.ts}
+              'states': a.states, 'ts': a.ts, 'generators': a.generators}
     done, elapsed = [], 0.0
     if a.resume:
         done, elapsed, earlier = _resumed(a.resume, config)
@@ -427,7 +431,7 @@ def run_time(res, out):
             f'realisation); results in {out}')
 
 
-RESUME_KEYS = ('n', 'effects', 'seed', 'fit', 'horizon_s', 'states', 'ts')
+RESUME_KEYS = ('n', 'effects', 'seed', 'fit', 'horizon_s', 'states', 'ts', 'generators')
 """What a resumed run must share with the run it continues (the draws and the method). Not
 ``only``: a run of some cases' realisations (``--only``) is part of the same plan, so a whole
 campaign may resume from it."""
@@ -442,12 +446,14 @@ def _resumed(path, config):
     except (OSError, ValueError) as e:
         raise SystemExit(f'--resume {path}: cannot read it ({e})')
     cfg = res.get('config', {})
-    # a file from before 'states' was recorded ran with the origins of then: 'smoothed'
-    there = {k: cfg.get(k, 'smoothed' if k == 'states' else None) for k in RESUME_KEYS}
+    # a file from before 'states' was recorded ran with the origins of then: 'smoothed'; one from
+    # before 'generators' with the two engines of then
+    before = {'states': 'smoothed', 'generators': list(realise.GENERATORS)}
+    there = {k: cfg.get(k, before.get(k)) for k in RESUME_KEYS}
     diff = [f'{k} {there[k]!r} there, {config[k]!r} here' for k in RESUME_KEYS if there[k] != config[k]]
     if diff:
         raise SystemExit(f'--resume {path}: another campaign ({"; ".join(diff)})')
-    planned = {(e, s, g) for e, s, g in plan(config['effects'], config['n'], config['seed'])}
+    planned = set(plan(config['effects'], config['n'], config['seed'], config['generators']))
     kept = [r for r in res.get('records', []) if 'error' not in r
             and (r['effect'], r['seed'], r['generator']) in planned]
     return kept, float(res.get('elapsed_s', 0.0)), cfg

@@ -189,11 +189,8 @@ class HybridEngine:
         return self.y[:4].copy()
 
     def energy(self):
-        """Mechanical energy, J (kinetic + gravity potential, pivot at height 0)."""
-        x, v, th, om = self.y[:4]
-        M, m, l, I, g = self.M, self.m, self.l, self.I, self.g
-        kin = 0.5 * (M + m) * v * v + m * l * math.cos(th) * v * om + 0.5 * (I + m * l * l) * om * om
-        return kin + m * g * l * math.cos(th)
+        """Mechanical energy, J (:func:`labsim.lab.energy`)."""
+        return lab.energy(self.y[:4], self.M, self.m, self.l, self.I, self.g)
 
 
 def factory(mech, state, tau):

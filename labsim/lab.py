@@ -129,6 +129,51 @@ def delayed_pieces(u_hist, k, delay, Ts=None):
     return [(frac, prev), (Ts - frac, cur)]
 
 
+def energy(state, M, m, l, I, g):
+    """Mechanical energy of the cart-pole, J: kinetic plus the pole's gravity potential (pivot at
+    height 0; I about the pole's centre of mass), at state (x, xdot, theta, thetadot)."""
+    x, v, th, om = state
+    kin = 0.5 * (M + m) * v * v + m * l * math.cos(th) * v * om + 0.5 * (I + m * l * l) * om * om
+    return kin + m * g * l * math.cos(th)
+
+
+class Lag:
+    """A first-order actuator lag of ``tau`` s (0: none) for engines that step at a fixed dt: the
+    force is advanced exactly (exponentially) under a constant command, and the mean over the
+    step is what the step applies."""
+
+    def __init__(self, tau):
+        self.tau = tau
+        self.f = 0.0            # lagged force, N
+
+    def mean(self, Fcmd, h):
+        """Advance the lag over h s under constant command ``Fcmd`` N; its mean force over h."""
+        if self.tau <= 0:
+            return Fcmd
+        a = math.exp(-h / self.tau)
+        mean = Fcmd + (self.f - Fcmd) * self.tau / h * (1.0 - a)
+        self.f = Fcmd + (self.f - Fcmd) * a
+        return mean
+
+
+def step_forces(pieces, dt, lag):
+    """The mean force over each fixed step of ``dt`` s of a sample given as pieces [(duration s,
+    commanded force N)] through ``lag`` (:class:`Lag`): an input delay that is not a multiple of
+    the step is applied exactly in impulse (the step in which the command switches gets the
+    time-weighted mean)."""
+    bounds = np.cumsum([d for d, _ in pieces])
+    n = int(round(bounds[-1] / dt))
+    for i in range(n):
+        a, b = i * dt, (i + 1) * dt
+        imp, t0 = 0.0, a
+        for (d, F), end in zip(pieces, bounds):
+            lo, hi = max(t0, end - d), min(b, end)
+            if hi > lo + 1e-15:
+                imp += lag.mean(F, hi - lo) * (hi - lo)
+                t0 = hi
+        yield imp / dt
+
+
 class Encoder:
     """Incremental encoder: counts = floor(position / step + phase) (phase: where the index sits
     between two counts), read back as counts * step."""

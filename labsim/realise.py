@@ -25,6 +25,9 @@ from pend_plant.units import angle_rad_to_pct, cart_m_to_pct
 from . import lab
 
 GENERATORS = ('hybrid', 'bullet')
+"""The engines a campaign alternates by default (its draws were made with these two)."""
+ENGINES = GENERATORS + ('mujoco',)
+"""Every engine a realisation can be made in: also MuJoCo (``--generators mujoco``)."""
 N_RUNS = 3
 DURATION = 20.0
 MAX_REDRAWS = 25
@@ -162,8 +165,7 @@ def _setpoints(rng, n, period):
 
 def experiment(d, run_index, sub_seed=0):
     """Run ``run_index`` of draw ``d`` (see :func:`draw`) in its generator; returns the lab's arrays."""
-    from . import bullet, hybrid
-    engine = {'hybrid': hybrid.HybridEngine, 'bullet': bullet.BulletEngine}[d['generator']]
+    engine = engine_class(d['generator'])
     plant = d.get('plant') or None      # mechanical values other than the nominal ones (labsim.offnominal)
 
     def fac(mech, state, tau):
@@ -178,6 +180,19 @@ def experiment(d, run_index, sub_seed=0):
                               x0=float(sp[0]), duration=DURATION, lowpass=d['lowpass'],
                               noise=tuple(d['noise']), rng=rng,
                               encoder_phase=(float(rng.random()), float(rng.random())))
+
+
+def engine_class(generator):
+    """The engine class of a generator's name (:data:`ENGINES`)."""
+    if generator == 'hybrid':
+        from .hybrid import HybridEngine as engine
+    elif generator == 'bullet':
+        from .bullet import BulletEngine as engine
+    elif generator == 'mujoco':
+        from .mujoco_engine import MujocoEngine as engine
+    else:
+        raise ValueError(f'unknown generator {generator!r}; known: {", ".join(ENGINES)}')
+    return engine
 
 
 def write_csv(path, res):

@@ -43,8 +43,7 @@ def draw(effect, seed, generator):
 
 def swing_run(d, i):
     """Run ``i`` of draw ``d``: 20 s of free swing with the motor off; the lab's arrays."""
-    from . import bullet, hybrid
-    engine = {'hybrid': hybrid.HybridEngine, 'bullet': bullet.BulletEngine}[d['generator']]
+    engine = realise.engine_class(d['generator'])
     hidden = {d['effect']: dict(d['params'])} if d['effect'] != 'none' else {}
     rng = np.random.default_rng([d['noise_seed'], i])
     x0 = 0.5 * lab.RAIL

@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from labsim import bullet, hybrid, lab, realise
+from labsim import bullet, hybrid, lab, mujoco_engine, realise
 
 SWING = np.array([0.4, 0.0, 2.5, 0.0])      # released 37 deg from hanging, cart free
 
@@ -16,8 +16,8 @@ def _run(engine, n, F=0.0):
     return np.array(out)
 
 
-@pytest.mark.parametrize('factory, rel', [(hybrid.factory, 1e-8), (bullet.factory, 1e-3)],
-                         ids=['hybrid', 'bullet'])
+@pytest.mark.parametrize('factory, rel', [(hybrid.factory, 1e-8), (bullet.factory, 1e-3),
+                                          (mujoco_engine.factory, 1e-3)], ids=['hybrid', 'bullet', 'mujoco'])
 def test_energy_is_conserved_without_friction(factory, rel):
     e = factory(lab.Mechanics({}), SWING.copy(), 0.0)
     E0 = e.energy()
@@ -27,9 +27,10 @@ def test_energy_is_conserved_without_friction(factory, rel):
     assert abs(e.energy() - E0) < rel * swing
 
 
-def test_hybrid_and_bullet_agree_on_a_frictionless_free_swing():
+@pytest.mark.parametrize('factory', [bullet.factory, mujoco_engine.factory], ids=['bullet', 'mujoco'])
+def test_hybrid_and_another_engine_agree_on_a_frictionless_free_swing(factory):
     a = _run(hybrid.factory(lab.Mechanics({}), SWING.copy(), 0.0), 200)
-    b = _run(bullet.factory(lab.Mechanics({}), SWING.copy(), 0.0), 200)
+    b = _run(factory(lab.Mechanics({}), SWING.copy(), 0.0), 200)
     assert np.max(np.abs(a[:, 2] - b[:, 2])) < 5e-3      # rad, over 2 s (two periods)
     assert np.max(np.abs(a[:, 0] - b[:, 0])) < 1e-4      # m
 
@@ -50,6 +51,14 @@ def test_cart_below_breakaway_stays_stuck_exactly_and_slides_above_it():
     traj = _run(b, 100, F=0.49)
     assert np.max(np.abs(traj[:, 0] - HANGING[0])) < 1e-6
     traj = _run(b, 10, F=0.8)
+    assert traj[-1, 0] - HANGING[0] > 1e-4
+    # MuJoCo: its frictionloss is a soft constraint, so the cart creeps below breakaway; it still
+    # holds it to under 1 % of where the same force would take it in 1 s without friction
+    c = mujoco_engine.factory(mech, HANGING.copy(), 0.0)
+    free = _run(mujoco_engine.factory(lab.Mechanics({}), HANGING.copy(), 0.0), 100, F=0.49)
+    traj = _run(c, 100, F=0.49)
+    assert np.max(np.abs(traj[:, 0] - HANGING[0])) < 0.01 * (free[-1, 0] - HANGING[0])
+    traj = _run(c, 10, F=0.8)
     assert traj[-1, 0] - HANGING[0] > 1e-4
 
 
@@ -90,7 +99,7 @@ def test_nominal_lqr_is_stable_and_balances_the_plant():
     assert np.max(np.abs(np.linalg.eigvals(Ad - Bd @ K))) < 1.0
     n = 500
     sp = np.r_[np.full(250, 0.35), np.full(250, 0.5)]
-    for fac in (hybrid.factory, bullet.factory):
+    for fac in (hybrid.factory, bullet.factory, mujoco_engine.factory):
         res = lab.run_experiment(fac, {}, gain=lab.MODEL_GAIN, K=K, excitation=np.zeros(n), setpoints=sp,
                                  x0=0.35, theta0=0.03, duration=n * lab.TS)
         assert np.max(np.abs(res['true'][:, 2])) < 0.1
@@ -123,6 +132,31 @@ def test_hybrid_and_bullet_agree_on_a_swing_with_friction(hidden):
     assert np.max(np.abs(a[:, 2] - b[:, 2])) < 5e-3
 
 
+@pytest.mark.parametrize('hidden', [{'pole_viscous': {'b_v': 2e-3}}, {'cart_viscous': {'b_v': 4.0}},
+                                    {'pole_air_drag': {'c_d': 2e-3}}, {'cart_spring': {'k': 4.0, 'x0': 0.3}},
+                                    {'cart_bias_force': {'f_b': 0.3}}],
+                         ids=lambda h: next(iter(h)))
+def test_hybrid_and_mujoco_agree_on_a_swing_with_a_smooth_law(hidden):
+    """MuJoCo's own joint damping and spring (integrated implicitly) and applied forces give the
+    hybrid engine's 3 s swing."""
+    a = _run(hybrid.factory(lab.Mechanics(hidden), SWING.copy(), 0.0), 300)
+    b = _run(mujoco_engine.factory(lab.Mechanics(hidden), SWING.copy(), 0.0), 300)
+    free = _run(hybrid.factory(lab.Mechanics({}), SWING.copy(), 0.0), 300)
+    assert np.max(np.abs(a[:, :3:2] - free[:, :3:2])) > 0.01    # the law matters over these 3 s
+    assert np.max(np.abs(a[:, 2] - b[:, 2])) < 5e-3
+    assert np.max(np.abs(a[:, 0] - b[:, 0])) < 1e-3
+
+
+def test_mujoco_dry_pivot_friction_brings_the_swing_to_rest_near_the_exact_one():
+    """MuJoCo's soft frictionloss is not the exact set-valued law, but a Coulomb pivot swing
+    stays within a tenth of what the friction changes (3 s against labsim's exact stick-slip)."""
+    hidden = {'pole_coulomb': {'b_c': 4e-3}}
+    a = _run(hybrid.factory(lab.Mechanics(hidden), SWING.copy(), 0.0), 300)
+    b = _run(mujoco_engine.factory(lab.Mechanics(hidden), SWING.copy(), 0.0), 300)
+    free = _run(hybrid.factory(lab.Mechanics({}), SWING.copy(), 0.0), 300)
+    assert np.max(np.abs(a[:, 2] - b[:, 2])) < 0.1 * np.max(np.abs(a[:, 2] - free[:, 2]))
+
+
 def test_an_off_nominal_draw_is_the_campaigns_draw_on_another_plant():
     """labsim.offnominal: reproducible; the value off within its factor range (cart mass only up);
     everything else the campaign's own draw of the same (effect, seed, engine)."""
@@ -146,12 +180,14 @@ def test_the_engines_run_the_plant_values_they_are_given():
     """A heavier pole (labsim.offnominal's ``plant``) changes the free swing in both engines alike."""
     def swing(factory_params):
         out = []
-        for eng in (hybrid.HybridEngine, bullet.BulletEngine):
+        for eng in (hybrid.HybridEngine, bullet.BulletEngine, mujoco_engine.MujocoEngine):
             e = eng(lab.Mechanics({}), np.array([0.4, 0.0, math.pi - 0.5, 0.0]), 0.0, factory_params)
             out.append([e.advance([(lab.TS, 0.0)])[2] for _ in range(60)][-1])
         return out
     nominal, heavy = swing(None), swing({'I': 2.5 * lab.I})
-    assert nominal[0] == pytest.approx(nominal[1], abs=2e-3) and heavy[0] == pytest.approx(heavy[1], abs=2e-3)
+    for other in (1, 2):
+        assert nominal[0] == pytest.approx(nominal[other], abs=2e-3)
+        assert heavy[0] == pytest.approx(heavy[other], abs=2e-3)
     assert abs(heavy[0] - nominal[0]) > 0.05
 
 
