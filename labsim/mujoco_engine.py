@@ -10,8 +10,13 @@ The hidden mechanical effects, with MuJoCo's own elements wherever it has one:
 
 * dry friction (Coulomb, Stribeck; rail and pivot): the joint's ``frictionloss``, which MuJoCo
   solves as a *soft* constraint (its default ``solreffriction``: a 20 ms time constant, impedance
-  0.9-0.95): below breakaway a joint creeps instead of sticking exactly, as MuJoCo's users get it;
-  for Stribeck the level b_c + b_s exp(-(v/eta)^2) is set every step from the joint's speed;
+  0.9-0.95): the force is whatever brings the joint's acceleration to a reference of
+  -v / (0.95 * 0.01 s), within +-frictionloss. So below breakaway a joint creeps instead of
+  sticking exactly, and a joint the drive brakes harder than that reference is pushed *with* its
+  motion by up to the full level: not Coulomb friction, as MuJoCo's users get it
+  (``bench/mujoco_friction.py`` measures it on a campaign). ``HardFrictionMujocoEngine``
+  (generator ``mujoco_hard``) sets the time constant to two steps, the smallest MuJoCo advises.
+  For Stribeck the level b_c + b_s exp(-(v/eta)^2) is set every step from the joint's speed;
 * viscous friction and back-EMF: the joint's ``damping`` (integrated implicitly by MuJoCo);
 * the cables' pull: the slide joint's ``stiffness`` about ``springref`` x0;
 * air drag on the pole and the bias force: applied generalised forces (``qfrc_applied``),
@@ -27,15 +32,21 @@ import numpy as np
 from . import lab
 
 DT = 1e-3
+SOFT_FRICTION = 0.02
+"""MuJoCo's default time constant of a friction constraint (``solreffriction``), s."""
+HARD_FRICTION = 2 * DT
+"""The smallest MuJoCo advises (two steps): its friction then opposes the motion but for the
+hardest braking (engine ``mujoco_hard``)."""
 MJCF = """<mujoco model="utfpr_cartpole">
   <option timestep="{dt}" gravity="0 0 {mg}"/>
   <worldbody>
     <body name="cart">
       <joint name="slider" type="slide" axis="1 0 0" damping="{cart_b}" frictionloss="{cart_f}"
-             stiffness="{k}" springref="{x0}"/>
+             stiffness="{k}" springref="{x0}" solreffriction="{tc} 1"/>
       <inertial pos="0 0 0" mass="{M}" diaginertia="1e-3 1e-3 1e-3"/>
       <body name="pole">
-        <joint name="pivot" type="hinge" axis="0 1 0" damping="{pole_b}" frictionloss="{pole_f}"/>
+        <joint name="pivot" type="hinge" axis="0 1 0" damping="{pole_b}" frictionloss="{pole_f}"
+               solreffriction="{tc} 1"/>
         <inertial pos="0 0 {l}" mass="{m}" diaginertia="{I} {I} 1e-6"/>
       </body>
     </body>
@@ -52,7 +63,9 @@ def _mujoco():
 class MujocoEngine:
     """The mechanics ``mech`` (:class:`labsim.lab.Mechanics`) in a MuJoCo model of its own, from
     ``state`` (x, xdot, theta, thetadot), with an optional first-order actuator lag ``tau`` s;
-    ``params`` plant values other than the nominal ones (M, m, l, I, g)."""
+    ``params`` plant values other than the nominal ones (M, m, l, I, g). ``friction_tc``: the time
+    constant of its friction constraints, s (MuJoCo's default :data:`SOFT_FRICTION`)."""
+    friction_tc = SOFT_FRICTION
 
     def __init__(self, mech, state, tau=0.0, params=None):
         mj = self.mj = _mujoco()
@@ -64,7 +77,7 @@ class MujocoEngine:
         xml = MJCF.format(dt=DT, mg=-p['g'], M=p['M'], m=p['m'], l=p['l'], I=p['I'],
                           cart_b=mech.cart_b + mech.back_emf, pole_b=mech.pole_b,
                           cart_f=mech.cart_kinetic(0.0), pole_f=mech.pole_kinetic(0.0),
-                          k=mech.spring_k, x0=mech.spring_x0)
+                          k=mech.spring_k, x0=mech.spring_x0, tc=self.friction_tc)
         self.model = mj.MjModel.from_xml_string(xml)
         self.data = mj.MjData(self.model)
         self.data.qpos[:] = [state[0], state[2]]
@@ -98,6 +111,11 @@ class MujocoEngine:
     def energy(self):
         """Mechanical energy, J (:func:`labsim.lab.energy`; the cables' spring not counted)."""
         return lab.energy(self.state(), **self.p)
+
+
+class HardFrictionMujocoEngine(MujocoEngine):
+    """MuJoCo with its friction constraints as hard as it advises (:data:`HARD_FRICTION`)."""
+    friction_tc = HARD_FRICTION
 
 
 def factory(mech, state, tau):

@@ -26,8 +26,9 @@ from . import lab
 
 GENERATORS = ('hybrid', 'bullet')
 """The engines a campaign alternates by default (its draws were made with these two)."""
-ENGINES = GENERATORS + ('mujoco',)
-"""Every engine a realisation can be made in: also MuJoCo (``--generators mujoco``)."""
+ENGINES = GENERATORS + ('mujoco', 'mujoco_hard')
+"""Every engine a realisation can be made in: also MuJoCo (``--generators mujoco``), with its
+default soft friction constraints or with hard ones (``mujoco_hard``; :mod:`labsim.mujoco_engine`)."""
 N_RUNS = 3
 DURATION = 20.0
 MAX_REDRAWS = 25
@@ -163,9 +164,10 @@ def _setpoints(rng, n, period):
     return np.repeat(levels, per)[:n]
 
 
-def experiment(d, run_index, sub_seed=0):
-    """Run ``run_index`` of draw ``d`` (see :func:`draw`) in its generator; returns the lab's arrays."""
-    engine = engine_class(d['generator'])
+def experiment(d, run_index, sub_seed=0, engine=None):
+    """Run ``run_index`` of draw ``d`` (see :func:`draw`) in its generator; returns the lab's arrays.
+    ``engine``: the engine class, default the generator's (a subclass that also logs, say)."""
+    engine = engine or engine_class(d['generator'])
     plant = d.get('plant') or None      # mechanical values other than the nominal ones (labsim.offnominal)
 
     def fac(mech, state, tau):
@@ -190,6 +192,8 @@ def engine_class(generator):
         from .bullet import BulletEngine as engine
     elif generator == 'mujoco':
         from .mujoco_engine import MujocoEngine as engine
+    elif generator == 'mujoco_hard':
+        from .mujoco_engine import HardFrictionMujocoEngine as engine
     else:
         raise ValueError(f'unknown generator {generator!r}; known: {", ".join(ENGINES)}')
     return engine

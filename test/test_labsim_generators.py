@@ -260,3 +260,21 @@ def test_a_cables_pull_in_the_lab_draws_the_cart_toward_where_it_is_nil():
     expected = -k * 0.05 / m_eff * 0.05
     assert abs(moved[5, 1] / expected - 1) < 0.02, (moved[5, 1], expected)
     assert np.all(true(x0)[:, 1] == 0.0)
+
+
+def test_mujocos_default_friction_pushes_a_hard_braked_cart_on_and_its_hard_one_does_not():
+    """MuJoCo's frictionloss is a constraint toward a reference acceleration -v / (dmax tc / 2),
+    bounded by its level: at 5 cm/s with 5 N of braking (7 m/s^2, more than the default reference
+    of 5.3 m/s^2) its default friction pushes the cart on with the full 0.5 N, where Coulomb
+    friction (and the hard constraint's reference of 53 m/s^2) resists with it."""
+    moving = np.array([0.4, 0.05, math.pi, 0.0])
+    mech = lab.Mechanics({'cart_coulomb': {'b_c': 0.5}})
+    soft, hard = mujoco_engine.MujocoEngine(mech, moving.copy()), mujoco_engine.HardFrictionMujocoEngine(mech, moving.copy())
+    for eng, sign in ((soft, 1.0), (hard, -1.0)):
+        eng.advance([(1e-3, -5.0)])
+        assert eng.state()[1] > 0.0                              # still moving forward
+        assert eng.data.qfrc_constraint[0] == pytest.approx(sign * 0.5, rel=1e-6)
+    # braked gently, both resist the motion
+    for eng in (mujoco_engine.MujocoEngine(mech, moving.copy()), mujoco_engine.HardFrictionMujocoEngine(mech, moving.copy())):
+        eng.advance([(1e-3, -1.0)])
+        assert eng.data.qfrc_constraint[0] == pytest.approx(-0.5, rel=1e-6)
