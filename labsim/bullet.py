@@ -69,9 +69,7 @@ class BulletEngine:
 
     def __init__(self, mech, state, tau=0.0, params=None):
         pb = self.pb = _pybullet()
-        p = dict(M=lab.M, m=lab.m, l=lab.l, I=lab.I, g=lab.g)
-        p.update(params or {})
-        self.p = p
+        p = self.p = lab.plant_values(params)
         self.mech = mech
         self.lag = lab.Lag(tau)
         self.cid = pb.connect(pb.DIRECT)

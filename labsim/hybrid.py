@@ -46,8 +46,7 @@ class HybridEngine:
     ``state`` (x, xdot, theta, thetadot) with an optional first-order actuator lag ``tau`` s."""
 
     def __init__(self, mech, state, tau=0.0, params=None):
-        p = dict(M=lab.M, m=lab.m, l=lab.l, I=lab.I, g=lab.g)
-        p.update(params or {})
+        p = lab.plant_values(params)
         self.M, self.m, self.l, self.I, self.g = p['M'], p['m'], p['l'], p['I'], p['g']
         self.mech = mech
         self.tau = tau

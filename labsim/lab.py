@@ -129,6 +129,14 @@ def delayed_pieces(u_hist, k, delay, Ts=None):
     return [(frac, prev), (Ts - frac, cur)]
 
 
+def plant_values(params=None):
+    """The mechanical values an engine builds the plant from: the nominal ones (M, m, l, I, g)
+    with ``params`` over them (:mod:`labsim.offnominal`)."""
+    p = dict(M=M, m=m, l=l, I=I, g=g)
+    p.update(params or {})
+    return p
+
+
 def energy(state, M, m, l, I, g):
     """Mechanical energy of the cart-pole, J: kinetic plus the pole's gravity potential (pivot at
     height 0; I about the pole's centre of mass), at state (x, xdot, theta, thetadot)."""

@@ -69,9 +69,7 @@ class MujocoEngine:
 
     def __init__(self, mech, state, tau=0.0, params=None):
         mj = self.mj = _mujoco()
-        p = dict(M=lab.M, m=lab.m, l=lab.l, I=lab.I, g=lab.g)
-        p.update(params or {})
-        self.p = p
+        p = self.p = lab.plant_values(params)
         self.mech = mech
         self.lag = lab.Lag(tau)
         xml = MJCF.format(dt=DT, mg=-p['g'], M=p['M'], m=p['m'], l=p['l'], I=p['I'],

@@ -43,6 +43,10 @@ def test_resuming_another_campaign_is_refused_with_the_difference(tmp_path):
     with pytest.raises(SystemExit, match=r"states 'refitted' there, 'smoothed' here"):
         campaign.main(['--n', '1', '--effects', 'none', '--states', 'smoothed', '--no-fit', '--jobs', '1', '--resume', str(path),
                        '--out', str(tmp_path / 'out.json')])
+    # a file from before --generators ran on the two engines of then
+    with pytest.raises(SystemExit, match=r"generators \['hybrid', 'bullet'\] there, \['mujoco'\] here"):
+        campaign.main(['--n', '1', '--effects', 'none', '--states', 'refitted', '--no-fit', '--jobs', '1',
+                       '--generators', 'mujoco', '--resume', str(path), '--out', str(tmp_path / 'out.json')])
     with pytest.raises(SystemExit, match='cannot read it'):
         campaign.main(['--n', '1', '--resume', str(tmp_path / 'missing.json'), '--out', str(tmp_path / 'o.json')])
 
@@ -86,3 +90,13 @@ def test_a_record_keeps_a_digest_of_the_recordings_it_was_made_from(tmp_path):
     assert campaign.data_digest(tmp_path) == d
     (tmp_path / 'run2.csv').rename(tmp_path / 'run3.csv')
     assert campaign.data_digest(tmp_path) != d
+
+
+def test_the_plan_alternates_the_engines_it_is_given():
+    """By default the two engines of the stored campaigns, alternating from the seed; with
+    ``generators`` every realisation in those (the same effects and seeds)."""
+    two = campaign.plan(['none', 'cart_coulomb', 'pole_coulomb'], 2, 1)
+    assert {g for _, _, g in two} == {'hybrid', 'bullet'}
+    assert [g for _, _, g in two[:2]] == ['bullet', 'hybrid']
+    mj = campaign.plan(['none', 'cart_coulomb', 'pole_coulomb'], 2, 1, ('mujoco',))
+    assert [(e, s) for e, s, _ in mj] == [(e, s) for e, s, _ in two] and {g for _, _, g in mj} == {'mujoco'}
