@@ -11,7 +11,7 @@ of ``pend_id.diagnosis`` (the one thing shared is the percent <-> SI conversion 
 * :mod:`labsim.bullet`: PyBullet (DIRECT mode), a URDF cart-pole written at run time, its own
   0.1 ms integrator, dry joint friction as a velocity motor with a force limit;
 * :mod:`labsim.mujoco_engine`: MuJoCo, an MJCF cart-pole written at run time, its semi-implicit
-  1 ms integrator, dry joint friction as MuJoCo's soft ``frictionloss`` constraint, viscous
+  integrator at 0.1 ms, dry joint friction as MuJoCo's soft ``frictionloss`` constraint, viscous
   friction and the cables' pull as its joint damping and stiffness. The campaigns alternate the
   first two (their stored draws); ``--generators mujoco`` makes every realisation in MuJoCo.
 

@@ -5,7 +5,7 @@ pole on a revolute joint about +y at the cart (positive rotation tips the pole's
 project's theta), the pole's centre of mass at ``l`` above the pivot with inertia ``I`` about it
 (the thesis' convention). PyBullet integrates it with its own semi-implicit scheme at 0.1 ms
 (``setTimeStep``), a hundred steps per 10 ms sample. Why so fine: at 1 ms the scheme's error reads
-as pivot damping in closed loop (``bench/bullet_step.py``: a nothing-hidden realisation fitted with
+as pivot damping in closed loop (``bench/engine_step.py``: a nothing-hidden realisation fitted with
 pole_viscous gives 0.95e-3 N m s/rad at 1 ms, 0.24e-3 at 0.25 ms, 0.26e-3 at 0.1 ms, where it no
 longer falls with the step; the hybrid engine's realisation of the same draw: 0), as large as the
 pivot friction the campaign hides, so the PyBullet truths of pole_viscous understated the data's

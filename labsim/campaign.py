@@ -43,9 +43,10 @@ from . import realise
 CASES = ('none',) + realise.EFFECTS
 TWINS = {'cart_viscous': ('motor_back_emf',), 'motor_back_emf': ('cart_viscous',)}
 MODEL = 'utfpr2022'
-CACHE_VERSION = {'hybrid': 1, 'bullet': 2, 'mujoco': 1, 'mujoco_hard': 1}
+CACHE_VERSION = {'hybrid': 1, 'bullet': 2, 'mujoco': 2, 'mujoco_hard': 2}
 """Per generator, bumped whenever it changes what it produces (invalidates its cached data).
-bullet 2: the PyBullet step 1 ms -> 0.1 ms (see labsim.bullet)."""
+bullet 2: the PyBullet step 1 ms -> 0.1 ms (see labsim.bullet); mujoco 2 likewise
+(labsim.mujoco_engine)."""
 DEFAULT_CACHE = Path(__file__).resolve().parent.parent / '.labsim_cache'
 
 

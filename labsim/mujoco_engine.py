@@ -4,7 +4,12 @@ The model is MJCF written at run time, as a MuJoCo user writes a cart-pole: the 
 ``slide`` joint along +x, the pole a body on a ``hinge`` about +y at the cart (positive rotation
 tips the pole's top toward +x, the project's theta), its centre of mass ``l`` above the pivot with
 inertia ``I`` about it (the thesis' convention), gravity -z. MuJoCo's default integrator
-(semi-implicit Euler, joint damping implicit) at a 1 ms step, ten steps per 10 ms sample.
+(semi-implicit Euler, joint damping implicit) at a 0.1 ms step, a hundred steps per 10 ms sample.
+Why so fine: at 1 ms the scheme's error reads as pivot damping in closed loop, as PyBullet's did
+(``bench/engine_step.py --generator mujoco``: a nothing-hidden realisation fitted with pole_viscous
+gives 7.9e-4 N m s/rad at 1 ms, 1.9e-4 at 0.25 ms, 2.0e-4 at 0.1 ms, 0.7e-4 at 0.05 ms and 0.9e-4 at
+0.025 ms; the hybrid engine's realisation of the same draw: 0), about the campaign's median pivot
+viscous truth; the first MuJoCo campaign, at 1 ms, was stopped for it at 51 of 180 realisations.
 
 The hidden mechanical effects, with MuJoCo's own elements wherever it has one:
 
@@ -31,7 +36,7 @@ import numpy as np
 
 from . import lab
 
-DT = 1e-3
+DT = 1e-4
 SOFT_FRICTION = 0.02
 """MuJoCo's default time constant of a friction constraint (``solreffriction``), s."""
 HARD_FRICTION = 2 * DT
