@@ -14,6 +14,7 @@ import os
 import pytest
 import yaml
 from ament_index_python.packages import get_package_share_directory
+from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import SetBool
@@ -189,11 +190,22 @@ def test_pend_graph_balance_starts_the_graph_and_the_lqr_moves_the_cart_upright(
         # sees the first one: under load the controller's subscription matched later than the
         # probe's, and enable was refused for want of a state (CI, once in four runs)
         assert probe.spin_until(lambda: states and cmds, 120), open(tmp_path / 'plant_sim.log').read()
+        # the set-point is sent, and taken, before enable: published after it, it raced the
+        # publisher's discovery, and in lock-step the 500 states could all pass before the LQR
+        # had it (the cart stayed at exactly 0.433 m: CI, once). The controller's own diagnostics
+        # say when it has it.
+        diags = probe.collect(DiagnosticArray, '/diagnostics', 100)
+
+        def taken():
+            return any(kv.key == 'setpoint_m' and kv.value == '0.55'
+                       for d in diags for s in d.status if s.name.startswith('lqr') for kv in s.values)
+        while not taken():
+            setpoint.publish(Float64(data=0.55))
+            assert probe.spin_until(taken, 0.6) or graph.poll() is None, 'the LQR never took the set-point'
         reply = probe.call(SetBool, '/lqr/enable', SetBool.Request(data=True), timeout=120)
         assert reply.success, reply.message
         n = len(states)
         while len(states) < n + 500:                                   # 5 s of simulated time
-            setpoint.publish(Float64(data=0.55))
             assert probe.spin_until(lambda: len(states) > n + 500, 0.2) or graph.poll() is None
         assert graph.poll() is None
         assert max(abs(s.position[1]) for s in states[n:]) < math.radians(15)
