@@ -131,10 +131,12 @@ def test_real_plant_path_records_bags_the_tools_accept(launch, probe, tmp_path):
     # motor follows the live controller's commands only, nothing trips, the pole stays up
     probe.spin_for(1.0)      # take in what queued while compare and diagnose ran (not spun)
     n_applied, n_pwm, n_states = len(applied), len(pwm), len(states)
-    replay = launch('pend_id', 'replay', {'bag': str(bag), 'rate': 4.0, 'delay': 0.5})
     # 400 states/s at rate 4: a queue of 50 overflowed while the probe's one thread also took the
-    # live topics (61 of 958 arrived once), so the probe keeps all of them
+    # live topics (61 of 958 arrived once), so the probe keeps all of them; and the replay waits
+    # for it (a fixed 0.5 s delay once let only the last 38 through: discovery took 2.3 s)
     replayed = probe.collect(JointState, '/replay/joint_states', qos=2000)
+    replay = launch('pend_id', 'replay', {'bag': str(bag), 'rate': 4.0, 'delay': 0.2,
+                                          'wait_for_subscribers': ['joint_states']})
     assert probe.spin_until(lambda: replay.proc.poll() is not None, 30), replay.output()
     assert replay.proc.returncode == 0 and len(replayed) > 100, replay.output()
     assert probe.node.count_publishers('/pwm_cmd') == 1                # the controller only

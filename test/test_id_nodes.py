@@ -453,6 +453,9 @@ def test_recorder_sigterm_then_replay_at_recorded_timing(launch, probe, tmp_path
     assert rep.proc.wait(timeout=10) == 0                            # ends with the current pass
     bad = launch('pend_id', 'replay', {'bag': str(tmp_path / 'missing')})
     assert bad.proc.wait(timeout=20) == 2 and 'no metadata.yaml' in bad.output()
+    bad = launch('pend_id', 'replay', {'bag': str(bag), 'wait_for_subscribers': ['joint_states']})
+    assert bad.proc.wait(timeout=20) == 2
+    assert 'wait_for_subscribers: joint_states is not played (playing /pwm_cmd)' in bad.output()
 
 
 def test_recorder_survives_sigkill_except_the_last_second(launch, probe, tmp_path):

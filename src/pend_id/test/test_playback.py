@@ -163,3 +163,25 @@ def test_a_rate_change_goes_on_from_the_last_message(tmp_path):
     p.set_rate(100.0)                    # 2 s apart at rate 1; then 20 ms apart
     thread.join(10)
     assert len(sent.messages) == 3 and time.monotonic() - start < 1.5
+
+
+def test_the_play_waits_for_its_subscribers_before_the_delay(tmp_path):
+    # deterministic: the "subscriber" appears after the third question, however long that takes
+    bag = write_bag(tmp_path / 'b', n=4)
+    sent = Sent()
+    asked = []
+
+    def unheard():
+        asked.append(len(sent.messages))
+        return ['/replay/joint_states'] if len(asked) <= 3 else []
+    p = player(sent, unheard=unheard)
+    p.path, p.topics = bag, ['/pwm_cmd']
+    p.play(0.0)
+    assert asked[:4] == [0, 0, 0, 0] and len(sent.messages) == 2    # nothing sent while unheard
+    assert sent.lines[0] == ('ok', 'waiting for a subscriber on /replay/joint_states')
+    # stopped while waiting: nothing sent, the play ends
+    sent = Sent()
+    p = player(sent, unheard=lambda: ['/replay/joint_states'])
+    p.begin(bag, ['/pwm_cmd'], 0.0)
+    p.stop()
+    assert sent.messages == [] and p.done.is_set() and not p._thread.is_alive()

@@ -90,13 +90,18 @@ class Player:
     recorded at ``t_ns``; ``report(level, text)`` logs ('ok' | 'error'); ``alive()`` is False once
     the process is shutting down (an exception of ``send`` then ends the play quietly); with
     ``live``, ``plant_up()`` names a plant topic someone else publishes ('' if none) and a live
-    message is not sent while one does: the play stops.
+    message is not sent while one does: the play stops. ``unheard()`` lists the topics the play
+    waits for a subscriber on (the node's ``wait_for_subscribers``): the ``delay`` counts from when
+    it is empty, so a subscriber started beside the replay misses nothing however long discovery
+    takes.
 
     ``rate`` and ``loop`` may change while playing; ``done`` is set when the play has ended."""
 
-    def __init__(self, rate, loop, send, report, alive, live=False, plant_up=lambda: ''):
+    def __init__(self, rate, loop, send, report, alive, live=False, plant_up=lambda: '',
+                 unheard=lambda: []):
         self.rate, self.loop, self.live = float(rate), bool(loop), live
         self.send, self.report, self.alive, self.plant_up = send, report, alive, plant_up
+        self.unheard = unheard
         self.path, self.topics = None, []
         self.done = threading.Event()
         self._stop = threading.Event()
@@ -154,6 +159,13 @@ class Player:
 
     def play(self, delay):
         """The play: each pass over the bag, until it ends (no ``loop``), stops or fails."""
+        waiting = self.unheard()
+        if waiting:
+            self.report('ok', f'waiting for a subscriber on {", ".join(waiting)}')
+            while self.unheard():
+                if self._stop.wait(0.02):
+                    self.done.set()
+                    return
         start = time.monotonic() + delay
         if not self._wait_until(lambda: start):
             return

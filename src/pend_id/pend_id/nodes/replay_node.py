@@ -15,7 +15,9 @@ plant or a bridge is up). Controllers also reject the recorded, stale header sta
 Parameters: ``bag`` (folder; if empty at start, the node waits until it is set, then plays it),
 ``topics`` (string[]; empty = all), ``rate`` (time factor > 0, 2 = twice as fast; may be changed while
 playing), ``loop`` (bool, may be changed while playing), ``delay`` (s to wait before the first message,
-for subscribers to connect), ``live_control`` (bool, read-only, default false: see above), ``clock``
+for subscribers to connect), ``wait_for_subscribers`` (string[], read-only: recorded topic names;
+the play, then ``delay``, starts once each of them has a subscriber, so a node started beside the
+replay misses nothing however long DDS discovery takes), ``live_control`` (bool, read-only, default false: see above), ``clock``
 (bool, read-only: publish ``/clock`` (rosgraph_msgs/Clock) from the bag's recorded times, for nodes run
 with ``use_sim_time``).
 
@@ -47,6 +49,9 @@ class Replay(Node):
         self.declare_parameter('loop', False, describe('restart the bag after its last message'))
         self.declare_parameter('delay', 1.0, describe('s before the first message', lo=0.0, hi=60.0,
                                                       read_only=True))
+        self.declare_parameter('wait_for_subscribers', [''], describe(
+            'recorded topics the play waits for a subscriber on before its delay starts; empty: none',
+            read_only=True))
         self.declare_parameter('live_control', False, describe(
             'publish pwm_cmd, joint_states, pwm_applied, setpoint, cart_goto under their own names '
             '(else under replay/); refused while a plant publishes', read_only=True))
@@ -61,7 +66,8 @@ class Replay(Node):
             raise ValueError(reason)
         self.pubs = {}
         self.player = Player(p['rate'], p['loop'], self._send, partial(log_at, self.get_logger()), rclpy.ok,
-                             live=self.live, plant_up=lambda: live_plant(self.count_publishers, self.player.topics))
+                             live=self.live, plant_up=lambda: live_plant(self.count_publishers, self.player.topics),
+                             unheard=self._unheard)
         self.done = self.player.done
         if p['bag']:
             self._begin(*open_bag(p['bag'], p['topics']))
@@ -75,12 +81,21 @@ class Replay(Node):
             busy = wait_for_plant(lambda: live_plant(self.count_publishers), DISCOVERY_S)
             if busy:
                 raise ValueError(live_refusal(busy))
+        wait = {t.strip().lstrip('/') for t in self.get_parameter('wait_for_subscribers').value if t.strip()}
+        if wait - {t.lstrip('/') for t in topics}:
+            raise ValueError(f'wait_for_subscribers: {", ".join(sorted(wait - {t.lstrip("/") for t in topics}))} '
+                             f'is not played (playing {", ".join(sorted(topics))})')
         self.pubs = {t: self.create_publisher(message_class(typ), out_topic(t, self.live), qos)
                      for t, typ in topics.items()}
         self.get_logger().info(f'playing {path} ({duration:.2f} s, '
                                f'{", ".join(out_topic(t, self.live) for t in topics)}) at rate '
                                f'{self.player.rate:g}{", looping" if self.player.loop else ""}')
         self.player.begin(path, topics, self.get_parameter('delay').value)
+
+    def _unheard(self):
+        """The played topics of ``wait_for_subscribers`` no subscriber has matched yet (as published)."""
+        wanted = {t.strip().lstrip('/') for t in self.get_parameter('wait_for_subscribers').value if t.strip()}
+        return [p.topic_name for t, p in self.pubs.items() if t.lstrip('/') in wanted and p.get_subscription_count() == 0]
 
     def _on_params(self, params):
         reason, opened = self.player.change({q.name: q.value for q in params},
