@@ -261,3 +261,38 @@ def test_pwm_applied_places_late_commands_where_they_acted(tmp_path):
             w.write(ca, stamp + 9_000_000, TS.serialize_cdr(Float64(applied[k]), Float64.__msgtype__))
     (run,) = load_runs(tmp_path / 'bag')
     assert run.u == pytest.approx(applied)
+
+
+def test_a_run_in_si_columns_loads_as_the_same_run_in_percent(tmp_path):
+    # another logger's units (s, m, rad, deg), named by the columns' suffixes: the same Run as the
+    # thesis format's percent, through a swing past the bottom (unwrapped in every unit)
+    k = np.arange(40)
+    t_s = 12.5 + 0.01 * k                                     # a clock that does not start at 0
+    x_m = 0.3 + 0.2 * np.sin(0.3 * k)
+    theta = 2.9 + 0.05 * k                                     # past pi: wraps in every recording
+    wrapped = (theta + math.pi) % (2 * math.pi) - math.pi
+    u = 10 * np.cos(0.2 * k)
+    sp = np.full(40, 0.4)
+    pct = write_csv(tmp_path / 'pct.csv', list(zip(1000 * t_s, u, 100 * x_m / RAIL_LENGTH_M, 100 * wrapped / math.pi,
+                                                    100 * sp / RAIL_LENGTH_M)), 't_ms,pwm_pct,x_pct,theta_pct,x_setpoint_pct')
+    si = write_csv(tmp_path / 'si.csv', list(zip(t_s, u, x_m, wrapped, sp)), 't_s,pwm_pct,x_m,theta_rad,x_setpoint_m')
+    deg = write_csv(tmp_path / 'deg.csv', list(zip(1000 * t_s, np.degrees(wrapped), u, x_m)), 't_ms,theta_deg,pwm_pct,x_m')
+    (a,), (b,), (c,) = load_runs(pct), load_runs(si), load_runs(deg)
+    for r in (a, b, c):
+        assert r.t == pytest.approx(0.01 * k, abs=1e-9) and r.Ts == pytest.approx(0.01)
+        assert r.x == pytest.approx(x_m, abs=1e-9) and r.u == pytest.approx(u, abs=1e-9)
+        assert r.theta == pytest.approx(theta, abs=1e-9) and r.plant == 'cartpole'
+    assert a.setpoint == pytest.approx(sp) and b.setpoint == pytest.approx(sp) and c.setpoint is None
+
+
+@pytest.mark.parametrize('header, words', [
+    ('t_s,pwm_pct,x_m', ['missing column', 'the pole angle (theta_pct or theta_rad or theta_deg)']),
+    ('t_s,pwm_pct,x_m,x_pct,theta_rad', ['the cart position is given twice (x_pct and x_m)', 'keep one']),
+    ('t_s,force_n,x_m,theta_rad', ['missing column', 'the command (pwm_pct)']),
+])
+def test_si_column_errors_name_what_is_missing_or_doubled(tmp_path, header, words):
+    rows = [tuple(0.01 * k if i == 0 else 0.1 for i in range(len(header.split(',')))) for k in range(20)]
+    with pytest.raises(DataError) as err:
+        load_runs(write_csv(tmp_path / 'bad.csv', rows, header))
+    for w in words:
+        assert w in str(err.value)

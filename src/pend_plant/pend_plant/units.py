@@ -52,6 +52,36 @@ def unwrap_angle_pct(theta_pct):
     return angle_rad_to_pct(np.unwrap(rad))
 
 
+def unwrap_angle_rad(theta_rad):
+    """Remove the +-pi wraps of an angle recorded in radians (a swing through the bottom)."""
+    return np.unwrap(np.asarray(theta_rad, dtype=float))
+
+
+def ms_to_s(t_ms):
+    """Time from milliseconds (the firmware's ``t_ms``) to seconds."""
+    return np.asarray(t_ms, dtype=float) / 1000.0
+
+
+def seconds(t_s):
+    """Time already in s (a column ``t_s``): only checked to be an array of floats."""
+    return np.asarray(t_s, dtype=float)
+
+
+def metres(x_m):
+    """Cart position already in m from the rail's left end (``x_m``): an array of floats."""
+    return np.asarray(x_m, dtype=float)
+
+
+def radians(theta_rad):
+    """Pole angle already in rad, 0 upright (``theta_rad``): an array of floats."""
+    return np.asarray(theta_rad, dtype=float)
+
+
+def pwm_pct(u_pct):
+    """The command in % PWM, the plant's input unit (it stays percent): an array of floats."""
+    return np.asarray(u_pct, dtype=float)
+
+
 def deg_to_rad(theta_deg):
     """Arm angle from degrees (the arm's CSV files and displays) to radians."""
     return np.radians(np.asarray(theta_deg, dtype=float))

@@ -16,7 +16,12 @@ Conventions of a `Run` (SI inside the project, REP 103), whatever the source:
 Sources:
 
 * thesis CSV (``data/tcc_identification/``): columns ``t_ms, pwm_pct, x_pct, theta_pct`` and an
-  optional ``x_setpoint_pct``; percent converted with :mod:`pend_plant.units` (nowhere else);
+  optional ``x_setpoint_pct``; percent converted with :mod:`pend_plant.units` (nowhere else). A
+  recording made elsewhere (another simulator, another logger) may give each quantity in SI or
+  another unit instead, the unit named by the column's suffix (:data:`CSV_QUANTITIES`): time
+  ``t_ms`` or ``t_s``, cart ``x_pct`` or ``x_m``, angle ``theta_pct``, ``theta_rad`` or ``theta_deg``,
+  set-point ``x_setpoint_pct`` or ``x_setpoint_m``; the command is ``pwm_pct`` in every case (the
+  plant's input unit: the actuator gain is N per %);
 * arm CSV: columns ``t_ms, voltage_v, theta_deg`` and an optional ``theta_setpoint_deg``, one run
   per file, any uniform sample time; degrees converted with :mod:`pend_plant.units`;
 * rosbag2 (a bag directory with ``metadata.yaml``, MCAP or sqlite3 storage, or a single ``.mcap`` /
@@ -48,10 +53,26 @@ from pathlib import Path
 
 import numpy as np
 
-from pend_plant.units import angle_pct_to_rad, cart_pct_to_m, deg_to_rad, unwrap_angle_pct, volts
+from pend_plant.units import (angle_pct_to_rad, cart_pct_to_m, deg_to_rad, metres, ms_to_s, pwm_pct, radians,
+                              seconds, unwrap_angle_pct, unwrap_angle_rad, volts)
 
 CSV_COLUMNS = ('t_ms', 'pwm_pct', 'x_pct', 'theta_pct')
-"""Required columns of a thesis CSV run."""
+"""The columns of a thesis CSV run (the firmware's units; :data:`CSV_QUANTITIES` lists the others
+accepted)."""
+
+CSV_QUANTITIES = (
+    # (Run field, what it is, required, {column: its values -> the Run's unit})
+    ('t', 'the time', True, {'t_ms': ms_to_s, 't_s': seconds}),
+    ('u', 'the command', True, {'pwm_pct': pwm_pct}),
+    ('x', 'the cart position', True, {'x_pct': cart_pct_to_m, 'x_m': metres}),
+    ('theta', 'the pole angle', True, {'theta_pct': lambda v: angle_pct_to_rad(unwrap_angle_pct(v)),
+                                       'theta_rad': lambda v: unwrap_angle_rad(radians(v)),
+                                       'theta_deg': lambda v: unwrap_angle_rad(deg_to_rad(v))}),
+    ('setpoint', 'the cart set-point', False, {'x_setpoint_pct': cart_pct_to_m, 'x_setpoint_m': metres}),
+)
+"""The cart-pole CSV's quantities and the columns that may hold each (one per quantity), with the
+conversion of each (:mod:`pend_plant.units`). x is from the rail's left end, theta 0 upright and
+positive with the pole's top toward +x, in every unit."""
 
 ARM_CSV_COLUMNS = ('t_ms', 'voltage_v', 'theta_deg')
 """Required columns of a helicopter-arm CSV run (optional: ``theta_setpoint_deg``)."""
@@ -172,18 +193,26 @@ def _load_csv(path):
     header = [h.strip() for h in rows[0]]
     if 'voltage_v' in header and 'pwm_pct' not in header:
         return _load_arm_csv(path, header, rows)
-    missing = [c for c in CSV_COLUMNS if c not in header]
+    chosen, missing = {}, []
+    for field, what, required, columns in CSV_QUANTITIES:
+        given = [c for c in columns if c in header]
+        if len(given) > 1:
+            raise DataError(f'{path}: {what} is given twice ({" and ".join(given)}): keep one column '
+                            f'(header is {",".join(header)})')
+        if given:
+            chosen[field] = given[0]
+        elif required:
+            missing.append(f'{what} ({" or ".join(columns)})')
     if missing:
-        raise DataError(f'{path}: missing column(s) {", ".join(missing)} (header is {",".join(header)})')
-    names = list(CSV_COLUMNS) + (['x_setpoint_pct'] if 'x_setpoint_pct' in header else [])
-    cols = _columns(path, header, rows, names)
-    t = cols['t_ms'] / 1000.0
+        raise DataError(f'{path}: missing column(s): {"; ".join(missing)} (header is {",".join(header)})')
+    cols = _columns(path, header, rows, list(chosen.values()))
+    si = {field: columns[chosen[field]](cols[chosen[field]])
+          for field, _, _, columns in CSV_QUANTITIES if field in chosen}
+    t = si['t']
     _check_samples(path, t)
     Ts = _check_uniform(path, t)
-    theta = angle_pct_to_rad(unwrap_angle_pct(cols['theta_pct']))
-    sp = cart_pct_to_m(cols['x_setpoint_pct']) if 'x_setpoint_pct' in cols else None
-    return Run(name=path.stem, t=t - t[0], u=cols['pwm_pct'], x=cart_pct_to_m(cols['x_pct']),
-               theta=theta, setpoint=sp, Ts=Ts, source=str(path))
+    return Run(name=path.stem, t=t - t[0], u=si['u'], x=si['x'], theta=si['theta'],
+               setpoint=si.get('setpoint'), Ts=Ts, source=str(path))
 
 
 def _load_arm_csv(path, header, rows):
@@ -194,7 +223,7 @@ def _load_arm_csv(path, header, rows):
                         f'(header is {",".join(header)})')
     names = list(ARM_CSV_COLUMNS) + (['theta_setpoint_deg'] if 'theta_setpoint_deg' in header else [])
     cols = _columns(path, header, rows, names)
-    t = cols['t_ms'] / 1000.0
+    t = ms_to_s(cols['t_ms'])
     _check_samples(path, t)
     Ts = _check_uniform(path, t)
     sp = deg_to_rad(cols['theta_setpoint_deg']) if 'theta_setpoint_deg' in cols else None
