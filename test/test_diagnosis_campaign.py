@@ -1,5 +1,6 @@
 """A slice of the diagnosis campaign (issue 8) in the test suite: data from engines that share
-nothing with the estimator (labsim: hybrid solve_ivp with exact stick-slip, PyBullet), judged with
+nothing with the estimator (labsim: hybrid solve_ivp with exact stick-slip, PyBullet, and MuJoCo
+with its default soft friction constraints, :data:`ENGINES`), judged with
 criteria fixed before the first run (do not change them; a case that fails is listed as failing in
 docs/diagnosis.md, or the method is fixed):
 
@@ -26,11 +27,14 @@ from pend_id.data import THESIS_ANGLE_LIMIT_PCT, load_runs, select
 SIZE_TOL = 0.25
 HELDOUT_DROP = 0.20
 SEEDS = (8000, 8001)
-CASES = [(eff, gen, s) for eff in campaign.CASES for gen in realise.GENERATORS for s in SEEDS]
+ENGINES = realise.GENERATORS + ('mujoco',)
+"""The engines of the slice: the campaign's two, and MuJoCo (added with the same criteria and seeds
+before any of its slice cases was run)."""
+CASES = [(eff, gen, s) for eff in campaign.CASES for gen in ENGINES for s in SEEDS]
 QUICK = [(eff, 'hybrid', 8000) for eff in ('none', 'cart_coulomb', 'pole_coulomb', 'cart_viscous')]
 """The cases ``make test`` runs (fixed before their first run): the dry-friction effects of issue 8,
-their viscous look-alike and "none", first seed, hybrid engine. The whole slice (CASES: 64
-realisations, one to several minutes each on two cores) is marked ``campaign`` and run by
+their viscous look-alike and "none", first seed, hybrid engine. The whole slice (CASES: 108
+realisations, 18 cases x 3 engines x 2 seeds, one to several minutes each on two cores) is marked ``campaign`` and run by
 ``make test-campaign``: it does not fit the suite's ten minutes."""
 
 
