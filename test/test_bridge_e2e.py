@@ -87,6 +87,9 @@ def test_real_plant_path_records_bags_the_tools_accept(launch, probe, tmp_path):
         reply = probe.call(SetBool, '/lqr/enable', SetBool.Request(data=True))
         assert reply.success, reply.message
         sp = probe.node.create_publisher(Float64, 'setpoint', 10)
+        # the controller and the recorder take the set-points: sent before they matched, a step
+        # would be lost (discovery takes seconds on this loaded machine)
+        assert probe.spin_until(lambda: sp.get_subscription_count() >= 2, 60), sp.get_subscription_count()
         t0 = time.monotonic()
         n0 = len(states)
         for k, target in enumerate((0.45, 0.40, 0.47, 0.43)):    # set-point steps, 2 s each
