@@ -41,7 +41,7 @@ def _start(probe, node, setpoint, *procs):
     assert list(states[-1].name) == ['arm']
     assert probe.call(SetBool, f'/{node}/enable', SetBool.Request(data=True)).success
     pub = probe.node.create_publisher(Float64, 'setpoint', 10)
-    probe.spin_until(lambda: pub.get_subscription_count() > 0, 10)
+    assert probe.spin_until(lambda: pub.get_subscription_count() > 0, 30), [p.output() for p in procs]
     pub.publish(Float64(data=setpoint))
     return states, volts
 
