@@ -7,7 +7,7 @@ import pytest
 
 from pend_id.data.bagfile import BagError, BagRecorder, serialize, typestore
 from pend_id.data.playback import (Player, live_plant, live_refusal, open_bag, out_topic,
-                                   wait_for_plant)
+                                   wait_for_plant, waited_topics)
 
 FLOAT = 'std_msgs/msg/Float64'
 T0 = 1_700_000_000 * 10**9
@@ -185,3 +185,11 @@ def test_the_play_waits_for_its_subscribers_before_the_delay(tmp_path):
     p.begin(bag, ['/pwm_cmd'], 0.0)
     p.stop()
     assert sent.messages == [] and p.done.is_set() and not p._thread.is_alive()
+
+
+def test_the_topics_waited_for_are_played_ones():
+    topics = {'/pwm_cmd': FLOAT, '/joint_states': FLOAT}
+    assert waited_topics(['joint_states', ' '], topics) == ['/joint_states']
+    assert waited_topics([''], topics) == []
+    with pytest.raises(ValueError, match=r'wait_for_subscribers: setpoint is not played \(playing /joint_states, /pwm_cmd\)'):
+        waited_topics(['/setpoint'], topics)

@@ -48,8 +48,7 @@ def angle_rad_to_pct(theta_rad):
 
 def unwrap_angle_pct(theta_pct):
     """Remove the +-100 % wraps of a recorded angle (a swing through the bottom), in %."""
-    rad = angle_pct_to_rad(theta_pct)
-    return angle_rad_to_pct(np.unwrap(rad))
+    return angle_rad_to_pct(unwrap_angle_rad(angle_pct_to_rad(theta_pct)))
 
 
 def unwrap_angle_rad(theta_rad):
@@ -62,24 +61,10 @@ def ms_to_s(t_ms):
     return np.asarray(t_ms, dtype=float) / 1000.0
 
 
-def seconds(t_s):
-    """Time already in s (a column ``t_s``): only checked to be an array of floats."""
-    return np.asarray(t_s, dtype=float)
-
-
-def metres(x_m):
-    """Cart position already in m from the rail's left end (``x_m``): an array of floats."""
-    return np.asarray(x_m, dtype=float)
-
-
-def radians(theta_rad):
-    """Pole angle already in rad, 0 upright (``theta_rad``): an array of floats."""
-    return np.asarray(theta_rad, dtype=float)
-
-
-def pwm_pct(u_pct):
-    """The command in % PWM, the plant's input unit (it stays percent): an array of floats."""
-    return np.asarray(u_pct, dtype=float)
+def unchanged(values):
+    """A quantity recorded in the unit the project keeps it in (``t_s``, ``x_m``, ``theta_rad``;
+    ``pwm_pct``, which stays percent): only made an array of floats."""
+    return np.asarray(values, dtype=float)
 
 
 def deg_to_rad(theta_deg):

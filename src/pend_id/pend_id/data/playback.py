@@ -40,7 +40,7 @@ def open_bag(bag, wanted_topics):
     slash; none or only blanks = all): (path, {topic: type}, duration s), or ValueError/BagError."""
     path = Path(os.path.expanduser(bag))
     info = bag_info(path)
-    wanted = {t.strip().lstrip('/') for t in wanted_topics if t.strip()}
+    wanted = topic_names(wanted_topics)
     missing = wanted - {t.lstrip('/') for t in info['topics']}
     if missing:
         raise ValueError(f'{path} has no topic {", ".join(sorted(missing))} '
@@ -49,6 +49,24 @@ def open_bag(bag, wanted_topics):
     if not topics or sum(info['topics'][t]['count'] for t in topics) == 0:
         raise ValueError(f'{path}: no messages to play')
     return path, topics, info['duration_s']
+
+
+def topic_names(names):
+    """A parameter's topic names as a set, without leading slashes or blanks (none or only blanks:
+    the empty set)."""
+    return {t.strip().lstrip('/') for t in names if t.strip()}
+
+
+def waited_topics(names, topics):
+    """The played topics (keys of ``topics``, as :func:`open_bag` gives them) a replay waits for a
+    subscriber on: ``names`` of the parameter ``wait_for_subscribers``; ValueError if one is not
+    played."""
+    wanted = topic_names(names)
+    unplayed = wanted - {t.lstrip('/') for t in topics}
+    if unplayed:
+        raise ValueError(f'wait_for_subscribers: {", ".join(sorted(unplayed))} is not played '
+                         f'(playing {", ".join(sorted(topics))})')
+    return [t for t in topics if t.lstrip('/') in wanted]
 
 
 def out_topic(topic, live):
@@ -208,4 +226,4 @@ class Player:
 
 
 __all__ = ['DISCOVERY_S', 'LIVE_TOPICS', 'PLANT_TOPICS', 'RULES', 'Player', 'live_plant', 'live_refusal',
-           'open_bag', 'out_topic', 'wait_for_plant']
+           'open_bag', 'out_topic', 'topic_names', 'wait_for_plant', 'waited_topics']

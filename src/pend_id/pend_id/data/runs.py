@@ -53,24 +53,20 @@ from pathlib import Path
 
 import numpy as np
 
-from pend_plant.units import (angle_pct_to_rad, cart_pct_to_m, deg_to_rad, metres, ms_to_s, pwm_pct, radians,
-                              seconds, unwrap_angle_pct, unwrap_angle_rad, volts)
-
-CSV_COLUMNS = ('t_ms', 'pwm_pct', 'x_pct', 'theta_pct')
-"""The columns of a thesis CSV run (the firmware's units; :data:`CSV_QUANTITIES` lists the others
-accepted)."""
+from pend_plant.units import (angle_pct_to_rad, cart_pct_to_m, deg_to_rad, ms_to_s, unchanged, unwrap_angle_pct,
+                              unwrap_angle_rad, volts)
 
 CSV_QUANTITIES = (
     # (Run field, what it is, required, {column: its values -> the Run's unit})
-    ('t', 'the time', True, {'t_ms': ms_to_s, 't_s': seconds}),
-    ('u', 'the command', True, {'pwm_pct': pwm_pct}),
-    ('x', 'the cart position', True, {'x_pct': cart_pct_to_m, 'x_m': metres}),
+    ('t', 'the time', True, {'t_ms': ms_to_s, 't_s': unchanged}),
+    ('u', 'the command', True, {'pwm_pct': unchanged}),
+    ('x', 'the cart position', True, {'x_pct': cart_pct_to_m, 'x_m': unchanged}),
     ('theta', 'the pole angle', True, {'theta_pct': lambda v: angle_pct_to_rad(unwrap_angle_pct(v)),
-                                       'theta_rad': lambda v: unwrap_angle_rad(radians(v)),
+                                       'theta_rad': unwrap_angle_rad,
                                        'theta_deg': lambda v: unwrap_angle_rad(deg_to_rad(v))}),
-    ('setpoint', 'the cart set-point', False, {'x_setpoint_pct': cart_pct_to_m, 'x_setpoint_m': metres}),
+    ('setpoint', 'the cart set-point', False, {'x_setpoint_pct': cart_pct_to_m, 'x_setpoint_m': unchanged}),
 )
-"""The cart-pole CSV's quantities and the columns that may hold each (one per quantity), with the
+"""The cart-pole CSV's quantities (the thesis format's columns first in each) and the columns that may hold each (one per quantity), with the
 conversion of each (:mod:`pend_plant.units`). x is from the rail's left end, theta 0 upright and
 positive with the pole's top toward +x, in every unit."""
 

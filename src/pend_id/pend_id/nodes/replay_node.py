@@ -35,7 +35,7 @@ from pend_plant import ros_run
 
 from ..data.bagfile import BagError
 from ..data.playback import (DISCOVERY_S, RULES, Player, live_plant, live_refusal, open_bag, out_topic,
-                             wait_for_plant)
+                             wait_for_plant, waited_topics)
 from .common import describe, log_at, message_class, set_result, validate
 
 
@@ -81,10 +81,7 @@ class Replay(Node):
             busy = wait_for_plant(lambda: live_plant(self.count_publishers), DISCOVERY_S)
             if busy:
                 raise ValueError(live_refusal(busy))
-        wait = {t.strip().lstrip('/') for t in self.get_parameter('wait_for_subscribers').value if t.strip()}
-        if wait - {t.lstrip('/') for t in topics}:
-            raise ValueError(f'wait_for_subscribers: {", ".join(sorted(wait - {t.lstrip("/") for t in topics}))} '
-                             f'is not played (playing {", ".join(sorted(topics))})')
+        self.waited = waited_topics(self.get_parameter('wait_for_subscribers').value, topics)
         self.pubs = {t: self.create_publisher(message_class(typ), out_topic(t, self.live), qos)
                      for t, typ in topics.items()}
         self.get_logger().info(f'playing {path} ({duration:.2f} s, '
@@ -93,9 +90,8 @@ class Replay(Node):
         self.player.begin(path, topics, self.get_parameter('delay').value)
 
     def _unheard(self):
-        """The played topics of ``wait_for_subscribers`` no subscriber has matched yet (as published)."""
-        wanted = {t.strip().lstrip('/') for t in self.get_parameter('wait_for_subscribers').value if t.strip()}
-        return [p.topic_name for t, p in self.pubs.items() if t.lstrip('/') in wanted and p.get_subscription_count() == 0]
+        """The topics of ``wait_for_subscribers`` no subscriber has matched yet (as published)."""
+        return [self.pubs[t].topic_name for t in self.waited if self.pubs[t].get_subscription_count() == 0]
 
     def _on_params(self, params):
         reason, opened = self.player.change({q.name: q.value for q in params},
