@@ -54,7 +54,7 @@ def test_wrapped_angle_is_unwrapped(tmp_path):
 
 @pytest.mark.parametrize('case, words', [
     ('missing', ['missing column', 'theta_pct']),
-    ('nonuniform', ['non-uniform time', 'samples 5 and 6']),
+    ('nonuniform', ['non-uniform time', 'sample 6 (t = 0.065 s)']),
     ('nan', ['NaN', 'x_pct', 'data row 4']),
     ('few', ['too few samples', '5', '10 needed']),
 ])
@@ -76,6 +76,60 @@ def test_csv_errors(tmp_path, case, words):
     assert str(p) in msg
     for w in words:
         assert w in msg
+
+
+@pytest.mark.parametrize('sep', [';', '\t'])
+def test_csv_saved_by_a_spreadsheet_with_decimal_commas(tmp_path, sep):
+    """A spreadsheet in a pt-BR (or de, fr) locale saves ';'-separated fields with decimal commas,
+    a tab-separated export has tabs (and a byte-order mark): the same run as the plain CSV."""
+    plain = load_runs(write_csv(tmp_path / 'plain.csv', good_rows()))[0]
+    lines = [sep.join(str(v).replace('.', ',') for v in r) for r in good_rows()]
+    p = tmp_path / 'sheet.csv'
+    p.write_text('\ufeff' + sep.join(['t_ms', 'pwm_pct', 'x_pct', 'theta_pct']) + '\n' + '\n'.join(lines) + '\n',
+                 encoding='utf-8')
+    (run,) = load_runs(p)
+    for name in ('t', 'u', 'x', 'theta'):
+        assert getattr(run, name) == pytest.approx(getattr(plain, name))
+
+
+def test_csv_with_a_loggers_real_timing_is_put_on_its_grid(tmp_path):
+    """What a PC logging a firmware's serial lines writes: integer ``millis()`` stamps stepping 9-11 ms
+    around a 10 ms period that runs 300 ppm slow, two lost lines (filled: positions interpolated,
+    the command held from the row before) and one line written twice (dropped). One run on the
+    fitted grid, every sample where it belongs; the ``timing`` note says what was repaired."""
+    rng = np.random.default_rng(3)
+    n = 400
+    stamps = np.rint(np.arange(n) * 10.003 + rng.uniform(-1.4, 1.4, n)).astype(int)
+    rows = [(int(stamps[k]), float(k % 7), 40.0 + 0.05 * k, 0.01 * k) for k in range(n)]
+    lost = {57, 58, 301}
+    kept = [r for k, r in enumerate(rows) if k not in lost]
+    kept.insert(200, kept[199])                                   # the logger wrote line 199 twice
+    (run,) = load_runs(write_csv(tmp_path / 'log.csv', kept))
+    assert len(run) == n and run.Ts == pytest.approx(0.010003, abs=2e-6)
+    assert run.t == pytest.approx(np.arange(n) * run.Ts)
+    assert run.x == pytest.approx((40.0 + 0.05 * np.arange(n)) / 100 * RAIL_LENGTH_M)
+    assert run.theta == pytest.approx(0.01 * np.arange(n) / 100 * math.pi)
+    held = np.array([float(k % 7) for k in range(n)])
+    held[[57, 58, 301]] = held[[56, 56, 300]]                      # the row before holds its command
+    assert run.u == pytest.approx(held)
+    for words in ('uniform grid of Ts = 0.0100', '3 lost sample(s) filled', '1 duplicated row(s) dropped'):
+        assert words in run.timing
+
+
+def test_csv_split_at_a_long_gap_and_an_arm_log_too(tmp_path):
+    """More than MAX_FILL (2) lost lines in a row: the file's runs are the stretches on either side,
+    ``name#1`` and ``name#2``, each from t = 0; an arm log follows the same rule. A log uniform to
+    5 % is one run at its own times with nothing to say."""
+    rows = [(10 * k, 1.0, 50.0, 0.0) for k in range(60) if not 20 <= k < 25]
+    runs = load_runs(write_csv(tmp_path / 'cart.csv', rows))
+    assert [r.name for r in runs] == ['cart#1', 'cart#2'] and [len(r) for r in runs] == [20, 35]
+    assert runs[1].t[0] == 0.0 and 'split at 1 gap(s)' in runs[0].timing
+    arm = [(10 * k, 2.0, 0.1 * k) for k in range(60) if not 30 <= k < 34]
+    runs = load_runs(write_csv(tmp_path / 'arm.csv', arm, 't_ms,voltage_v,theta_deg'))
+    assert [r.name for r in runs] == ['arm#1', 'arm#2'] and {r.plant for r in runs} == {'arm'}
+    assert runs[1].theta[0] == pytest.approx(math.radians(3.4))
+    (run,) = load_runs(write_csv(tmp_path / 'plain.csv', good_rows()))
+    assert run.timing == '' and run.t[-1] == pytest.approx(0.19)
 
 
 def test_select_cuts_at_first_excursion():

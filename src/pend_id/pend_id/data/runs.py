@@ -101,6 +101,9 @@ class Run:
     Ts: float
     source: str
     plant: str = 'cartpole'
+    timing: str = ''
+    """What loading repaired in the recording's timing, in words ('' when nothing): lost samples
+    filled, gaps split at, duplicated rows dropped, stamps put onto a fitted grid."""
 
     def __len__(self):
         return len(self.t)
@@ -135,7 +138,7 @@ def load_runs(path, *, kind=None) -> list[Run]:
         raise ValueError(f"kind must be None, 'csv' or 'bag', not {kind!r}")
     if path.is_file():
         if kind == 'csv' or (kind is None and path.suffix.lower() == '.csv'):
-            return [_load_csv(path)]
+            return _load_csv(path)
         if kind == 'bag' or path.suffix.lower() in BAG_SUFFIXES:
             return _load_bag(path)
         raise DataError(f'{path}: unknown file type (expected .csv, .mcap or .db3)')
@@ -143,7 +146,7 @@ def load_runs(path, *, kind=None) -> list[Run]:
         return _load_bag(path)
     runs = []
     if kind in (None, 'csv'):
-        runs += [_load_csv(p) for p in sorted(path.glob('*.csv'))]
+        runs += [run for p in sorted(path.glob('*.csv')) for run in _load_csv(p)]
     if kind in (None, 'bag') and not runs:
         bags = sorted(p for p in path.iterdir() if (p.is_dir() and (p / 'metadata.yaml').exists())
                       or (p.is_file() and p.suffix.lower() in BAG_SUFFIXES))
@@ -151,6 +154,15 @@ def load_runs(path, *, kind=None) -> list[Run]:
     if not runs:
         raise DataError(f'{path}: no CSV files or rosbag2 bags in this folder')
     return runs
+
+
+def timing_notes(runs):
+    """One line per recording whose timing loading repaired (``Run.timing``), for a tool to print."""
+    seen = {}
+    for run in runs:
+        if run.timing and run.source not in seen:
+            seen[run.source] = f'{run.source}: {run.timing}'
+    return list(seen.values())
 
 
 def select(runs, angle_limit_pct=THESIS_ANGLE_LIMIT_PCT, *, min_samples=MIN_SAMPLES):
@@ -181,9 +193,16 @@ def select(runs, angle_limit_pct=THESIS_ANGLE_LIMIT_PCT, *, min_samples=MIN_SAMP
 # ---------------------------------------------------------------------------------------------- CSV
 
 def _load_csv(path):
-    with open(path, newline='') as f:
-        rows = list(csv.reader(f))
-    rows = [r for r in rows if any(c.strip() for c in r)]
+    with open(path, newline='', encoding='utf-8-sig', errors='replace') as f:
+        text = f.read()
+    first = next((ln for ln in text.splitlines() if ln.strip()), '')
+    # A spreadsheet in a locale whose decimal mark is the comma (pt-BR, de, fr) saves its CSV with
+    # ';' between the fields and ',' in the numbers; a tab-separated export has tabs: the header's
+    # own separator says which, and a field's decimal comma is then read as the point.
+    sep = ';' if ';' in first and ',' not in first else '\t' if '\t' in first and ',' not in first else ','
+    rows = [r for r in csv.reader(text.splitlines(), delimiter=sep) if any(c.strip() for c in r)]
+    if sep != ',':
+        rows = [[c.replace(',', '.') for c in r] for r in rows]
     if not rows:
         raise DataError(f'{path}: empty file')
     header = [h.strip() for h in rows[0]]
@@ -204,11 +223,7 @@ def _load_csv(path):
     cols = _columns(path, header, rows, list(chosen.values()))
     si = {field: columns[chosen[field]](cols[chosen[field]])
           for field, _, _, columns in CSV_QUANTITIES if field in chosen}
-    t = si['t']
-    _check_samples(path, t)
-    Ts = _check_uniform(path, t)
-    return Run(name=path.stem, t=t - t[0], u=si['u'], x=si['x'], theta=si['theta'],
-               setpoint=si.get('setpoint'), Ts=Ts, source=str(path))
+    return _csv_runs(path, si['t'], u=si['u'], x=si['x'], theta=si['theta'], setpoint=si.get('setpoint'))
 
 
 def _load_arm_csv(path, header, rows):
@@ -219,12 +234,43 @@ def _load_arm_csv(path, header, rows):
                         f'(header is {",".join(header)})')
     names = list(ARM_CSV_COLUMNS) + (['theta_setpoint_deg'] if 'theta_setpoint_deg' in header else [])
     cols = _columns(path, header, rows, names)
-    t = ms_to_s(cols['t_ms'])
-    _check_samples(path, t)
-    Ts = _check_uniform(path, t)
     sp = deg_to_rad(cols['theta_setpoint_deg']) if 'theta_setpoint_deg' in cols else None
-    return Run(name=path.stem, t=t - t[0], u=volts(cols['voltage_v']), x=None,
-               theta=deg_to_rad(cols['theta_deg']), setpoint=sp, Ts=Ts, source=str(path), plant='arm')
+    return _csv_runs(path, ms_to_s(cols['t_ms']), u=volts(cols['voltage_v']), x=None,
+                     theta=deg_to_rad(cols['theta_deg']), setpoint=sp, plant='arm')
+
+
+def _csv_runs(path, t, *, u, x, theta, setpoint, plant='cartpole'):
+    """The runs of one CSV file, its columns already in SI.
+
+    A log whose every step is within ``TIME_TOL`` of the median is one run at its own times. A
+    logger's real timing (a firmware's ``millis()`` stepping 9-11 ms, lines lost on the serial
+    link, a clock that drifts from the nominal period) is put onto a fitted uniform grid by the
+    rule the bags follow (:func:`_grid`): positions are interpolated across up to ``MAX_FILL`` lost
+    samples, the command and set-point held from the row before, a longer gap splits the file into
+    runs ``name#1``, ``name#2``, ... A row repeated verbatim (time and every value) is a logger's
+    duplicate and is dropped. What was repaired is the runs' ``timing`` note."""
+    _check_samples(path, t)
+    signals = {'u': u, 'x': x, 'theta': theta, 'setpoint': setpoint}
+    given = {k: v for k, v in signals.items() if v is not None}
+    dup = np.r_[False, (np.diff(t) == 0) & np.all([np.diff(v) == 0 for v in given.values()], axis=0)]
+    notes = [f'{int(dup.sum())} duplicated row(s) dropped'] if dup.any() else []
+    t = t[~dup]
+    given = {k: v[~dup] for k, v in given.items()}
+    dt = np.diff(t)
+    Ts = float(np.median(dt)) if dt.size else 0.0
+    if Ts > 0 and np.all(np.abs(dt - Ts) <= TIME_TOL * Ts):
+        signals.update(given)
+        return [Run(name=path.stem, t=t - t[0], Ts=Ts, source=str(path), plant=plant,
+                    timing='; '.join(notes), **signals)]
+    slots, grid_s, Ts = _grid(path, t)
+    n = int(slots[-1]) + 1
+    idx = np.arange(n)
+    held = np.searchsorted(slots, idx, side='right') - 1        # the row in force at each slot
+    full = {k: (np.interp(idx, slots, v) if k in ('x', 'theta') else v[held]) for k, v in given.items()}
+    bounds = _segments(slots)
+    notes.insert(0, _timing_note(t, slots, grid_s, Ts, bounds))
+    runs = _split(path, path.stem, bounds, Ts, {**signals, **full}, plant, '; '.join(notes))
+    return runs
 
 
 def _columns(path, header, rows, names):
@@ -250,20 +296,6 @@ def _columns(path, header, rows, names):
 def _check_samples(path, t):
     if len(t) < MIN_SAMPLES:
         raise DataError(f'{path}: too few samples: {len(t)}, at least {MIN_SAMPLES} needed')
-
-
-def _check_uniform(path, t):
-    dt = np.diff(t)
-    Ts = float(np.median(dt))
-    if Ts <= 0:
-        raise DataError(f'{path}: time does not increase (median step {Ts} s)')
-    bad = np.flatnonzero(np.abs(dt - Ts) > TIME_TOL * Ts)
-    if bad.size:
-        k = bad[0]
-        raise DataError(f'{path}: non-uniform time: step {dt[k]:.6g} s between samples {k} and {k + 1} '
-                        f'(t = {t[k]:.6g} s -> {t[k + 1]:.6g} s), expected Ts = {Ts:.6g} s '
-                        f'({bad.size} irregular steps)')
-    return Ts
 
 
 # ---------------------------------------------------------------------------------------------- bags
@@ -395,13 +427,7 @@ def _load_bag(path):
     recv_full[slots] = recv_ns
     idx = np.arange(n)
     x, theta = np.interp(idx, slots, x), np.interp(idx, slots, theta)
-    gaps = np.diff(slots) - 1
-    long_gap = np.flatnonzero(gaps > MAX_FILL)
-    bounds = [(0, int(slots[long_gap[0]]) + 1 if len(long_gap) else n)]
-    for j, g in enumerate(long_gap):
-        start = int(slots[g + 1])
-        stop = int(slots[long_gap[j + 1]]) + 1 if j + 1 < len(long_gap) else n
-        bounds.append((start, stop))
+    bounds = _segments(slots)
     # interval ends: the receipt of the next state (one period on at a segment's end); the last
     # state holds the last command
     Ts_ns = int(round(Ts0 * 1e9))
@@ -423,15 +449,52 @@ def _load_bag(path):
             bounds[-1] = (a, max(a + 1, min(b, int(paired.max()) + 1)))
     setpoint = _hold(path, 'setpoint', sp, ends) if sp else None
     name = path.stem if path.is_file() else path.name
+    return _split(path, name, bounds, Ts0, {'u': u, 'x': None if arm else x, 'theta': theta,
+                                            'setpoint': setpoint}, 'arm' if arm else 'cartpole',
+                  _timing_note(t, slots, grid_s, Ts0, bounds, quiet=True))
+
+
+def _segments(slots):
+    """(start, stop) slot ranges of a recording on its grid: up to ``MAX_FILL`` empty slots in a
+    row are filled, a longer gap ends a segment (each segment its own initial conditions: a
+    multi-experiment data set)."""
+    n = int(slots[-1]) + 1
+    long_gap = np.flatnonzero(np.diff(slots) - 1 > MAX_FILL)
+    bounds = [(0, int(slots[long_gap[0]]) + 1 if len(long_gap) else n)]
+    for j, g in enumerate(long_gap):
+        start = int(slots[g + 1])
+        stop = int(slots[long_gap[j + 1]]) + 1 if j + 1 < len(long_gap) else n
+        bounds.append((start, stop))
+    return bounds
+
+
+def _timing_note(t, slots, grid_s, Ts, bounds, quiet=False):
+    """What putting a recording onto its grid repaired, in words ('' when nothing; ``quiet``: the
+    jitter and the fitted period left unsaid, as they are what a live recording always has)."""
+    gaps = np.diff(slots) - 1
+    lost = int(gaps[gaps <= MAX_FILL].sum())
+    off = float(np.max(np.abs(t - grid_s[slots]))) if len(t) else 0.0
+    words = [] if quiet else [f'put on a uniform grid of Ts = {Ts:.6g} s'
+                              + (f' (stamps up to {off * 1e3:.2g} ms off it)' if off > 1e-6 else '')]
+    if lost:
+        words.append(f'{lost} lost sample(s) filled')
+    if len(bounds) > 1:
+        words.append(f'split at {len(bounds) - 1} gap(s) longer than {MAX_FILL} samples into '
+                     f'{len(bounds)} segments')
+    return ', '.join(words)
+
+
+def _split(path, name, bounds, Ts, signals, plant, timing):
+    """One Run per segment of the grid's ``bounds`` (a scrap under ``MIN_SAMPLES`` between two gaps
+    is left out); positions across the short gaps are already filled in ``signals``."""
     runs = []
     split = len(bounds) > 1
     for k, (a, b) in enumerate(bounds):
         if b - a < MIN_SAMPLES and split:
             continue                     # a scrap between two gaps
-        runs.append(Run(name=f'{name}#{k + 1}' if split else name, t=np.arange(b - a) * Ts0,
-                        u=u[a:b], x=None if arm else x[a:b], theta=theta[a:b],
-                        setpoint=None if setpoint is None else setpoint[a:b], Ts=Ts0,
-                        source=str(path), plant='arm' if arm else 'cartpole'))
+        runs.append(Run(name=f'{name}#{k + 1}' if split else name, t=np.arange(b - a) * Ts,
+                        **{k_: (None if v is None else v[a:b]) for k_, v in signals.items()},
+                        Ts=Ts, source=str(path), plant=plant, timing=timing))
     if not runs:
         raise DataError(f'{path}: too few samples between the gaps of the recording '
                         f'({len(bounds) - 1} gaps, no stretch of {MIN_SAMPLES} uniform samples)')
