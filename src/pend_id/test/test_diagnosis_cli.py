@@ -64,6 +64,51 @@ def test_compare_writes_fits_regimes_and_plots(data_dir, tmp_path, capsys):
     assert d['states'] == 'refitted' and 'from the state fitted on the 0.2 s before each origin' in out
 
 
+def _messy_copy(data_dir, folder):
+    """The CSV runs of ``data_dir`` as a logger on a rig writes them: integer-ms stamps jittering by
+    up to 1.4 ms, two lost lines in each, a line written twice, six lines lost in a row in the second."""
+    import numpy as np
+    rng = np.random.default_rng(4)
+    folder.mkdir()
+    for k, f in enumerate(sorted(data_dir.glob('*.csv'))):
+        rows = list(csv.reader(f.open()))
+        body = [[str(int(round(float(r[0]) + rng.uniform(-1.4, 1.4))))] + r[1:] for r in rows[1:]]
+        lost = {150, 420} | (set(range(600, 606)) if k == 1 else set())
+        body = [r for j, r in enumerate(body) if j not in lost]
+        body.insert(300, list(body[299]))
+        with open(folder / f.name, 'w', newline='') as out:
+            csv.writer(out).writerows([rows[0]] + body)
+    return folder
+
+
+def _compare_fit(folder, js):
+    assert main(['compare', str(folder), '--model', 'utfpr2022', '--angle-limit', '0', '--json', str(js)]) == 0
+    return json.loads(js.read_text())['fit_pct']
+
+
+def test_compare_on_a_loggers_real_timing_says_what_it_repaired(data_dir, tmp_path, capsys):
+    """compare takes the messy log (it was refused: 'non-uniform time') and prints each file's
+    repair before its results."""
+    messy = _messy_copy(data_dir, tmp_path / 'messy')
+    _compare_fit(messy, tmp_path / 'm.json')
+    err = capsys.readouterr().err
+    for name in sorted(p.name for p in messy.glob('*.csv')):
+        assert f'pend-id: timing of {messy / name}: put on a uniform grid of Ts = ' in err
+    assert '2 lost sample(s) filled, split at 1 gap(s)' in err and '1 duplicated row(s) dropped' in err
+
+
+@pytest.mark.xfail(strict=True, reason='criterion written before the first run, which missed it: theta fit '
+                   '-104.1 vs -102.2 % on the clean files (x 77.72 vs 77.72 %). Alone, the jitter moves it '
+                   '0.006 point, the duplicate 0, the two lost lines 0.9 (a lost line loses its command, '
+                   'held from the row before; with the true command 0.01), the six-line gap 1.0 (the '
+                   "windows it cuts away). Known failure, in docs/identification.md 'Real timing'")
+def test_compare_on_a_loggers_real_timing_scores_as_the_clean_files(data_dir, tmp_path):
+    """The model scored on the messy log within 1 point of the clean files, x and theta."""
+    clean = _compare_fit(data_dir, tmp_path / 'c.json')
+    repaired = _compare_fit(_messy_copy(data_dir, tmp_path / 'messy'), tmp_path / 'm.json')
+    assert abs(clean['x'] - repaired['x']) < 1.0 and abs(clean['theta'] - repaired['theta']) < 1.0, (clean, repaired)
+
+
 def test_compare_with_the_previous_releases_origins(data_dir, tmp_path, capsys):
     js = tmp_path / 'c.json'
     assert main(['compare', str(data_dir), '--model', 'utfpr2022', '--angle-limit', '0', '--states',

@@ -261,6 +261,29 @@ def test_runs_whose_sample_time_a_step_does_not_divide_are_compared():
     assert abs(a['x'] - b['x']) < 1.0 and abs(a['theta'] - b['theta']) < 1.0, (a, b)
 
 
+def test_live_recordings_whose_fitted_sample_times_differ_by_ppm_are_analysed_together():
+    """Each bag's (or jittering CSV log's) Ts is fitted to its own stamps, a few ppm apart from one
+    recording to the next: compare refused two such runs ('runs have different sample times', an
+    uncaught ValueError in the CLI). Runs 20 ppm apart give the fit of runs at one Ts to within
+    0.1 point; runs 5 % apart are a DataError naming both, and so are they for ARX."""
+    import dataclasses
+    from pend_id.data import DataError
+    from pend_id.identification.arx import arx
+    from pend_id.identification.polynomial import IdentificationError
+    runs = list(nominal_runs())
+    a = api.compare(runs, 'utfpr2022', blackbox=False)['fit_pct']
+    drift = [dataclasses.replace(r, Ts=0.01 * (1 + 20e-6 * k), t=np.arange(len(r.t)) * 0.01 * (1 + 20e-6 * k))
+             for k, r in enumerate(runs)]
+    b = api.compare(drift, 'utfpr2022', blackbox=False)['fit_pct']
+    assert abs(a['x'] - b['x']) < 0.1 and abs(a['theta'] - b['theta']) < 0.1, (a, b)
+    apart = [runs[0], dataclasses.replace(runs[1], Ts=0.0105, name='slow')]
+    with pytest.raises(DataError, match=f'{runs[0].name} 0.01 s, slow 0.0105 s'):
+        api.compare(apart, 'utfpr2022', blackbox=False)
+    assert arx(drift, 2, 2, 1, output='x').Ts == pytest.approx(0.01)
+    with pytest.raises(IdentificationError, match='different sample times'):
+        arx(apart, 2, 2, 1, output='x')
+
+
 def test_runs_within_a_nanosecond_of_the_models_sample_time_are_compared():
     """A lockstep bag's Ts is 10.0000000003 ms: the model keeps its own 10 ms (within 1e-9 s), and
     the step must divide that one (CI failed: 'dt = 0.0025000000008 s must divide Ts = 0.01 s')."""

@@ -156,6 +156,26 @@ def load_runs(path, *, kind=None) -> list[Run]:
     return runs
 
 
+SAMPLE_TIME_TOL = 1e-3
+"""Largest relative difference between the sample times of runs analysed together. Each live
+recording's Ts is fitted to its own stamps (a few ppm apart from bag to bag, or from file to file
+of one logger); 1000 ppm over a 0.45 s prediction window is 0.05 of a sample."""
+
+
+def common_sample_time(runs):
+    """The sample time ``runs`` share, s (the first run's); runs further apart than
+    ``SAMPLE_TIME_TOL`` are a :class:`DataError` naming them."""
+    if not runs:
+        raise DataError('no runs')
+    Ts = float(runs[0].Ts)
+    for r in runs:
+        if abs(r.Ts - Ts) > SAMPLE_TIME_TOL * Ts:
+            raise DataError(f'runs have different sample times: {runs[0].name} {Ts:.6g} s, {r.name} '
+                            f'{r.Ts:.6g} s ({abs(r.Ts / Ts - 1) * 1e6:.0f} ppm apart, at most '
+                            f'{SAMPLE_TIME_TOL * 1e6:.0f} ppm): analyse them separately or resample one')
+    return Ts
+
+
 def timing_notes(runs):
     """One line per recording whose timing loading repaired (``Run.timing``), for a tool to print."""
     seen = {}

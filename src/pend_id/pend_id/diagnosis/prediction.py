@@ -31,6 +31,8 @@ import numpy as np
 from pend_plant.model import load_model
 from pend_plant.simulate import simulate_batch
 
+from ..data.runs import common_sample_time
+
 KPRE = 40
 """Commands kept before each window: they feed an input delay (up to KPRE * Ts) and the actuator
 lag's force at the window start (:meth:`Predictor._lag_force`). 40 at 100 Hz: a 60 ms lag forgets
@@ -118,10 +120,7 @@ def make_windows(runs, horizon_s, *, lookback_s=0.0, stride_s=None, min_fraction
     SD = []
     if not runs:
         raise ValueError('no runs to cut into windows')
-    Ts = float(runs[0].Ts)
-    for r in runs:
-        if abs(r.Ts - Ts) > 1e-6 * Ts:
-            raise ValueError(f'runs have different sample times ({r.name}: {r.Ts} s, first: {Ts} s)')
+    Ts = common_sample_time(runs)
     H = max(1, int(round(horizon_s / Ts)))
     L = int(round(lookback_s / Ts))
     n = L + H

@@ -18,6 +18,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..data.runs import SAMPLE_TIME_TOL
+
 
 class IdentificationError(ValueError):
     """The data cannot support the requested model (orders, excitation, sample count)."""
@@ -53,9 +55,10 @@ def experiments(data, *, input='u', output='theta'):
             y = item.signal(output)
             u = np.column_stack([item.signal(n) for n in inputs])
             name, ts = item.name, item.Ts
-            if Ts is not None and abs(ts - Ts) > 1e-9 * Ts:
-                raise IdentificationError(f'runs have different sample times: {Ts} s and {ts} s ({name})')
-            Ts = ts
+            if Ts is not None and abs(ts - Ts) > SAMPLE_TIME_TOL * Ts:
+                raise IdentificationError(f'runs have different sample times: {Ts} s and {ts} s ({name}; '
+                                          f'at most {SAMPLE_TIME_TOL * 1e6:.0f} ppm apart)')
+            Ts = Ts if Ts is not None else ts
         else:
             y, u = item
             u = np.asarray(u, dtype=float)
