@@ -9,10 +9,15 @@ split, duplicates dropped) and scored with the nominal model at 0.25 s, as ``com
 last rows put back the true command (or the true states) at the lost lines to show which part of a
 lost line the score feels.
 
-    python bench/csv_timing.py
+``--diagnose FOLDER`` also rewrites a folder of CSV runs made elsewhere (another engine:
+``python -c "import labsim.realise as r; r.realise('cart_coulomb', 7, 'out/coulomb7', 'hybrid')"``)
+with all the flaws at once and runs ``diagnose`` on both copies: the effect named and its estimates.
 
-About 20 s.
+    python bench/csv_timing.py [--diagnose FOLDER]
+
+About 5 s; with ``--diagnose``, a minute or two more.
 """
+import argparse
 import csv
 import dataclasses
 import os
@@ -28,9 +33,9 @@ import numpy as np  # noqa: E402
 
 from pend_plant.effects import make_effect  # noqa: E402
 from pend_plant.model import load_model  # noqa: E402
-from pend_plant.units import angle_rad_to_pct, cart_m_to_pct  # noqa: E402
 
 from pend_id.data import load_runs  # noqa: E402
+from pend_id.data.runs import write_csv  # noqa: E402
 from pend_id.diagnosis import api, synthetic  # noqa: E402
 
 LOST = (150, 420)
@@ -40,12 +45,7 @@ GAP = tuple(range(600, 606))
 def write_clean(folder, runs):
     folder.mkdir()
     for r in runs:
-        with open(folder / f'{r.name}.csv', 'w', newline='') as f:
-            w = csv.writer(f)
-            w.writerow(['t_ms', 'pwm_pct', 'x_pct', 'theta_pct', 'x_setpoint_pct'])
-            for k in range(len(r.t)):
-                w.writerow([round(1000 * r.t[k]), r.u[k], float(cart_m_to_pct(r.x[k])),
-                            float(angle_rad_to_pct(r.theta[k])), float(cart_m_to_pct(r.setpoint[k]))])
+        write_csv(r, folder / f'{r.name}.csv')
     return folder
 
 
@@ -69,7 +69,18 @@ def score(runs):
     return api.compare(runs, 'utfpr2022', blackbox=False)['fit_pct']
 
 
+def diagnosis(runs):
+    d = api.diagnose(runs, 'utfpr2022', nominal_values=False)
+    best = d['candidates'][0]
+    named = d['best'] or 'nothing needed'
+    est = ', '.join(f'{k} = {v:.4g}' for k, v in best['params'].items() if k.split('.')[0] == best['effect'])
+    return f'{named} (first candidate {best["effect"]}: {est})'
+
+
 def main():
+    p = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    p.add_argument('--diagnose', metavar='FOLDER', help='a folder of CSV runs to rewrite and diagnose')
+    args = p.parse_args()
     true = load_model('utfpr2022').with_effects(make_effect('cart_viscous', b_v=3.0))
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
@@ -91,6 +102,11 @@ def main():
     for name, fit in rows:
         print(f'{name:40s} {fit["x"]:9.3f} {fit["theta"]:12.3f} {fit["x"] - base["x"]:+7.3f} '
               f'{fit["theta"] - base["theta"]:+7.3f}')
+    if args.diagnose:
+        with tempfile.TemporaryDirectory() as tmp:
+            messy = write_messy(Path(args.diagnose), Path(tmp) / 'messy', jitter=True, lost=True, gap=True, dup=True)
+            print(f'diagnose {args.diagnose}: {diagnosis(load_runs(args.diagnose))}')
+            print(f'diagnose it rewritten with every flaw: {diagnosis(load_runs(messy))}')
 
 
 def _put(u, true_u):

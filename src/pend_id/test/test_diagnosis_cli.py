@@ -8,10 +8,10 @@ import pytest
 
 from pend_plant.effects import make_effect
 from pend_plant.model import load_model
-from pend_plant.units import angle_rad_to_pct, cart_m_to_pct
 
 from pend_id.cli import main
 from pend_id.data import load_runs
+from pend_id.data.runs import write_csv
 from pend_id.diagnosis import synthetic
 
 NOMINAL = load_model('utfpr2022')
@@ -26,12 +26,7 @@ def _runs():
 def write_csv_folder(folder, runs):
     folder.mkdir(exist_ok=True)
     for r in runs:
-        with open(folder / f'{r.name}.csv', 'w', newline='') as f:
-            w = csv.writer(f)
-            w.writerow(['t_ms', 'pwm_pct', 'x_pct', 'theta_pct', 'x_setpoint_pct'])
-            for k in range(len(r.t)):
-                w.writerow([round(1000 * r.t[k]), r.u[k], float(cart_m_to_pct(r.x[k])),
-                            float(angle_rad_to_pct(r.theta[k])), float(cart_m_to_pct(r.setpoint[k]))])
+        write_csv(r, folder / f'{r.name}.csv')
     return folder
 
 

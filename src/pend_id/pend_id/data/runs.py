@@ -246,6 +246,25 @@ def _load_csv(path):
     return _csv_runs(path, si['t'], u=si['u'], x=si['x'], theta=si['theta'], setpoint=si.get('setpoint'))
 
 
+def write_csv(run, path):
+    """Write a cart-pole ``run`` as a thesis-format CSV file (``t_ms, pwm_pct, x_pct, theta_pct`` and
+    ``x_setpoint_pct`` when it has a set-point; percent through :mod:`pend_plant.units`), the
+    format :func:`load_runs` reads back. Returns ``path``."""
+    from pend_plant.units import angle_rad_to_pct, cart_m_to_pct
+    path = Path(path)
+    cols = [np.rint(1000 * np.asarray(run.t)).astype(int), run.u, cart_m_to_pct(run.x), angle_rad_to_pct(run.theta)]
+    header = ['t_ms', 'pwm_pct', 'x_pct', 'theta_pct']
+    if run.setpoint is not None:
+        cols.append(cart_m_to_pct(run.setpoint))
+        header.append('x_setpoint_pct')
+    with open(path, 'w', newline='') as f:
+        w = csv.writer(f)
+        w.writerow(header)
+        for row in zip(*cols):
+            w.writerow([int(row[0])] + [float(v) for v in row[1:]])
+    return path
+
+
 def _load_arm_csv(path, header, rows):
     """A helicopter-arm run: ``t_ms, voltage_v, theta_deg[, theta_setpoint_deg]``."""
     missing = [c for c in ARM_CSV_COLUMNS if c not in header]
