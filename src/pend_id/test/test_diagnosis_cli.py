@@ -207,3 +207,14 @@ def test_diagnose_points_at_a_nominal_value_that_beats_the_best_effect(capsys):
     with pytest.raises(SystemExit) as e:      # the option exists and refuses what is not a candidate
         main(['fit', 'runs/', '--model', 'utfpr2022', '--free', 'pole_colour'])
     assert e.value.code == 2 and "invalid choice: 'pole_colour'" in capsys.readouterr().err
+
+
+def test_data_too_short_for_one_window_is_an_error_not_a_traceback(data_dir, tmp_path, capsys):
+    """A run of 0.14 s cannot hold one 0.25 s prediction window: diagnose says so and exits 2 (it
+    ended in a ValueError's traceback)."""
+    short = tmp_path / 'short'
+    short.mkdir()
+    f = sorted(data_dir.glob('*.csv'))[0]
+    short.joinpath('a.csv').write_text('\n'.join(f.read_text().splitlines()[:16]) + '\n')
+    assert main(['diagnose', str(short), '--model', 'utfpr2022', '--angle-limit', '0']) == 2
+    assert 'pend-id: error: runs are too short for 0.25 s windows (longest: ' in capsys.readouterr().err

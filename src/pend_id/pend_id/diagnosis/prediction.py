@@ -31,7 +31,7 @@ import numpy as np
 from pend_plant.model import load_model
 from pend_plant.simulate import simulate_batch
 
-from ..data.runs import common_sample_time
+from ..data.runs import DataError, common_sample_time
 
 KPRE = 40
 """Commands kept before each window: they feed an input delay (up to KPRE * Ts) and the actuator
@@ -119,7 +119,7 @@ def make_windows(runs, horizon_s, *, lookback_s=0.0, stride_s=None, min_fraction
                              for r in runs])
     SD = []
     if not runs:
-        raise ValueError('no runs to cut into windows')
+        raise DataError('no runs to cut into windows')
     Ts = common_sample_time(runs)
     H = max(1, int(round(horizon_s / Ts)))
     L = int(round(lookback_s / Ts))
@@ -161,8 +161,9 @@ def make_windows(runs, horizon_s, *, lookback_s=0.0, stride_s=None, min_fraction
             RI.append(ri)
             ST.append(s)
     if not U:
-        raise ValueError(f'runs are too short for {horizon_s} s windows '
-                         f'(longest: {max(len(r.t) for r in runs)} samples at Ts = {Ts} s)')
+        raise DataError(f'runs are too short for {horizon_s} s windows '
+                        f'(longest: {max(len(r.t) for r in runs)} samples at Ts = {Ts:.6g} s, after the '
+                        f'angle cut if one was made)')
     return Windows(np.array(U), np.array(Y), np.array(FM), np.array(EM), np.array(S0, float),
                    np.array(RI), np.array(ST), Ts, L, [r.name for r in runs], smoothed,
                    np.array(SD, float) if smoothed else None)
