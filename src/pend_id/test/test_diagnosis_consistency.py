@@ -154,6 +154,51 @@ def test_too_few_runs_and_the_report_is_json():
     assert rep['model']['gain'] > 0 and set(rep['criteria']) >= {'z', 'lag_tol_s', 'gain_factor'}
 
 
+def mirrored(run):
+    """The cart's position measured from the rail's other end (x -> L - x, +x reversed)."""
+    L = NOMINAL.plant.rail_length
+    return replace(run, x=L - run.x, setpoint=None if run.setpoint is None else L - run.setpoint)
+
+
+@pytest.mark.parametrize('variant, verdict', [
+    ('as_recorded', 'ok'),
+    ('command_negated', 'command_sign'),
+    ('angle_negated', 'angle_sign'),
+    ('x_mirrored', 'position_sign'),
+    ('mirror_image', 'ok'),           # all three signs flipped: the same plant seen in a mirror
+])
+def test_a_data_set_whose_signs_differ_from_the_models_is_named(variant, verdict):
+    """Every run of a data set recorded with another sign convention agrees with every other, so
+    the per-run check alone called the negated-command set consistent (at a spurious lag of
+    -220 ms). Criteria, written before the run: each variant of the four good runs gets its
+    verdict; where the command's sign is off every run is flagged sign_flipped, where only the
+    angle's is none is; with a model the pole coupling's expected sign and size are reported."""
+    change = {'as_recorded': lambda r: r,
+              'command_negated': lambda r: replace(r, u=-r.u),
+              'angle_negated': lambda r: replace(r, theta=-r.theta),
+              'x_mirrored': mirrored,
+              'mirror_image': lambda r: replace(mirrored(r), u=-r.u, theta=-r.theta)}[variant]
+    runs = [change(r) for r in good_runs()]
+    rep = consistency.check_runs(runs, 'utfpr2022')
+    conv = rep['conventions']
+    assert conv['verdict'] == verdict, conv['reason']
+    flagged = consistency.inconsistent(rep)
+    if verdict in ('command_sign', 'position_sign'):
+        assert set(verdicts(rep).values()) == {'sign_flipped'}
+        assert 'the whole data set' in rep['runs'][0]['reasons'][0]
+    else:
+        assert flagged == []
+    assert conv['pole_coef_model'] == pytest.approx(-3.27, abs=0.01)
+    assert np.sign(conv['pole_coef']) == (1 if verdict in ('angle_sign', 'position_sign') else -1)
+
+
+def test_one_negated_run_among_good_ones_leaves_the_conventions_ok():
+    g = good_runs()
+    rep = consistency.check_runs([g[0], flipped(g[1]), g[2], g[3]], 'utfpr2022')
+    assert rep['conventions']['verdict'] == 'ok'
+    assert consistency.inconsistent(rep) == ['good1_flipped']
+
+
 # ------------------------------------------------------------------------------------ real runs
 
 REAL_VERDICTS = {
@@ -170,6 +215,7 @@ def real_report():
 
 
 def test_real_runs_the_command_does_not_explain(real_report):
+    assert real_report['conventions']['verdict'] == 'ok'
     v = verdicts(real_report)
     assert {k: x for k, x in v.items() if x != 'consistent'} == REAL_VERDICTS
     assert len(consistency.inconsistent(real_report, undetermined=False)) == 6

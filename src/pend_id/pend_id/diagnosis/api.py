@@ -37,7 +37,9 @@ def screen_runs(runs, model, exclude_inconsistent=False):
     if exclude_inconsistent and bad:
         kept = [r for r in runs if r.name not in bad]
         if not kept:
-            raise ValueError('every run is inconsistent with the command: nothing left to estimate from')
+            from ..data import DataError
+            raise DataError('every run is inconsistent with the command: nothing left to estimate from'
+                            + (f' ({rep["conventions"]["reason"]})' if rep['conventions']['verdict'] != 'ok' else ''))
         return rep, kept
     return rep, runs
 

@@ -66,6 +66,9 @@ def _print_consistency(res):
     c = res.get('consistency') or {}
     if not c.get('checked'):
         return
+    conv = c.get('conventions') or {}
+    if conv.get('verdict') not in (None, 'ok', 'undetermined'):
+        print(f'conventions: {conv["verdict"]} - {conv["reason"]}')
     bad = c.get('inconsistent') or []
     if not bad:
         print('consistency: the command explains the motion in every run')
@@ -272,8 +275,11 @@ def _run_diagnose(args):
                        exclude_inconsistent=args.exclude_inconsistent, **_kw(args))
     _print_consistency(res)
     _print_timing(res.get('drive_timing') or {})
+    conv = ((res.get('consistency') or {}).get('conventions') or {}).get('verdict')
+    doubt = (f' (doubtful: the data\'s signs differ from the model\'s, conventions {conv} above: fix the '
+             f'recording first)' if conv in ('command_sign', 'angle_sign', 'position_sign') else '')
     print(f'{res["model"]}: ' + (f'missing effect found: {res["best"]}' if res['needed']
-                                 else 'no candidate effect is worth adding'))
+                                 else 'no candidate effect is worth adding') + doubt)
     _print_nominal_first(res, args)
     hint = res.get('below_margin')
     if hint:

@@ -39,6 +39,23 @@ Verdicts (criteria fixed from the physics, not tuned on a list of runs):
   a drive as clear as the consensus runs' (its bound is above their median correlation): too short
   to check. :func:`inconsistent` lists it by default (it was not shown to be driven).
 
+The **conventions** of the whole data set are asked two more questions, so that a recording whose
+signs differ from the model's is named as such rather than fitted (every run would then agree with
+every other, and the consensus above would settle on a spurious lag):
+
+* does the cart accelerate *with* the command at the physical lag? In most runs significantly
+  against it: the command's sign (or the cart's) is opposite the model's (a positive PWM pushes +x);
+* does the pole's angular acceleration answer the cart's acceleration with the model's sign?
+  About the upright ``thetaddot = ... + c xddot`` with ``c = B[3] / B[1] < 0`` of the
+  linearisation (the cart accelerating toward +x tips the top toward -x): ``c`` is regressed per
+  run on ``theta, thetadot, 1`` (:func:`pole_coupling`), the pole's own equation, which holds in
+  closed loop as in open loop. In most runs significantly positive: the angle's sign (or the
+  cart's) is opposite.
+
+Both wrong is the cart's position measured the other way (x mirrored); neither, or all three signs
+flipped (a mirror image of the same plant), is ``ok``. A run whose correlation is not significant
+has no vote (``undetermined`` when none has).
+
 Units: s, m, rad, % PWM; gains in m/s^2 per % PWM (and N per % with a model). Plain numpy/scipy, no
 ROS. ``python -m pend_id.diagnosis.consistency DATA`` prints the table (docs/diagnosis-consistency.md).
 """
@@ -144,6 +161,75 @@ def lag_scan(run, max_lag_s=MAX_LAG_S, smooth_s=SMOOTH_S):
     return {key: np.array(v) for key, v in out.items()}
 
 
+def pole_coupling(run, smooth_s=SMOOTH_S):
+    """The pole's answer to the cart's acceleration in one run: ``thetaddot`` regressed on
+    ``xddot`` given ``theta, thetadot, 1`` (Savitzky-Golay derivatives, as :func:`smoothed`).
+    Returns {``rho`` (partial correlation), ``sd`` (Bartlett), ``coef`` (rad/s^2 per m/s^2, i.e.
+    1/m)}; about the upright the model's is ``B[3] / B[1]`` of its linearisation, negative."""
+    s = smoothed(run, smooth_s)
+    w = _window(run, smooth_s)
+    thdd = savgol_filter(np.asarray(run.theta, float), w, POLYORDER, deriv=2, delta=run.Ts, mode='interp')
+    S = np.column_stack([s['theta'], s['thetadot'], np.ones(len(run.t))])
+    Q, _ = np.linalg.qr(S)
+    a = thdd - Q @ (Q.T @ thdd)
+    b = s['acc'] - Q @ (Q.T @ s['acc'])
+    den = math.sqrt(float(a @ a) * float(b @ b))
+    return {'rho': float(a @ b) / den if den > 0 else 0.0, 'sd': 1.0 / math.sqrt(_n_eff(a, b, 2 * w)),
+            'coef': float(a @ b) / float(b @ b) if float(b @ b) > 0 else 0.0}
+
+
+def conventions(runs, scans, prior_lag_s, terms=None, smooth_s=SMOOTH_S):
+    """The data set's sign conventions against the model's (module docstring): {``verdict`` (one
+    of ``ok``, ``command_sign``, ``angle_sign``, ``position_sign``, ``undetermined``), ``reason``,
+    ``command`` and ``pole`` vote counts {``with``, ``against``, ``no_vote``} and the median
+    partial correlations, ``pole_coef`` (median, 1/m) and ``pole_coef_model`` (or None)}."""
+    Ts = float(runs[0].Ts)
+    cmd = {'with': 0, 'against': 0, 'no_vote': 0}
+    pole = {'with': 0, 'against': 0, 'no_vote': 0}
+    rho_u, rho_p, coefs = [], [], []
+    for r, sc in zip(runs, scans):
+        i = int(np.argmin(np.abs(sc['lags'] * Ts - prior_lag_s)))
+        rho, bound = sc['rho'][i], Z * sc['sd'][i]
+        cmd['with' if rho > bound else 'against' if rho < -bound else 'no_vote'] += 1
+        rho_u.append(float(rho))
+        pc = pole_coupling(r, smooth_s)
+        # the model's sign is negative: "with" the model is a significantly negative coupling
+        pole['with' if pc['rho'] < -Z * pc['sd'] else 'against' if pc['rho'] > Z * pc['sd'] else 'no_vote'] += 1
+        rho_p.append(pc['rho'])
+        coefs.append(pc['coef'])
+    cmd_off = cmd['against'] > cmd['with']
+    pole_off = pole['against'] > pole['with']
+    expected = None
+    if terms and terms.get('pole_coupling') is not None:
+        expected = terms['pole_coupling']
+    out = {'command': dict(cmd, rho_median=_median(rho_u)), 'pole': dict(pole, rho_median=_median(rho_p)),
+           'pole_coef': _median(coefs), 'pole_coef_model': expected}
+    n = len(runs)
+    said_u = (f'in {cmd["against"]} of {n} runs the cart accelerates against the command at lag '
+              f'{prior_lag_s * 1e3:+.0f} ms (median partial correlation {_median(rho_u):+.2f})')
+    said_p = (f'in {pole["against"]} of {n} runs the pole tips toward the side the cart accelerates to '
+              f'(thetaddot per xddot {_median(coefs):+.2f} 1/m'
+              + (f', the model {expected:+.2f}' if expected is not None else ', the model\'s is negative') + ')')
+    if cmd['with'] + cmd['against'] == 0 and pole['with'] + pole['against'] == 0:
+        out.update(verdict='undetermined', reason='no run shows the drive or the pole coupling significantly')
+    elif cmd_off and pole_off:
+        out.update(verdict='position_sign', reason=(
+            f'{said_u}, and {said_p}: the cart position is measured the other way (x mirrored: from the '
+            f'rail\'s other end or +x reversed); the model\'s x is from the left end, +x toward where a '
+            f'positive PWM pushes, theta positive with the top toward +x'))
+    elif cmd_off:
+        out.update(verdict='command_sign', reason=(
+            f'{said_u}: the command\'s sign is opposite the model\'s (a positive PWM pushes +x): the motor '
+            f'wired reversed or the command logged negated; flip pwm_pct in the recording'))
+    elif pole_off:
+        out.update(verdict='angle_sign', reason=(
+            f'{said_p}: the pole angle\'s sign is opposite the model\'s (theta positive with the top '
+            f'toward +x); flip theta in the recording'))
+    else:
+        out.update(verdict='ok', reason='the command pushes the cart and the cart tips the pole with the model\'s signs')
+    return out
+
+
 def _median(values):
     return float(np.median(values)) if len(values) else float('nan')
 
@@ -163,7 +249,8 @@ def _model_terms(model):
     delay = model.effect('input_delay')
     terms = {'gain': float(B[1, 0]), 'xdot': float(A[1, 1]), 'theta': float(A[1, 2]),
              'thetadot': float(A[1, 3]), 'newton_per_pct': float(model.actuator.gain),
-             'acc_per_newton': float(B[1, 0] / model.actuator.gain) if model.actuator.gain > 0 else None}
+             'acc_per_newton': float(B[1, 0] / model.actuator.gain) if model.actuator.gain > 0 else None,
+             'pole_coupling': float(B[3, 0] / B[1, 0]) if B[1, 0] else None}
     return terms, float(delay['delay']) if delay else 0.0
 
 
@@ -194,10 +281,21 @@ def check_runs(runs, model=None, *, max_lag_s=MAX_LAG_S, smooth_s=SMOOTH_S):
     gain_c = _median(gains)
     rho_c = _median(rhos) if rhos else RHO_TYPICAL
     out_runs = [_judge(r, sc, lag_c, gain_c, rho_c, terms) for r, sc in zip(runs, scans)]
+    conv = conventions(runs, scans, prior_lag_s, terms, smooth_s)
+    if conv['verdict'] in ('command_sign', 'position_sign'):
+        # against the model, not against each other: every run driven against the command is flipped
+        for r, sc, o in zip(runs, scans, out_runs):
+            i = int(np.argmin(np.abs(sc['lags'] * Ts - prior_lag_s)))
+            if sc['rho'][i] < -Z * sc['sd'][i]:
+                o['verdict'] = 'sign_flipped'
+                o['reasons'] = [f'the cart accelerates against the recorded command (partial correlation '
+                                f'{sc["rho"][i]:+.2f} at lag {sc["lags"][i] * Ts * 1e3:+.0f} ms); a positive PWM '
+                                f'pushes +x; the whole data set: {conv["reason"]}'] + o['reasons'][1:]
     return {'consensus': {'lag_s': lag_c, 'gain': gain_c, 'gain_mad': _mad(gains), 'n_runs': len(gains),
                           'rho': rho_c,
                           'lag_prior_s': prior_lag_s},
             'model': terms,
+            'conventions': conv,
             'criteria': {'smooth_s': smooth_s, 'max_lag_s': max_lag_s, 'z': Z, 'lag_tol_s': LAG_TOL_S,
                          'gain_factor': GAIN_FACTOR, 'better_factor': BETTER_FACTOR,
                          'rho_typical': RHO_TYPICAL},
@@ -293,6 +391,9 @@ def table(report):
                      f'{e["rho_best"]:+6.2f} {e["best_lag_s"] * 1e3:+7.0f}  {r["verdict"]}')
     bad = inconsistent(report)
     lines.append(f'{len(report["runs"]) - len(bad)} consistent, {len(bad)} not: {", ".join(bad) or "-"}')
+    conv = report.get('conventions')
+    if conv:
+        lines.append(f'conventions: {conv["verdict"]} - {conv["reason"]}')
     return '\n'.join(lines)
 
 
