@@ -118,10 +118,10 @@ def parse_orders(args, with_nc):
 
 def load_data(args):
     """Runs of ``args.data``, cut, as (runs, experiments data for the estimators)."""
-    from .data import THESIS_ANGLE_LIMIT_PCT, load_runs, select, timing_notes
+    from .data import THESIS_ANGLE_LIMIT_PCT, load_runs, select, loading_notes
     runs = load_runs(args.data, kind=args.kind)
-    for note in timing_notes(runs):
-        print(f'pend-id: timing of {note}', file=sys.stderr)
+    for note in loading_notes(runs):
+        print(f'pend-id: loading {note}', file=sys.stderr)
     limit = THESIS_ANGLE_LIMIT_PCT if args.angle_limit is None else args.angle_limit
     if limit > 0:
         runs = select(runs, limit)

@@ -96,7 +96,7 @@ def test_csv_with_a_loggers_real_timing_is_put_on_its_grid(tmp_path):
     """What a PC logging a firmware's serial lines writes: integer ``millis()`` stamps stepping 9-11 ms
     around a 10 ms period that runs 300 ppm slow, two lost lines (filled: positions interpolated,
     the command held from the row before) and one line written twice (dropped). One run on the
-    fitted grid, every sample where it belongs; the ``timing`` note says what was repaired."""
+    fitted grid, every sample where it belongs; the ``loading`` note says what was repaired."""
     rng = np.random.default_rng(3)
     n = 400
     stamps = np.rint(np.arange(n) * 10.003 + rng.uniform(-1.4, 1.4, n)).astype(int)
@@ -113,7 +113,7 @@ def test_csv_with_a_loggers_real_timing_is_put_on_its_grid(tmp_path):
     held[[57, 58, 301]] = held[[56, 56, 300]]                      # the row before holds its command
     assert run.u == pytest.approx(held)
     for words in ('uniform grid of Ts = 0.0100', '3 lost sample(s) filled', '1 duplicated row(s) dropped'):
-        assert words in run.timing
+        assert words in run.loading
 
 
 def test_csv_split_at_a_long_gap_and_an_arm_log_too(tmp_path):
@@ -123,13 +123,13 @@ def test_csv_split_at_a_long_gap_and_an_arm_log_too(tmp_path):
     rows = [(10 * k, 1.0, 50.0, 0.0) for k in range(60) if not 20 <= k < 25]
     runs = load_runs(write_csv(tmp_path / 'cart.csv', rows))
     assert [r.name for r in runs] == ['cart#1', 'cart#2'] and [len(r) for r in runs] == [20, 35]
-    assert runs[1].t[0] == 0.0 and 'split at 1 gap(s)' in runs[0].timing
+    assert runs[1].t[0] == 0.0 and 'split at 1 gap(s)' in runs[0].loading
     arm = [(10 * k, 2.0, 0.1 * k) for k in range(60) if not 30 <= k < 34]
     runs = load_runs(write_csv(tmp_path / 'arm.csv', arm, 't_ms,voltage_v,theta_deg'))
     assert [r.name for r in runs] == ['arm#1', 'arm#2'] and {r.plant for r in runs} == {'arm'}
     assert runs[1].theta[0] == pytest.approx(math.radians(3.4))
     (run,) = load_runs(write_csv(tmp_path / 'plain.csv', good_rows()))
-    assert run.timing == '' and run.t[-1] == pytest.approx(0.19)
+    assert run.loading == '' and run.t[-1] == pytest.approx(0.19)
 
 
 def test_select_cuts_at_first_excursion():
@@ -164,7 +164,7 @@ TS = get_typestore(Stores.ROS2_JAZZY)
 
 
 def write_bag(path, storage, n=30, topics=('joint_states', '/pwm_cmd', 'setpoint'), with_messages=True,
-              skip=(), jitter_at=None, stamps=None):
+              skip=(), jitter_at=None, stamps=None, joints=('pole', 'cart')):
     JointState = TS.types['sensor_msgs/msg/JointState']
     Header = TS.types['std_msgs/msg/Header']
     Time = TS.types['builtin_interfaces/msg/Time']
@@ -174,13 +174,13 @@ def write_bag(path, storage, n=30, topics=('joint_states', '/pwm_cmd', 'setpoint
         conns = {}
         for topic in topics:
             typ = JointState.__msgtype__ if 'joint' in topic else Float64.__msgtype__
-            conns[topic.lstrip('/')] = w.add_connection(topic, typ, typestore=TS)
+            conns[topic.rsplit('/', 1)[-1]] = w.add_connection(topic, typ, typestore=TS)
         if not with_messages:
             return
         for k in range(n):
             stamp = t0 + (stamps[k] if stamps else k * 10_000_000) + (3_000_000 if k == jitter_at else 0)
             if 'joint_states' in conns and k not in skip:
-                msg = JointState(Header(Time(stamp // 10**9, stamp % 10**9), 'base'), ['pole', 'cart'],
+                msg = JointState(Header(Time(stamp // 10**9, stamp % 10**9), 'base'), list(joints),
                                  np.array([0.01 * k, 0.3 + 0.001 * k]), np.array([1.0, 0.1]), np.array([]))
                 w.write(conns['joint_states'], stamp + 100_000, TS.serialize_cdr(msg, JointState.__msgtype__))
             if 'pwm_cmd' in conns:     # the reply to state k, 2 ms after it
@@ -203,6 +203,28 @@ def test_bag_both_storages(tmp_path, storage, ext):
         assert run.u == pytest.approx(np.arange(30.0))      # command k answers state k
         assert run.setpoint == pytest.approx(0.1 * 10 * (np.arange(30) // 10))
         assert run.t[0] == 0.0
+
+
+def test_bag_of_another_simulator_under_a_namespace_with_its_own_joint_names(tmp_path):
+    """A cart-pole model of another simulator recorded under a namespace: /cartpole/joint_states
+    with joints 'pendulum_joint' and 'slider_to_cart', /cartpole/pwm_cmd. The same run as with
+    this project's names, the mapping in the run's ``loading`` note; two plants in one bag, or a
+    joint two names could be, are errors naming them."""
+    write_bag(tmp_path / 'plain', StoragePlugin.MCAP)
+    (plain,) = load_runs(tmp_path / 'plain')
+    write_bag(tmp_path / 'other', StoragePlugin.MCAP, joints=('pendulum_joint', 'slider_to_cart'),
+              topics=('/cartpole/joint_states', '/cartpole/pwm_cmd', '/cartpole/setpoint'))
+    (run,) = load_runs(tmp_path / 'other')
+    for name in ('t', 'u', 'x', 'theta', 'setpoint'):
+        assert getattr(run, name) == pytest.approx(getattr(plain, name))
+    assert 'topics /cartpole/joint_states, /cartpole/pwm_cmd, /cartpole/setpoint' in run.loading
+    assert "joints 'slider_to_cart' as cart, 'pendulum_joint' as pole" in run.loading
+    write_bag(tmp_path / 'two', StoragePlugin.MCAP, topics=('/a/joint_states', '/b/joint_states', '/a/pwm_cmd'))
+    with pytest.raises(DataError, match='several topics named joint_states: /a/joint_states, /b/joint_states'):
+        load_runs(tmp_path / 'two')
+    write_bag(tmp_path / 'amb', StoragePlugin.MCAP, joints=('pole', 'cart_left', 'cart_right'))
+    with pytest.raises(DataError, match="without joint 'cart'"):
+        load_runs(tmp_path / 'amb')
 
 
 def test_folder_of_bags(tmp_path):

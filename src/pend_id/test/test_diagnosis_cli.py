@@ -88,7 +88,7 @@ def test_compare_on_a_loggers_real_timing_says_what_it_repaired(data_dir, tmp_pa
     _compare_fit(messy, tmp_path / 'm.json')
     err = capsys.readouterr().err
     for name in sorted(p.name for p in messy.glob('*.csv')):
-        assert f'pend-id: timing of {messy / name}: put on a uniform grid of Ts = ' in err
+        assert f'pend-id: loading {messy / name}: put on a uniform grid of Ts = ' in err
     assert '2 lost sample(s) filled, split at 1 gap(s)' in err and '1 duplicated row(s) dropped' in err
 
 

@@ -101,9 +101,9 @@ class Run:
     Ts: float
     source: str
     plant: str = 'cartpole'
-    timing: str = ''
-    """What loading repaired in the recording's timing, in words ('' when nothing): lost samples
-    filled, gaps split at, duplicated rows dropped, stamps put onto a fitted grid."""
+    loading: str = ''
+    """What loading repaired or mapped, in words ('' when nothing): stamps put onto a fitted grid,
+    lost samples filled, gaps split at, duplicated rows dropped, topics or joints found by name."""
 
     def __len__(self):
         return len(self.t)
@@ -176,12 +176,13 @@ def common_sample_time(runs):
     return Ts
 
 
-def timing_notes(runs):
-    """One line per recording whose timing loading repaired (``Run.timing``), for a tool to print."""
+def loading_notes(runs):
+    """One line per recording whose loading repaired or mapped something (``Run.loading``), for a
+    tool to print."""
     seen = {}
     for run in runs:
-        if run.timing and run.source not in seen:
-            seen[run.source] = f'{run.source}: {run.timing}'
+        if run.loading and run.source not in seen:
+            seen[run.source] = f'{run.source}: {run.loading}'
     return list(seen.values())
 
 
@@ -287,7 +288,7 @@ def _csv_runs(path, t, *, u, x, theta, setpoint, plant='cartpole'):
     rule the bags follow (:func:`_grid`): positions are interpolated across up to ``MAX_FILL`` lost
     samples, the command and set-point held from the row before, a longer gap splits the file into
     runs ``name#1``, ``name#2``, ... A row repeated verbatim (time and every value) is a logger's
-    duplicate and is dropped. What was repaired is the runs' ``timing`` note."""
+    duplicate and is dropped. What was repaired is the runs' ``loading`` note."""
     _check_samples(path, t)
     signals = {'u': u, 'x': x, 'theta': theta, 'setpoint': setpoint}
     given = {k: v for k, v in signals.items() if v is not None}
@@ -300,7 +301,7 @@ def _csv_runs(path, t, *, u, x, theta, setpoint, plant='cartpole'):
     if Ts > 0 and np.all(np.abs(dt - Ts) <= TIME_TOL * Ts):
         signals.update(given)
         return [Run(name=path.stem, t=t - t[0], Ts=Ts, source=str(path), plant=plant,
-                    timing='; '.join(notes), **signals)]
+                    loading='; '.join(notes), **signals)]
     slots, grid_s, Ts = _grid(path, t)
     n = int(slots[-1]) + 1
     idx = np.arange(n)
@@ -397,8 +398,32 @@ def _grid(path, t):
     return slots, a + b * np.arange(slots[-1] + 1), float(b)
 
 
-def _topic(conns, name):
-    return [c for c in conns if c.topic.lstrip('/') == name]
+def _topic(conns, name, path=''):
+    """The connections of topic ``name``: ``/name`` itself, or else the one topic whose last name
+    is ``name`` (a plant recorded under a namespace, ``/cartpole/joint_states``); two such topics
+    (two plants in one bag) are an error naming them."""
+    exact = [c for c in conns if c.topic.lstrip('/') == name]
+    if exact:
+        return exact
+    spaced = [c for c in conns if c.topic.rsplit('/', 1)[-1] == name]
+    if len({c.topic for c in spaced}) > 1:
+        raise DataError(f'{path}: several topics named {name}: {", ".join(sorted({c.topic for c in spaced}))} '
+                        f'(one plant per bag; or record without the others)')
+    return spaced
+
+
+JOINT_NAMES = {'cart': ('cart', 'slider', 'rail'), 'pole': ('pole', 'pendulum'), 'arm': ('arm',)}
+"""What a joint may be called besides its own name, as a part of the name (case-insensitive):
+``cart_joint``, ``slider_to_cart``, ``pendulum_joint`` (other simulators' cart-pole models)."""
+
+
+def _joint_index(names, joint):
+    """Index of ``joint`` in a JointState's ``names``: the name itself, or else the one name that
+    contains one of its :data:`JOINT_NAMES` (None when no name or several do)."""
+    if joint in names:
+        return names.index(joint)
+    hits = [i for i, n in enumerate(names) if any(w in n.lower() for w in JOINT_NAMES[joint])]
+    return hits[0] if len(hits) == 1 else None
 
 
 def _load_bag(path):
@@ -414,21 +439,22 @@ def _load_bag(path):
         conns = reader.connections
         if not conns or sum(c.msgcount for c in conns) == 0:
             raise DataError(f'{path}: empty bag (no messages)')
-        arm = bool(_topic(conns, 'voltage_cmd')) and not _topic(conns, 'pwm_cmd')
+        arm = bool(_topic(conns, 'voltage_cmd', path)) and not _topic(conns, 'pwm_cmd', path)
         cmd, applied_topic = ('voltage_cmd', 'voltage_applied') if arm else ('pwm_cmd', 'pwm_applied')
         joints = ('arm',) if arm else ('cart', 'pole')
         for topic in ('joint_states', cmd):
-            if not _topic(conns, topic):
+            if not _topic(conns, topic, path):
                 have = ', '.join(sorted({c.topic for c in conns}))
                 raise DataError(f'{path}: missing topic {topic} (bag has: {have})')
-        states, pwm, sp, applied, stamped = [], [], [], [], []
-        wanted = (_topic(conns, 'joint_states') + _topic(conns, cmd) + _topic(conns, 'setpoint')
-                  + _topic(conns, applied_topic) + _topic(conns, applied_topic + '_stamped'))
+        states, pwm, sp, applied, stamped, found = [], [], [], [], [], {}
+        wanted = (_topic(conns, 'joint_states', path) + _topic(conns, cmd, path) + _topic(conns, 'setpoint', path)
+                  + _topic(conns, applied_topic, path) + _topic(conns, applied_topic + '_stamped', path))
+        spaced = sorted({c.topic for c in wanted if c.topic.lstrip('/') != c.topic.rsplit('/', 1)[-1]})
         for conn, stamp, raw in reader.messages(connections=wanted):
             msg = reader.deserialize(raw, conn.msgtype)
-            topic = conn.topic.lstrip('/')
+            topic = conn.topic.rsplit('/', 1)[-1]
             if topic == 'joint_states':
-                states.append(_joint_sample(path, msg, stamp, joints))
+                states.append(_joint_sample(path, msg, stamp, joints, found))
             elif topic == cmd:
                 pwm.append((stamp, float(msg.data)))
             elif topic == applied_topic:
@@ -488,9 +514,14 @@ def _load_bag(path):
             bounds[-1] = (a, max(a + 1, min(b, int(paired.max()) + 1)))
     setpoint = _hold(path, 'setpoint', sp, ends) if sp else None
     name = path.stem if path.is_file() else path.name
+    notes = [_timing_note(t, slots, grid_s, Ts0, bounds, quiet=True)]
+    if spaced:
+        notes.append(f'topics {", ".join(spaced)}')
+    if found:
+        notes.append('joints ' + ', '.join(f'{n!r} as {j}' for j, n in found.items()))
     return _split(path, name, bounds, Ts0, {'u': u, 'x': None if arm else x, 'theta': theta,
                                             'setpoint': setpoint}, 'arm' if arm else 'cartpole',
-                  _timing_note(t, slots, grid_s, Ts0, bounds, quiet=True))
+                  '; '.join(n for n in notes if n))
 
 
 def _segments(slots):
@@ -523,7 +554,7 @@ def _timing_note(t, slots, grid_s, Ts, bounds, quiet=False):
     return ', '.join(words)
 
 
-def _split(path, name, bounds, Ts, signals, plant, timing):
+def _split(path, name, bounds, Ts, signals, plant, loading):
     """One Run per segment of the grid's ``bounds`` (a scrap under ``MIN_SAMPLES`` between two gaps
     is left out); positions across the short gaps are already filled in ``signals``."""
     runs = []
@@ -533,26 +564,32 @@ def _split(path, name, bounds, Ts, signals, plant, timing):
             continue                     # a scrap between two gaps
         runs.append(Run(name=f'{name}#{k + 1}' if split else name, t=np.arange(b - a) * Ts,
                         **{k_: (None if v is None else v[a:b]) for k_, v in signals.items()},
-                        Ts=Ts, source=str(path), plant=plant, timing=timing))
+                        Ts=Ts, source=str(path), plant=plant, loading=loading))
     if not runs:
         raise DataError(f'{path}: too few samples between the gaps of the recording '
                         f'({len(bounds) - 1} gaps, no stretch of {MIN_SAMPLES} uniform samples)')
     return runs
 
 
-def _joint_sample(path, msg, recv_stamp, joints=('cart', 'pole')):
-    """(stamp ns, cart position, angle, receive stamp ns); an arm's has no cart (NaN)."""
+def _joint_sample(path, msg, recv_stamp, joints=('cart', 'pole'), found=None):
+    """(stamp ns, cart position, angle, receive stamp ns); an arm's has no cart (NaN). ``found``
+    (a dict) collects the joint names used where they are not the joints' own."""
     names = list(msg.name)
+    idx = []
     for joint in joints:
-        if joint not in names:
-            raise DataError(f'{path}: joint_states without joint {joint!r} (names {names})')
+        i = _joint_index(names, joint)
+        if i is None:
+            raise DataError(f'{path}: joint_states without joint {joint!r} (names {names}: none, or more '
+                            f'than one, contains {" or ".join(JOINT_NAMES[joint])})')
+        if found is not None and names[i] != joint:
+            found[joint] = names[i]
+        idx.append(i)
     stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
     if stamp == 0:
         stamp = recv_stamp
     if joints == ('arm',):
-        return (stamp, math.nan, float(msg.position[names.index('arm')]), recv_stamp)
-    return (stamp, float(msg.position[names.index('cart')]), float(msg.position[names.index('pole')]),
-            recv_stamp)
+        return (stamp, math.nan, float(msg.position[idx[0]]), recv_stamp)
+    return (stamp, float(msg.position[idx[0]]), float(msg.position[idx[1]]), recv_stamp)
 
 
 def _applied(u, recv_ns, applied):

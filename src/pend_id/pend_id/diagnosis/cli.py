@@ -91,10 +91,10 @@ def _print_blackbox(bb):
 
 
 def _runs(args):
-    from ..data import THESIS_ANGLE_LIMIT_PCT, load_runs, select, timing_notes
+    from ..data import THESIS_ANGLE_LIMIT_PCT, load_runs, select, loading_notes
     runs = load_runs(args.data, kind=args.kind)
-    for note in timing_notes(runs):
-        print(f'pend-id: timing of {note}', file=sys.stderr)
+    for note in loading_notes(runs):
+        print(f'pend-id: loading {note}', file=sys.stderr)
     limit = THESIS_ANGLE_LIMIT_PCT if args.angle_limit is None else args.angle_limit
     if limit > 0:
         runs = select(runs, limit)
