@@ -46,10 +46,10 @@ every other, and the consensus above would settle on a spurious lag):
 * does the cart accelerate *with* the command at the physical lag? In most runs significantly
   against it: the command's sign (or the cart's) is opposite the model's (a positive PWM pushes +x);
 * does the pole's angular acceleration answer the cart's acceleration with the model's sign?
-  About the upright ``thetaddot = ... + c xddot`` with ``c = B[3] / B[1] < 0`` of the
-  linearisation (the cart accelerating toward +x tips the top toward -x): ``c`` is regressed per
-  run on ``theta, thetadot, 1`` (:func:`pole_coupling`), the pole's own equation, which holds in
-  closed loop as in open loop. In most runs significantly positive: the angle's sign (or the
+  The pole's own equation is ``thetaddot = ... + c cos(theta) xddot`` with ``c = B[3] / B[1] < 0``
+  of the linearisation (upright, the cart accelerating toward +x tips the top toward -x): ``c`` is
+  regressed per run on ``sin(theta), thetadot, 1`` (:func:`pole_coupling`); the equation holds in
+  closed loop as in open loop, upright or hanging. In most runs significantly positive: the angle's sign (or the
   cart's) is opposite.
 
 Both wrong is the cart's position measured the other way (x mirrored); neither, or all three signs
@@ -163,16 +163,20 @@ def lag_scan(run, max_lag_s=MAX_LAG_S, smooth_s=SMOOTH_S):
 
 def pole_coupling(run, smooth_s=SMOOTH_S):
     """The pole's answer to the cart's acceleration in one run: ``thetaddot`` regressed on
-    ``xddot`` given ``theta, thetadot, 1`` (Savitzky-Golay derivatives, as :func:`smoothed`).
+    ``cos(theta) xddot`` given ``sin(theta), thetadot, 1`` (Savitzky-Golay derivatives, as
+    :func:`smoothed`), the pole's own equation at any angle (a free swing of the hanging pole too).
     Returns {``rho`` (partial correlation), ``sd`` (Bartlett), ``coef`` (rad/s^2 per m/s^2, i.e.
     1/m)}; about the upright the model's is ``B[3] / B[1]`` of its linearisation, negative."""
     s = smoothed(run, smooth_s)
     w = _window(run, smooth_s)
     thdd = savgol_filter(np.asarray(run.theta, float), w, POLYORDER, deriv=2, delta=run.Ts, mode='interp')
-    S = np.column_stack([s['theta'], s['thetadot'], np.ones(len(run.t))])
+    # the pole's equation at any angle: J thetaddot = m g l sin(theta) - m l cos(theta) xddot - ...,
+    # so the coupling's regressor is cos(theta) xddot (a hanging pole answers the other way round)
+    S = np.column_stack([np.sin(s['theta']), s['thetadot'], np.ones(len(run.t))])
     Q, _ = np.linalg.qr(S)
     a = thdd - Q @ (Q.T @ thdd)
-    b = s['acc'] - Q @ (Q.T @ s['acc'])
+    acc = np.cos(s['theta']) * s['acc']
+    b = acc - Q @ (Q.T @ acc)
     den = math.sqrt(float(a @ a) * float(b @ b))
     return {'rho': float(a @ b) / den if den > 0 else 0.0, 'sd': 1.0 / math.sqrt(_n_eff(a, b, 2 * w)),
             'coef': float(a @ b) / float(b @ b) if float(b @ b) > 0 else 0.0}
