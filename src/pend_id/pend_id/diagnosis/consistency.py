@@ -49,8 +49,8 @@ every other, and the consensus above would settle on a spurious lag):
   The pole's own equation is ``thetaddot = ... + c cos(theta) xddot`` with ``c = B[3] / B[1] < 0``
   of the linearisation (upright, the cart accelerating toward +x tips the top toward -x): ``c`` is
   regressed per run on ``sin(theta), thetadot, 1`` (:func:`pole_coupling`); the equation holds in
-  closed loop as in open loop, upright or hanging. In most runs significantly positive: the angle's sign (or the
-  cart's) is opposite.
+  closed loop as in open loop, upright or hanging. In most runs significantly positive: the
+  angle's sign (or the cart's) is opposite.
 
 Both wrong is the cart's position measured the other way (x mirrored); neither, or all three signs
 flipped (a mirror image of the same plant), is ``ok``. A run whose correlation is not significant
@@ -203,9 +203,7 @@ def conventions(runs, scans, prior_lag_s, terms=None, smooth_s=SMOOTH_S):
         coefs.append(pc['coef'])
     cmd_off = cmd['against'] > cmd['with']
     pole_off = pole['against'] > pole['with']
-    expected = None
-    if terms and terms.get('pole_coupling') is not None:
-        expected = terms['pole_coupling']
+    expected = terms.get('pole_coupling') if terms else None
     out = {'command': dict(cmd, rho_median=_median(rho_u)), 'pole': dict(pole, rho_median=_median(rho_p)),
            'pole_coef': _median(coefs), 'pole_coef_model': expected}
     n = len(runs)
