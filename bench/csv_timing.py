@@ -5,9 +5,10 @@ friction, 10 s each, seed 30) are written as thesis CSV files, then rewritten as
 would write them, one flaw at a time and all together: integer-ms stamps jittering by up to 1.4 ms,
 two lost lines per file, a line written twice, six lines lost in a row in the second file. Each
 variant is loaded (``pend_id.data.load_runs``: put on the fitted grid, short gaps filled, long ones
-split, duplicates dropped) and scored with the nominal model at 0.25 s, as ``compare`` does; the
-last rows put back the true command (or the true states) at the lost lines to show which part of a
-lost line the score feels.
+split, duplicates dropped; the prediction windows that need a lost line's command left out) and
+scored with the nominal model at 0.25 s, as ``compare`` does; the last row scores the clean files
+without the windows the two lost lines cost, to show that what changes is which windows are
+scored, not what the repair put in.
 
 ``--diagnose FOLDER`` also rewrites a folder of CSV runs made elsewhere (another engine:
 ``python -c "import labsim.realise as r; r.realise('cart_coulomb', 7, 'out/coulomb7', 'hybrid')"``)
@@ -89,15 +90,14 @@ def main():
         rows = [('clean files', base)]
         variants = {'stamps jitter +-1.4 ms': dict(jitter=True, lost=False, gap=False, dup=False),
                     'a line written twice': dict(jitter=False, lost=False, gap=False, dup=True),
-                    'two lost lines (filled)': dict(jitter=False, lost=True, gap=False, dup=False),
+                    'two lost lines (their windows left out)': dict(jitter=False, lost=True, gap=False, dup=False),
                     'six lines lost in a row (split)': dict(jitter=False, lost=False, gap=True, dup=False),
                     'all of them': dict(jitter=True, lost=True, gap=True, dup=True)}
         for name, kw in variants.items():
             rows.append((name, score(load_runs(write_messy(clean, tmp / name.replace(' ', '_'), **kw)))))
-        filled, truth = load_runs(tmp / 'two_lost_lines_(filled)'), load_runs(clean)
-        for name, fix in (('  ... with the true command put back', lambda r, c: {'u': _put(r.u, c.u)}),
-                          ('  ... with the true states put back', lambda r, c: {'x': c.x, 'theta': c.theta})):
-            rows.append((name, score([dataclasses.replace(r, **fix(r, c)) for r, c in zip(filled, truth)])))
+        filled, truth = load_runs(tmp / 'two_lost_lines_(their_windows_left_out)'), load_runs(clean)
+        rows.append(('  the clean files without those windows',
+                     score([dataclasses.replace(c, u_lost=r.u_lost) for r, c in zip(filled, truth)])))
     print(f'{"variant":40s} {"x fit %":>9s} {"theta fit %":>12s} {"dx":>7s} {"dtheta":>7s}')
     for name, fit in rows:
         print(f'{name:40s} {fit["x"]:9.3f} {fit["theta"]:12.3f} {fit["x"] - base["x"]:+7.3f} '
@@ -107,12 +107,6 @@ def main():
             messy = write_messy(Path(args.diagnose), Path(tmp) / 'messy', jitter=True, lost=True, gap=True, dup=True)
             print(f'diagnose {args.diagnose}: {diagnosis(load_runs(args.diagnose))}')
             print(f'diagnose it rewritten with every flaw: {diagnosis(load_runs(messy))}')
-
-
-def _put(u, true_u):
-    u = u.copy()
-    u[list(LOST)] = true_u[list(LOST)]
-    return u
 
 
 if __name__ == '__main__':

@@ -112,6 +112,7 @@ def test_csv_with_a_loggers_real_timing_is_put_on_its_grid(tmp_path):
     held = np.array([float(k % 7) for k in range(n)])
     held[[57, 58, 301]] = held[[56, 56, 300]]                      # the row before holds its command
     assert run.u == pytest.approx(held)
+    assert list(np.flatnonzero(run.u_lost)) == [57, 58, 301]        # not what drove the plant there
     for words in ('uniform grid of Ts = 0.0100', '3 lost sample(s) filled', '1 duplicated row(s) dropped'):
         assert words in run.loading
 

@@ -93,15 +93,38 @@ def test_compare_on_a_loggers_real_timing_says_what_it_repaired(data_dir, tmp_pa
 
 
 @pytest.mark.xfail(strict=True, reason='criterion written before the first run, which missed it: theta fit '
-                   '-104.1 vs -102.2 % on the clean files (x 77.72 vs 77.72 %). Alone, the jitter moves it '
-                   '0.006 point, the duplicate 0, the two lost lines 0.9 (a lost line loses its command, '
-                   'held from the row before; with the true command 0.01), the six-line gap 1.0 (the '
-                   "windows it cuts away). Known failure, in docs/identification.md 'Real timing'")
+                   '-104.1 vs -102.2 % on the clean files with the lost lines\' commands held; with the '
+                   'windows that need them left out, -107.0 vs -102.2 % (x 77.54 vs 77.72 %). What moves it '
+                   'is which windows are scored, not what the repair put in '
+                   '(test_a_repaired_log_scores_as_the_clean_files_on_the_same_windows; bench/csv_timing.py). '
+                   "Known failure, in docs/identification.md 'Real timing'")
 def test_compare_on_a_loggers_real_timing_scores_as_the_clean_files(data_dir, tmp_path):
     """The model scored on the messy log within 1 point of the clean files, x and theta."""
     clean = _compare_fit(data_dir, tmp_path / 'c.json')
     repaired = _compare_fit(_messy_copy(data_dir, tmp_path / 'messy'), tmp_path / 'm.json')
     assert abs(clean['x'] - repaired['x']) < 1.0 and abs(clean['theta'] - repaired['theta']) < 1.0, (clean, repaired)
+
+
+def test_a_repaired_log_scores_as_the_clean_files_on_the_same_windows(data_dir, tmp_path):
+    """Two lost lines in each file (their commands lost with them): the windows that need those
+    commands are left out, and nothing the repair put in is scored. Criterion written before the
+    run: the clean files scored without the same windows give the repaired log's fit to 0.01 point."""
+    import dataclasses
+
+    from pend_id.diagnosis import api
+    folder = tmp_path / 'lost'
+    folder.mkdir()
+    for f in sorted(data_dir.glob('*.csv')):
+        lines = f.read_text().splitlines()
+        folder.joinpath(f.name).write_text('\n'.join(ln for j, ln in enumerate(lines) if j - 1 not in (150, 420)) + '\n')
+    repaired = load_runs(folder)
+    assert all(r.u_lost is not None and r.u_lost.sum() == 2 and 'lost sample(s) filled' in r.loading for r in repaired)
+    clean = [dataclasses.replace(c, u_lost=r.u_lost) for r, c in zip(repaired, load_runs(data_dir))]
+    a = api.compare(repaired, 'utfpr2022', blackbox=False)['fit_pct']
+    b = api.compare(clean, 'utfpr2022', blackbox=False)['fit_pct']
+    assert abs(a['x'] - b['x']) < 0.01 and abs(a['theta'] - b['theta']) < 0.01, (a, b)
+    full = api.compare(load_runs(data_dir), 'utfpr2022', blackbox=False)['fit_pct']
+    assert full != b                   # the windows were left out: the score is over fewer of them
 
 
 def test_compare_with_the_previous_releases_origins(data_dir, tmp_path, capsys):

@@ -104,6 +104,10 @@ class Run:
     loading: str = ''
     """What loading repaired or mapped, in words ('' when nothing): stamps put onto a fitted grid,
     lost samples filled, gaps split at, duplicated rows dropped, topics or joints found by name."""
+    u_lost: np.ndarray | None = None
+    """Bool per sample, True where the command is not in the recording (a lost CSV line: held from
+    the row before, so not what drove the plant); None when every command is recorded. Prediction
+    windows that need such a command are left out (:func:`pend_id.diagnosis.prediction.make_windows`)."""
 
     def __len__(self):
         return len(self.t)
@@ -119,9 +123,17 @@ class Run:
 
     def head(self, n):
         """The first ``n`` samples of the run, as a new Run."""
-        sp = None if self.setpoint is None else self.setpoint[:n]
-        x = None if self.x is None else self.x[:n]
-        return replace(self, t=self.t[:n], u=self.u[:n], x=x, theta=self.theta[:n], setpoint=sp)
+        return self.segment(0, n, name=self.name, rebase=False)
+
+    def segment(self, a, b, *, name=None, rebase=True):
+        """Samples ``a`` to ``b`` as a new Run (named ``name[a:b]`` by default; its time from 0
+        unless ``rebase`` is False)."""
+        def cut(v):
+            return None if v is None else v[a:b]
+        t = self.t[a:b]
+        return replace(self, name=f'{self.name}[{a}:{b}]' if name is None else name,
+                       t=t - t[0] if rebase and len(t) else t, u=self.u[a:b], x=cut(self.x),
+                       theta=self.theta[a:b], setpoint=cut(self.setpoint), u_lost=cut(self.u_lost))
 
 
 def load_runs(path, *, kind=None) -> list[Run]:
@@ -307,10 +319,12 @@ def _csv_runs(path, t, *, u, x, theta, setpoint, plant='cartpole'):
     idx = np.arange(n)
     held = np.searchsorted(slots, idx, side='right') - 1        # the row in force at each slot
     full = {k: (np.interp(idx, slots, v) if k in ('x', 'theta') else v[held]) for k, v in given.items()}
+    lost = np.ones(n, bool)
+    lost[slots] = False
     bounds = _segments(slots)
     notes.insert(0, _timing_note(t, slots, grid_s, Ts, bounds))
-    runs = _split(path, path.stem, bounds, Ts, {**signals, **full}, plant, '; '.join(notes))
-    return runs
+    return _split(path, path.stem, bounds, Ts, {**signals, **full, 'u_lost': lost if lost.any() else None},
+                  plant, '; '.join(notes))
 
 
 def _columns(path, header, rows, names):

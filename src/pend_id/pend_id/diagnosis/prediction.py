@@ -33,6 +33,10 @@ from pend_plant.simulate import simulate_batch
 
 from ..data.runs import DataError, common_sample_time
 
+LOST_GUARD = 20
+"""Samples before a window's start whose command must be recorded (``Run.u_lost``) for the window to
+be used: they set the actuator lag's and an input delay's state at the start (a lag of 60 ms keeps
+4 % of a command 20 samples old at 100 Hz)."""
 KPRE = 40
 """Commands kept before each window: they feed an input delay (up to KPRE * Ts) and the actuator
 lag's force at the window start (:meth:`Predictor._lag_force`). 40 at 100 Hz: a 60 ms lag forgets
@@ -111,7 +115,9 @@ def make_windows(runs, horizon_s, *, lookback_s=0.0, stride_s=None, min_fraction
     full window are kept (masked) if they hold at least ``min_fraction`` of it. ``smoothed``: the
     initial states are the smoothed measured states (:func:`.smoothing.smoothed_states`) and the
     first sample (the origin itself) is not scored; ``timing``: with the drive's timing read off each
-    run (:func:`.smoothing.input_shape`; False: as if the command acted at once, an ablation).
+    run (:func:`.smoothing.input_shape`; False: as if the command acted at once, an ablation). A
+    window that needs a command the recording lost (``Run.u_lost``, within ``LOST_GUARD`` samples
+    before its start or inside it) is left out.
     """
     if smoothed:
         from .smoothing import smoothed_states
@@ -126,13 +132,18 @@ def make_windows(runs, horizon_s, *, lookback_s=0.0, stride_s=None, min_fraction
     n = L + H
     stride = n if stride_s is None else max(1, int(round(stride_s / Ts)))
     U, Y, FM, EM, S0, RI, ST = [], [], [], [], [], [], []
+    lost_left = 0
     for ri, r in enumerate(runs):
         K = len(r.t)
         u = np.concatenate((np.zeros(KPRE), np.asarray(r.u, float)))
+        lost = getattr(r, 'u_lost', None)
         for s in range(0, K - 1, stride):
             avail = min(n, K - 1 - s)
             if avail < max(1, int(np.ceil(min_fraction * n))) or avail <= L:
                 break
+            if lost is not None and lost[max(0, s - LOST_GUARD):s + avail].any():
+                lost_left += 1          # a command it needs is not in the recording: not guessed
+                continue
             y = np.full((n + 1, 2), np.nan)
             y[:avail + 1, 0] = r.x[s:s + avail + 1]
             y[:avail + 1, 1] = r.theta[s:s + avail + 1]
@@ -163,7 +174,8 @@ def make_windows(runs, horizon_s, *, lookback_s=0.0, stride_s=None, min_fraction
     if not U:
         raise DataError(f'runs are too short for {horizon_s} s windows '
                         f'(longest: {max(len(r.t) for r in runs)} samples at Ts = {Ts:.6g} s, after the '
-                        f'angle cut if one was made)')
+                        f'angle cut if one was made' + (f'; {lost_left} windows left out for lost commands'
+                                                        if lost_left else '') + ')')
     return Windows(np.array(U), np.array(Y), np.array(FM), np.array(EM), np.array(S0, float),
                    np.array(RI), np.array(ST), Ts, L, [r.name for r in runs], smoothed,
                    np.array(SD, float) if smoothed else None)

@@ -12,7 +12,7 @@
 * **Weights**: the x and theta residuals are divided by the RMS residual of the first model fitted
   in the session (so both signals weigh alike and costs of all candidates are comparable).
 """
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 import math
 
 import numpy as np
@@ -88,9 +88,7 @@ def fold_splits(runs):
 
 
 def _segment(run, a, b):
-    sp = None if run.setpoint is None else run.setpoint[a:b]
-    return replace(run, name=f'{run.name}[{a}:{b}]', t=run.t[a:b] - run.t[a], u=run.u[a:b],
-                   x=None if run.x is None else run.x[a:b], theta=run.theta[a:b], setpoint=sp)
+    return run.segment(a, b)
 
 
 @dataclass
