@@ -67,3 +67,15 @@ def test_diagnose_on_a_recording_with_other_signs_says_its_finding_is_doubtful(r
     assert main(['diagnose', str(folder), '--model', 'utfpr2022', '--include', 'cart_viscous',
                  '--exclude-inconsistent']) == 2
     assert 'every run is inconsistent with the command' in capsys.readouterr().err
+
+
+def test_the_ladder_report_shows_the_data_checks(realisation, tmp_path):
+    """The HTML report a user opens first says, above every fit, that the signs are off."""
+    folder = _rewrite(realisation, tmp_path / 'flipped', VARIANTS['angle_negated'])
+    report = tmp_path / 'ladder.html'
+    assert main(['ladder', str(folder), '--model', 'utfpr2022', '--include', 'cart_viscous', '--max-steps', '1',
+                 '--report', str(report)]) == 0
+    text = report.read_text()
+    checks = text.index('<h2>Data checks</h2>')
+    assert checks < text.index('<h2>Comparison')
+    assert 'style="color:#b00;font-weight:bold">Sign conventions: angle_sign - ' in text

@@ -178,6 +178,8 @@ def test_diagnose_fit_ladder_from_the_command_line(data_dir, tmp_path, capsys):
     assert lad['steps'][1]['fit_pct']['theta'] > lad['steps'][0]['fit_pct']['theta']
     text = html.read_text()
     assert 'src="data:image/png;base64,' in text and 'src="http' not in text
+    assert '<h2>Data checks</h2>' in text and 'Sign conventions: ok - ' in text
+    assert 'The command explains the motion in every run.' in text
     b64 = text.split('src="data:image/png;base64,')[1].split('"')[0]
     assert base64.b64decode(b64)[:8] == b'\x89PNG\r\n\x1a\n'
 

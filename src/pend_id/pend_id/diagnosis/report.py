@@ -118,11 +118,44 @@ def _f(v, fmt='.2f'):
     return '' if v is None else format(v, fmt)
 
 
+def data_checks(result, runs=None):
+    """HTML of what was checked of the data before any fit: what loading repaired or mapped
+    (``Run.loading``), the data set's sign conventions and the runs the command does not explain
+    (``result['consistency']``, :mod:`.consistency`). Empty when there is nothing to show."""
+    from ..data import loading_notes
+    parts = []
+    notes = loading_notes(runs) if runs is not None else []
+    if notes:
+        parts.append('<h3>Loading</h3><ul>' + ''.join(f'<li>{html.escape(n)}</li>' for n in notes) + '</ul>')
+    c = (result or {}).get('consistency') or {}
+    if c.get('checked'):
+        conv = c.get('conventions') or {}
+        if conv:
+            style = '' if conv['verdict'] in ('ok', 'undetermined') else ' style="color:#b00;font-weight:bold"'
+            parts.append(f'<p{style}>Sign conventions: {html.escape(conv["verdict"])} - '
+                         f'{html.escape(conv["reason"])}</p>')
+        bad = c.get('inconsistent') or []
+        if bad:
+            left = 'left out' if c.get('excluded') else 'kept (--exclude-inconsistent leaves them out)'
+            parts.append(f'<p>{len(bad)} of {len(c["runs"])} runs the command does not explain, {left}:</p>')
+            parts.append(_table([[r['name'], r['verdict'], r['reasons'][0]] for r in c['runs'] if r['name'] in bad],
+                                ['run', 'verdict', 'why']))
+        else:
+            parts.append('<p>The command explains the motion in every run.</p>')
+    elif c.get('reason'):
+        parts.append(f'<p>Runs not checked against their command: {html.escape(c["reason"])}</p>')
+    return ('<h2>Data checks</h2>' + '\n'.join(parts)) if parts else ''
+
+
 def html_report(path, *, ladder=None, compare=None, runs=None, title='Model against measurement'):
-    """Write one self-contained HTML file: the comparison, the ladder table and plots."""
+    """Write one self-contained HTML file: the data checks, the comparison, the ladder table and
+    plots."""
     out_dir = os.path.dirname(os.path.abspath(path))
     parts = [f'<html><head><meta charset="utf-8"><title>{html.escape(title)}</title></head>'
              f'<body style="font-family:sans-serif;max-width:1100px"><h1>{html.escape(title)}</h1>']
+    checks = data_checks(ladder if ladder is not None else compare, runs)
+    if checks:
+        parts.append(checks)
     tmp = []
     if compare is not None:
         parts.append(f'<h2>Comparison: {html.escape(compare["model"])}</h2>')
