@@ -118,7 +118,7 @@ def parse_orders(args, with_nc):
 
 def load_data(args):
     """Runs of ``args.data``, cut, as (runs, experiments data for the estimators)."""
-    from .data import THESIS_ANGLE_LIMIT_PCT, load_runs, select, loading_notes
+    from .data import THESIS_ANGLE_LIMIT_PCT, load_runs, loading_notes, select
     runs = load_runs(args.data, kind=args.kind)
     for note in loading_notes(runs):
         print(f'pend-id: loading {note}', file=sys.stderr)

@@ -48,7 +48,6 @@ from pend_plant.model import load_model
 
 from ..identification.metrics import fit_pct
 from .candidates import HELDOUT_MARGIN
-from .session import _segment
 
 SETTLE_S = 2.0
 """s at the start of each run left out of every error (the unmeasured motor states settle)."""
@@ -320,7 +319,7 @@ def folds(runs):
         return [([runs[1]], [runs[0]]), ([runs[0]], [runs[1]])]
     r = runs[0]
     k = int(round(0.7 * len(r)))
-    return [([_segment(r, 0, k + 1)], [_segment(r, k, len(r))])]
+    return [([r.segment(0, k + 1)], [r.segment(k, len(r))])]
 
 
 def cross_validate(model, runs, names, starts=(), step_s=STEP_S):

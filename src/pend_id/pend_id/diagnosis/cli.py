@@ -66,8 +66,9 @@ def _print_consistency(res):
     c = res.get('consistency') or {}
     if not c.get('checked'):
         return
+    from .consistency import CONVENTIONS_OFF
     conv = c.get('conventions') or {}
-    if conv.get('verdict') not in (None, 'ok', 'undetermined'):
+    if conv.get('verdict') in CONVENTIONS_OFF:
         print(f'conventions: {conv["verdict"]} - {conv["reason"]}')
     bad = c.get('inconsistent') or []
     if not bad:
@@ -91,7 +92,7 @@ def _print_blackbox(bb):
 
 
 def _runs(args):
-    from ..data import THESIS_ANGLE_LIMIT_PCT, load_runs, select, loading_notes
+    from ..data import THESIS_ANGLE_LIMIT_PCT, load_runs, loading_notes, select
     runs = load_runs(args.data, kind=args.kind)
     for note in loading_notes(runs):
         print(f'pend-id: loading {note}', file=sys.stderr)
@@ -275,9 +276,10 @@ def _run_diagnose(args):
                        exclude_inconsistent=args.exclude_inconsistent, **_kw(args))
     _print_consistency(res)
     _print_timing(res.get('drive_timing') or {})
+    from .consistency import CONVENTIONS_OFF
     conv = ((res.get('consistency') or {}).get('conventions') or {}).get('verdict')
     doubt = (f' (doubtful: the data\'s signs differ from the model\'s, conventions {conv} above: fix the '
-             f'recording first)' if conv in ('command_sign', 'angle_sign', 'position_sign') else '')
+             f'recording first)' if conv in CONVENTIONS_OFF else '')
     print(f'{res["model"]}: ' + (f'missing effect found: {res["best"]}' if res['needed']
                                  else 'no candidate effect is worth adding') + doubt)
     _print_nominal_first(res, args)

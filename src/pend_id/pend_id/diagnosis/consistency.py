@@ -86,6 +86,8 @@ RHO_TYPICAL = 0.8
 """Partial correlation of a clearly driven run, used for the power check when no run of the set
 shows a significant drive (19 consistent real runs: median 0.88; synthetic closed loop ~0.9)."""
 VERDICTS = ('consistent', 'sign_flipped', 'shifted', 'not_driven', 'gain_off', 'undetermined')
+CONVENTIONS_OFF = ('command_sign', 'angle_sign', 'position_sign')
+"""The :func:`conventions` verdicts that say the data's signs differ from the model's."""
 
 
 def _window(run, smooth_s):
@@ -182,6 +184,18 @@ def pole_coupling(run, smooth_s=SMOOTH_S):
             'coef': float(a @ b) / float(b @ b) if float(b @ b) > 0 else 0.0}
 
 
+def _vote(rho, sd, sign=1.0):
+    """'with', 'against' or 'no_vote': a correlation of the model's ``sign`` (+1 or -1) beyond the
+    significance bound, of the other sign, or within it."""
+    bound = Z * sd
+    return 'with' if sign * rho > bound else 'against' if sign * rho < -bound else 'no_vote'
+
+
+def _at_lag(sc, Ts, lag_s):
+    """Index of a :func:`lag_scan` nearest lag ``lag_s`` (s)."""
+    return int(np.argmin(np.abs(sc['lags'] * Ts - lag_s)))
+
+
 def conventions(runs, scans, prior_lag_s, terms=None, smooth_s=SMOOTH_S):
     """The data set's sign conventions against the model's (module docstring): {``verdict`` (one
     of ``ok``, ``command_sign``, ``angle_sign``, ``position_sign``, ``undetermined``), ``reason``,
@@ -192,13 +206,11 @@ def conventions(runs, scans, prior_lag_s, terms=None, smooth_s=SMOOTH_S):
     pole = {'with': 0, 'against': 0, 'no_vote': 0}
     rho_u, rho_p, coefs = [], [], []
     for r, sc in zip(runs, scans):
-        i = int(np.argmin(np.abs(sc['lags'] * Ts - prior_lag_s)))
-        rho, bound = sc['rho'][i], Z * sc['sd'][i]
-        cmd['with' if rho > bound else 'against' if rho < -bound else 'no_vote'] += 1
-        rho_u.append(float(rho))
+        i = _at_lag(sc, Ts, prior_lag_s)
+        cmd[_vote(sc['rho'][i], sc['sd'][i])] += 1
+        rho_u.append(float(sc['rho'][i]))
         pc = pole_coupling(r, smooth_s)
-        # the model's sign is negative: "with" the model is a significantly negative coupling
-        pole['with' if pc['rho'] < -Z * pc['sd'] else 'against' if pc['rho'] > Z * pc['sd'] else 'no_vote'] += 1
+        pole[_vote(pc['rho'], pc['sd'], sign=-1.0)] += 1       # the model's coupling is negative
         rho_p.append(pc['rho'])
         coefs.append(pc['coef'])
     cmd_off = cmd['against'] > cmd['with']
@@ -287,8 +299,8 @@ def check_runs(runs, model=None, *, max_lag_s=MAX_LAG_S, smooth_s=SMOOTH_S):
     if conv['verdict'] in ('command_sign', 'position_sign'):
         # against the model, not against each other: every run driven against the command is flipped
         for r, sc, o in zip(runs, scans, out_runs):
-            i = int(np.argmin(np.abs(sc['lags'] * Ts - prior_lag_s)))
-            if sc['rho'][i] < -Z * sc['sd'][i]:
+            i = _at_lag(sc, Ts, prior_lag_s)
+            if _vote(sc['rho'][i], sc['sd'][i]) == 'against':
                 o['verdict'] = 'sign_flipped'
                 o['reasons'] = [f'the cart accelerates against the recorded command (partial correlation '
                                 f'{sc["rho"][i]:+.2f} at lag {sc["lags"][i] * Ts * 1e3:+.0f} ms); a positive PWM '

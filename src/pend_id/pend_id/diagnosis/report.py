@@ -123,6 +123,7 @@ def data_checks(result, runs=None):
     (``Run.loading``), the data set's sign conventions and the runs the command does not explain
     (``result['consistency']``, :mod:`.consistency`). Empty when there is nothing to show."""
     from ..data import loading_notes
+    from .consistency import CONVENTIONS_OFF
     parts = []
     notes = loading_notes(runs) if runs is not None else []
     if notes:
@@ -131,7 +132,7 @@ def data_checks(result, runs=None):
     if c.get('checked'):
         conv = c.get('conventions') or {}
         if conv:
-            style = '' if conv['verdict'] in ('ok', 'undetermined') else ' style="color:#b00;font-weight:bold"'
+            style = ' style="color:#b00;font-weight:bold"' if conv['verdict'] in CONVENTIONS_OFF else ''
             parts.append(f'<p{style}>Sign conventions: {html.escape(conv["verdict"])} - '
                          f'{html.escape(conv["reason"])}</p>')
         bad = c.get('inconsistent') or []

@@ -68,8 +68,8 @@ def split_runs(runs, holdout=True):
     for r in runs:
         n = len(r.t)
         k = int(round(0.7 * n))
-        est.append(_segment(r, 0, k + 1))
-        val.append(_segment(r, k, n))
+        est.append(r.segment(0, k + 1))
+        val.append(r.segment(k, n))
     return est, val
 
 
@@ -85,10 +85,6 @@ def fold_splits(runs):
     if len(runs) == 2:
         return [([runs[1]], [runs[0]]), ([runs[0]], [runs[1]])]
     return []
-
-
-def _segment(run, a, b):
-    return run.segment(a, b)
 
 
 @dataclass

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..data.runs import SAMPLE_TIME_TOL
+from ..data.runs import DataError, common_sample_time
 
 
 class IdentificationError(ValueError):
@@ -49,16 +49,17 @@ def experiments(data, *, input='u', output='theta'):
     if hasattr(data, 'signal'):
         data = [data]
     inputs = [input] if isinstance(input, str) else list(input)
-    exps, Ts = [], None
+    runs = [item for item in data if hasattr(item, 'signal')]
+    try:
+        Ts = common_sample_time(runs) if runs else None
+    except DataError as err:
+        raise IdentificationError(str(err)) from None
+    exps = []
     for k, item in enumerate(data):
         if hasattr(item, 'signal'):
             y = item.signal(output)
             u = np.column_stack([item.signal(n) for n in inputs])
-            name, ts = item.name, item.Ts
-            if Ts is not None and abs(ts - Ts) > SAMPLE_TIME_TOL * Ts:
-                raise IdentificationError(f'runs have different sample times: {Ts} s and {ts} s ({name}; '
-                                          f'at most {SAMPLE_TIME_TOL * 1e6:.0f} ppm apart)')
-            Ts = Ts if Ts is not None else ts
+            name = item.name
         else:
             y, u = item
             u = np.asarray(u, dtype=float)
