@@ -24,6 +24,7 @@ class Probe:
         self.controller = controller
         self.pwm = []            # (monotonic time, value)
         self.states = []         # (time, x, theta)
+        self.stamps = []         # the states' header stamps, s
         self.diag = []           # DiagnosticStatus of the controller
         self.clients = {}
         self.node.create_subscription(Float64, 'pwm_cmd', self._on_pwm, 50)
@@ -38,6 +39,7 @@ class Probe:
     def _on_state(self, msg):
         i, j = msg.name.index('cart'), msg.name.index('pole')
         self.states.append((time.monotonic(), msg.position[i], msg.position[j]))
+        self.stamps.append(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
 
     def _on_diag(self, msg):
         self.diag += [s for s in msg.status if s.name.startswith(self.controller)]
@@ -49,6 +51,15 @@ class Probe:
             if until is not None and until():
                 return True
         return until() if until is not None else True
+
+    def spin_simulated(self, seconds, wall_timeout=120.0):
+        """Spin until the states' stamps have advanced ``seconds`` (plant_sim's simulated time)."""
+        end = self.stamps[-1] + seconds
+        assert self.spin(wall_timeout, until=lambda: self.stamps[-1] >= end), 'the simulated time stopped'
+
+    def simulated_run(self, after):
+        """The states (stamp, x, theta) stamped after ``after`` s."""
+        return [(t, x, th) for t, (_, x, th) in zip(self.stamps, self.states) if t > after]
 
     def call(self, srv_type, name, request, timeout=10.0):
         if name not in self.clients:      # one client per service, kept: no re-discovery race
@@ -84,6 +95,7 @@ class Probe:
         assert ok.success, ok.message
         result = self.set_param('initial_state', [-1.0, 0.0, theta, 0.0], node='plant_sim')
         assert result.successful, result.reason
+        assert self.spin(15.0, until=lambda: self.stamps), 'no joint_states'
 
     def publish_state(self, x, theta, xd=0.0, thd=0.0):
         msg = JointState()
@@ -113,18 +125,22 @@ def probe_factory():
 
 
 def test_plant_sim_and_cascade_balance_for_20_s(launch, probe_factory):
-    launch('pend_plant', 'plant_sim', {'initial_state': [-1.0, 0.0, 0.0, 0.0],
-                                       'watchdog_timeout': 0.2})
-    ctrl = launch('pend_control', 'cascade_pidf', {'preset': 'armax_rootlocus'})
+    # On the plant's simulated time, the plant in lockstep: a stall of this machine pauses the
+    # experiment instead of tripping the controller's 0.1 s state timeout (on wall time a 110 ms
+    # stall of plant_sim tripped it once and the pole fell). The 20 s are simulated seconds,
+    # counted from the states' stamps; the run is the same however the machine is loaded.
+    launch('pend_plant', 'plant_sim', {'initial_state': [-1.0, 0.0, 0.0, 0.0], 'lockstep': True,
+                                       'publish_clock': True, 'watchdog_timeout': 5.0})
+    ctrl = launch('pend_control', 'cascade_pidf', {'preset': 'armax_rootlocus', 'use_sim_time': True})
     probe = probe_factory('cascade_pidf')
     probe.start_tilted(0.05)
-    t0 = time.monotonic()
-    probe.spin(10.0)
+    t0 = probe.stamps[-1]
+    probe.spin_simulated(10.0)
     # a gain changed live: accepted, the plant is not reset and keeps balancing
     result = probe.set_param('outer.Kp', 0.07)
     assert result.successful, result.reason
-    probe.spin(10.0)
-    run = [s for s in probe.states if s[0] > t0]
+    probe.spin_simulated(10.0)
+    run = probe.simulated_run(t0)
     assert run[-1][0] - t0 > 19.5
     assert max(abs(th) for _, _, th in run) < math.radians(10), ctrl.output()
     assert abs(run[-1][2]) < math.radians(2)
@@ -137,13 +153,16 @@ def test_plant_sim_and_cascade_balance_for_20_s(launch, probe_factory):
 def test_lqr_and_smc_nodes_balance_plant_sim(launch, probe_factory, kind):
     from ament_index_python.packages import get_package_share_directory
     config = os.path.join(get_package_share_directory('pend_control'), 'config', f'{kind}.yaml')
-    launch('pend_plant', 'plant_sim', {'initial_state': [-1.0, 0.0, 0.0, 0.0]})
-    ctrl = launch('pend_control', kind, args=['--ros-args', '--params-file', config])
+    # simulated time and lockstep, as above: the 5 s are the plant's, whatever the load
+    launch('pend_plant', 'plant_sim', {'initial_state': [-1.0, 0.0, 0.0, 0.0], 'lockstep': True,
+                                       'publish_clock': True, 'watchdog_timeout': 5.0})
+    ctrl = launch('pend_control', kind, args=['--ros-args', '--params-file', config, '-p', 'use_sim_time:=true'])
     probe = probe_factory(kind)
     probe.start_tilted(0.05)
-    t0 = time.monotonic()
-    probe.spin(5.0)
-    run = [s for s in probe.states if s[0] > t0]
+    t0 = probe.stamps[-1]
+    probe.spin_simulated(5.0)
+    run = probe.simulated_run(t0)
+    assert run[-1][0] - t0 > 4.9
     assert max(abs(th) for _, _, th in run) < math.radians(6), ctrl.output()
     assert abs(run[-1][2]) < math.radians(2)
 
