@@ -32,18 +32,78 @@ def realisation():
     return folder
 
 
-def _rewrite(src, dst, change):
+def _rewrite(src, dst, change, rename=None):
+    """The realisation's files with each column's values changed (``change``: column -> function)
+    and, with ``rename``, its header names replaced (column -> the name the lab would have given it)."""
     dst.mkdir()
+    rename = rename or {}
     for f in sorted(src.glob('*.csv')):
         rows = list(csv.reader(f.open()))
         head = rows[0]
         fix = [change.get(h, lambda v: v) for h in head]
         with open(dst / f.name, 'w', newline='') as out:
             w = csv.writer(out)
-            w.writerow(head)
+            w.writerow([rename.get(h, h) for h in head])
             for r in rows[1:]:
                 w.writerow([r[0]] + [repr(fn(float(v))) for fn, v in zip(fix[1:], r[1:])])
     return dst
+
+
+RAIL = 0.866
+UNIT_SLIPS = {
+    # a lab's column holding another unit than the name it was given (the thesis % rewritten)
+    'x_mm_as_m': ({'x_pct': lambda v: v * RAIL * 10, 'x_setpoint_pct': lambda v: v * RAIL * 10},
+                  {'x_pct': 'x_m', 'x_setpoint_pct': 'x_setpoint_m'},
+                  'the cart position holds millimetres in a column read as metres'),
+    'x_cm_as_m': ({'x_pct': lambda v: v * RAIL, 'x_setpoint_pct': lambda v: v * RAIL},
+                  {'x_pct': 'x_m', 'x_setpoint_pct': 'x_setpoint_m'},
+                  'the cart position holds centimetres in a column read as metres'),
+    'theta_pct_as_rad': ({}, {'theta_pct': 'theta_rad'},
+                         'the angle holds % of 180 degrees in a column read as radians'),
+    'theta_deg_as_rad': ({'theta_pct': lambda v: v * 1.8}, {'theta_pct': 'theta_rad'},
+                         'the angle holds degrees in a column read as radians'),
+    'theta_rad_as_deg': ({'theta_pct': lambda v: v * 3.141592653589793 / 100}, {'theta_pct': 'theta_deg'},
+                         'the angle holds radians in a column read as degrees'),
+}
+
+
+DEG_CUT = pytest.mark.xfail(strict=True, reason=(
+    'criterion written before the first run, which missed it: in degrees read as radians two of the '
+    'three runs leave the angle cut at once and the third is cut to 13 samples, too short for one '
+    '0.25 s window: diagnose refuses (exit 2) instead of calling a finding doubtful; its error names '
+    'the units (next test)'))
+
+
+@pytest.mark.parametrize('variant', [pytest.param(v, marks=DEG_CUT) if v == 'theta_deg_as_rad' else v
+                                     for v in UNIT_SLIPS])
+def test_another_engines_recording_logged_in_other_units_is_named(realisation, tmp_path, variant, capsys):
+    """Criterion, written before the first run: ``compare`` prints ``conventions: units`` naming the
+    slip (the nearest first), and ``diagnose`` calls its finding doubtful."""
+    change, rename, slip = UNIT_SLIPS[variant]
+    folder = _rewrite(realisation, tmp_path / variant, change, rename)
+    assert main(['compare', str(folder), '--model', 'utfpr2022']) == 0
+    line = next(ln for ln in capsys.readouterr().out.splitlines() if ln.startswith('conventions:'))
+    assert line.startswith('conventions: units - ') and slip in line, line
+    assert main(['diagnose', str(folder), '--model', 'utfpr2022', '--include', 'cart_viscous']) == 0
+    assert "(doubtful: the data's units differ from the model's, conventions units above" in capsys.readouterr().out
+
+
+def test_diagnose_refusing_data_too_short_names_the_units_that_made_it_so(realisation, tmp_path, capsys):
+    change, rename, slip = UNIT_SLIPS['theta_deg_as_rad']
+    folder = _rewrite(realisation, tmp_path / 'deg', change, rename)
+    assert main(['diagnose', str(folder), '--model', 'utfpr2022', '--include', 'cart_viscous']) == 2
+    err = capsys.readouterr().err
+    assert 'more than a turn, is the angle in the unit its column says?' in err
+    assert "runs are too short for 0.25 s windows" in err and "(the data's conventions may be why: units - " in err
+    assert slip in err
+
+
+def test_another_engines_recording_with_milliseconds_read_as_seconds_is_refused(realisation, tmp_path, capsys):
+    folder = _rewrite(realisation, tmp_path / 'ms', {}, {'t_ms': 't_s'})
+    assert main(['compare', str(folder), '--model', 'utfpr2022']) == 2
+    err = capsys.readouterr().err
+    assert 'the sample time 10 s is longer than the 0.18 s the pole of utfpr2022 takes to fall' in err
+    assert 'milliseconds in a column read as seconds (t_s: name it t_ms)' in err
 
 
 @pytest.mark.parametrize('variant', VARIANTS)
@@ -79,3 +139,13 @@ def test_the_ladder_report_shows_the_data_checks(realisation, tmp_path):
     checks = text.index('<h2>Data checks</h2>')
     assert checks < text.index('<h2>Comparison')
     assert 'style="color:#b00;font-weight:bold">Sign conventions: angle_sign - ' in text
+
+
+def test_the_ladder_report_shows_a_unit_slip(realisation, tmp_path):
+    change, rename, slip = UNIT_SLIPS['x_mm_as_m']
+    folder = _rewrite(realisation, tmp_path / 'mm', change, rename)
+    report = tmp_path / 'ladder.html'
+    assert main(['ladder', str(folder), '--model', 'utfpr2022', '--include', 'cart_viscous', '--max-steps', '1',
+                 '--report', str(report)]) == 0
+    text = report.read_text()
+    assert 'style="color:#b00;font-weight:bold">Units: units - ' in text and slip in text

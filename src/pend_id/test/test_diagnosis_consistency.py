@@ -17,7 +17,7 @@ import pytest
 
 from pend_plant.model import load_model
 
-from pend_id.data import load_runs, select
+from pend_id.data import cut_notes, load_runs, select
 from pend_id.diagnosis import consistency, synthetic
 
 NOMINAL = load_model('utfpr2022')
@@ -192,6 +192,97 @@ def test_a_data_set_whose_signs_differ_from_the_models_is_named(variant, verdict
     assert np.sign(conv['pole_coef']) == (1 if verdict in ('angle_sign', 'position_sign') else -1)
 
 
+UNIT_SLIPS = {
+    # a column holding another unit than its name says, as the loader would have read it (SI);
+    # an angle read 30-57 times too large leaves the angle cut first (test below)
+    'theta_rad_read_as_degrees': (lambda r: replace(r, theta=np.radians(r.theta)),
+                                  'the angle holds radians in a column read as degrees'),
+    'x_in_mm': (lambda r: replace(r, x=1000 * r.x, setpoint=None), 'millimetres in a column read as metres'),
+    'x_in_rail_pct': (lambda r: replace(r, x=r.x * 100 / 0.866, setpoint=None), '% of the rail'),
+    't_in_ms': (lambda r: replace(r, t=1000 * r.t, Ts=1000 * r.Ts),
+                'the time holds milliseconds in a column read as seconds'),
+}
+T_IN_MS = pytest.mark.xfail(strict=True, reason=(
+    'criterion written before the first run, which missed it: on a 10 s grid the smoothing window '
+    '(0.09 s, at least 5 samples) is 5 samples, and the gravity term comes out insignificant in '
+    'every run (1.6e-5 +- 1.2e-5 1/s^2): no verdict. What the user meets instead: every command '
+    'refuses a sample time longer than the pole\'s fall time, naming this slip (the next test)'))
+
+
+@pytest.mark.parametrize('variant', [pytest.param(v, marks=T_IN_MS) if v == 't_in_ms' else v for v in UNIT_SLIPS])
+def test_a_data_set_whose_units_differ_from_its_columns_is_named(variant):
+    """A column holding another unit than its name says passes every sign check and is then fitted
+    into nonsense (x in millimetres read as metres: the held-out x fit -736 %). Criteria, written
+    before the run: each slip gets the verdict ``units`` and the reason names that slip; the
+    runs as recorded get ``ok`` with no unit note."""
+    change, slip = UNIT_SLIPS[variant]
+    conv = consistency.check_runs(select([change(r) for r in good_runs()]), 'utfpr2022')['conventions']
+    assert conv['verdict'] == 'units', conv['reason']
+    assert slip in conv['reason']
+    plain = consistency.check_runs(list(good_runs()), 'utfpr2022')['conventions']
+    assert plain['verdict'] == 'ok' and plain['units']['notes'] == []
+    assert 1 / 3 < plain['units']['coupling_ratio'] < 3 and 1 / 10 < plain['units']['gravity_ratio'] < 10
+
+
+@pytest.mark.parametrize('scale', [180 / np.pi, pytest.param(100 / np.pi, marks=pytest.mark.xfail(strict=True, reason=(
+    'criterion written before the first run, which missed it: of four synthetic runs in the thesis\' % '
+    'read as radians the cut drops two (notes at 411 and 286 deg; "more than a turn" only over 360 deg) '
+    'and keeps two as short pieces; what names the slip is the units check on the runs kept (test below)')))])
+def test_an_angle_read_in_a_unit_too_small_is_named_by_the_angle_cut(scale):
+    """Degrees (or the thesis' %) in a column read as radians: a balancing run reads tens of
+    radians, which the angle cut of every command drops; its note says why (criterion written
+    before the run: every run dropped, each note asks for the angle's unit)."""
+    runs = [replace(r, theta=scale * r.theta) for r in good_runs()]
+    kept = select(runs)
+    notes = cut_notes(runs, kept)
+    assert len(notes) + len(kept) == len(runs) and len(notes) >= 3
+    assert all('more than a turn, is the angle in the unit its column says?' in n for n in notes)
+
+
+DEGREES = 'the angle holds degrees in a column read as radians'
+PCT = 'the angle holds % of 180 degrees in a column read as radians'
+
+
+@pytest.mark.parametrize('scale, slip, cut', [
+    (180 / np.pi, DEGREES, False), (100 / np.pi, PCT, False), (100 / np.pi, PCT, True),
+    pytest.param(180 / np.pi, DEGREES, True, marks=pytest.mark.xfail(strict=True, reason=(
+        'criterion written before the first run, which missed it: the cut leaves one run of 11 '
+        'samples (0.11 s), too short to show the coupling or the gravity term significantly: the '
+        'conventions are undetermined; the cut\'s notes give the dropped runs\' largest angles '
+        '(286-411 deg)')))])
+def test_an_angle_read_in_a_unit_too_small_is_named(scale, slip, cut):
+    """The same slips, judged by the units check: on the runs as given, and on what the angle cut of
+    every command leaves of them (criterion written before the run: verdict ``units``, the slip
+    named; with the cut, each dropped run's note gives its largest angle)."""
+    runs = [replace(r, theta=scale * r.theta) for r in good_runs()]
+    kept = select(runs) if cut else runs
+    conv = consistency.check_conventions(kept, 'utfpr2022')      # the cut may leave one run
+    assert conv['verdict'] == 'units', conv['reason']
+    assert slip in conv['reason']
+    if cut:
+        assert all('its largest |theta|' in n for n in cut_notes(runs, kept))
+
+
+def test_a_sample_time_longer_than_the_poles_fall_is_refused_naming_the_slip():
+    from pend_id.data import DataError
+    from pend_id.diagnosis import api
+    runs = [replace(r, t=1000 * r.t, Ts=1000 * r.Ts) for r in good_runs()]
+    with pytest.raises(DataError, match=r'the sample time 10 s is longer than the 0.18 s the pole of '
+                                        r'utfpr2022 takes to fall.*milliseconds in a column read as seconds'):
+        api.compare(runs, 'utfpr2022')
+
+
+def test_a_sign_and_a_unit_off_together_name_both():
+    runs = [replace(r, theta=-r.theta, x=1000 * r.x, setpoint=None) for r in good_runs()]
+    conv = consistency.check_runs(runs, 'utfpr2022')['conventions']
+    assert conv['verdict'] == 'angle_sign'
+    assert '; and the pole answers' in conv['reason'] and 'millimetres' in conv['reason']
+
+
+def test_units_check_without_a_model_says_nothing():
+    assert consistency.units_check(0.01, 1e-6, None) == {'coupling_ratio': None, 'gravity_ratio': None, 'notes': []}
+
+
 def test_one_negated_run_among_good_ones_leaves_the_conventions_ok():
     g = good_runs()
     rep = consistency.check_runs([g[0], flipped(g[1]), g[2], g[3]], 'utfpr2022')
@@ -216,6 +307,7 @@ def real_report():
 
 def test_real_runs_the_command_does_not_explain(real_report):
     assert real_report['conventions']['verdict'] == 'ok'
+    assert real_report['conventions']['units']['notes'] == []      # the thesis' units are its columns'
     v = verdicts(real_report)
     assert {k: x for k, x in v.items() if x != 'consistent'} == REAL_VERDICTS
     assert len(consistency.inconsistent(real_report, undetermined=False)) == 6

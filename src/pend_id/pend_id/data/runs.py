@@ -223,6 +223,22 @@ def select(runs, angle_limit_pct=THESIS_ANGLE_LIMIT_PCT, *, min_samples=MIN_SAMP
     return out
 
 
+def cut_notes(before, after, angle_limit_pct=THESIS_ANGLE_LIMIT_PCT):
+    """What :func:`select` did to ``before`` (the runs given) to leave ``after``: one line per run it
+    dropped, with its largest |theta| (a data set of which the cut drops most runs early may hold
+    its angle in another unit than its column says), or [] when it dropped none."""
+    kept = {r.name for r in after}
+    limit_deg = float(angle_pct_to_rad(angle_limit_pct)) * 180 / np.pi
+    notes = []
+    for r in before:
+        if r.name not in kept:
+            top = float(np.max(np.abs(r.theta))) * 180 / np.pi if len(r) else 0.0
+            notes.append(f'{r.name}: dropped by the angle cut (|theta| > {limit_deg:.1f} deg within the first '
+                         f'{MIN_SAMPLES} samples; its largest |theta| {top:.3g} deg'
+                         + (': more than a turn, is the angle in the unit its column says?)' if top > 360 else ')'))
+    return notes
+
+
 # ---------------------------------------------------------------------------------------------- CSV
 
 def _load_csv(path):

@@ -5,6 +5,8 @@ optional set-point m) and ``model`` (a :class:`pend_plant.model.Model`, a shippe
 YAML path) and returns a JSON-ready dict (arrays for plots under keys starting with ``_``;
 :func:`jsonable` drops them). Schemas: docs/diagnosis.md.
 """
+import functools
+import math
 import time
 
 import numpy as np
@@ -25,9 +27,14 @@ def screen_runs(runs, model, exclude_inconsistent=False):
     ``exclude_inconsistent`` those judged consistent. With fewer than 2 runs there is nothing to
     compare with: the report says so and every run is kept."""
     runs = list(runs)
+    _check_sample_time(runs, model)
     if len(runs) < 2:
+        try:       # the signs and units need no second run
+            conv = consistency.check_conventions(runs, model)
+        except ValueError:
+            conv = None
         return {'checked': False, 'reason': 'fewer than 2 runs: no consensus to compare with',
-                'inconsistent': [], 'excluded': []}, runs
+                'inconsistent': [], 'excluded': [], 'conventions': conv}, runs
     try:
         rep = consistency.check_runs(runs, model)
     except ValueError as e:
@@ -42,6 +49,45 @@ def screen_runs(runs, model, exclude_inconsistent=False):
                             + (f' ({rep["conventions"]["reason"]})' if rep['conventions']['verdict'] != 'ok' else ''))
         return rep, kept
     return rep, runs
+
+
+def _conventions_on_error(work):
+    """``work(runs, model, ...)`` whose data error (too short, nothing left, ...) comes from data
+    whose signs or units are not the model's says so: the likely cause, which the user would
+    otherwise not see (the conventions are printed with a result, and there is none)."""
+    @functools.wraps(work)
+    def wrapped(runs, model, *args, **kw):
+        from ..data import DataError
+        runs = list(runs)
+        try:
+            return work(runs, model, *args, **kw)
+        except DataError as err:
+            try:
+                conv = consistency.check_conventions(runs, model)
+            except Exception:         # the data cannot even be checked: the first error stands
+                raise err from None
+            if conv['verdict'] not in consistency.CONVENTIONS_OFF or conv['reason'] in str(err):
+                raise
+            raise DataError(f'{err} (the data\'s conventions may be why: {conv["verdict"]} - {conv["reason"]})') from err
+    return wrapped
+
+
+def _check_sample_time(runs, model):
+    """A sample time longer than the model's pole takes to fall (``1 / sqrt`` of its gravity term,
+    0.18 s for utfpr2022) cannot be this plant's recording: no prediction window could follow the
+    pole. Said (DataError) before any fit, with the time's likely unit slip, instead of failing
+    inside one."""
+    terms, _ = consistency._model_terms(model)
+    gravity = (terms or {}).get('pole_gravity') or 0.0
+    if not runs or gravity <= 0:
+        return
+    fall_s = 1.0 / math.sqrt(gravity)
+    Ts = float(runs[0].Ts)
+    if Ts > fall_s:
+        from ..data import DataError
+        raise DataError(f'the sample time {Ts:g} s is longer than the {fall_s:.2f} s the pole of {model.name} '
+                        f'takes to fall: no prediction can follow it. Is the time in the unit its column '
+                        f'says? If {consistency.UNIT_SLIPS["gravity"][0][1]}, a 100 Hz log\'s 10 ms read as 10 s')
 
 
 def blackbox_beside(session, model, horizon_s):
@@ -73,6 +119,7 @@ def _fits(session, model, horizons, which):
     return out
 
 
+@_conventions_on_error
 def compare(runs, model, *, horizon_s=HORIZON_S, horizons=HORIZONS_S, dt=2.5e-3, progress=None, session=None,
             exclude_inconsistent=False, blackbox=True, states=DEFAULT_STATES):
     """How far ``model`` is from the measurements, and where: H-step prediction fits of x and
@@ -128,6 +175,7 @@ def _base(session, model):
     return base, session.prediction(base.model)
 
 
+@_conventions_on_error
 def diagnose(runs, model, *, horizon_s=HORIZON_S, dt=2.5e-3, include=None, exclude=(), holdout=True,
              nuisance=None, progress=None, session=None, exclude_inconsistent=False, nominal_values=True,
              states=DEFAULT_STATES):
@@ -250,6 +298,7 @@ def _with_added(model, effect_specs):
     return model
 
 
+@_conventions_on_error
 def fit(runs, model, add=(), *, free=(), horizon_s=HORIZON_S, dt=2.5e-3, progress=None, session=None, out=None,
         exclude_inconsistent=False, states=DEFAULT_STATES):
     """Re-estimate the free parameters of ``model`` plus the effects ``add`` (ids); report the
@@ -329,6 +378,7 @@ def save_model(model, path, result):
     return path
 
 
+@_conventions_on_error
 def ladder(runs, model, *, free=(), horizon_s=HORIZON_S, dt=2.5e-3, max_steps=4, include=None, progress=None,
            min_gain=cand.HELDOUT_MARGIN, exclude_inconsistent=False, states=DEFAULT_STATES):
     """Add the best effect, refit everything free, repeat while the held-out error falls.

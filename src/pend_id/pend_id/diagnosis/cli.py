@@ -64,12 +64,12 @@ def _exclude_option(p):
 
 def _print_consistency(res):
     c = res.get('consistency') or {}
-    if not c.get('checked'):
-        return
     from .consistency import CONVENTIONS_OFF
     conv = c.get('conventions') or {}
     if conv.get('verdict') in CONVENTIONS_OFF:
         print(f'conventions: {conv["verdict"]} - {conv["reason"]}')
+    if not c.get('checked'):
+        return
     bad = c.get('inconsistent') or []
     if not bad:
         print('consistency: the command explains the motion in every run')
@@ -92,13 +92,15 @@ def _print_blackbox(bb):
 
 
 def _runs(args):
-    from ..data import THESIS_ANGLE_LIMIT_PCT, load_runs, loading_notes, select
+    from ..data import THESIS_ANGLE_LIMIT_PCT, cut_notes, load_runs, loading_notes, select
     runs = load_runs(args.data, kind=args.kind)
     for note in loading_notes(runs):
         print(f'pend-id: loading {note}', file=sys.stderr)
     limit = THESIS_ANGLE_LIMIT_PCT if args.angle_limit is None else args.angle_limit
     if limit > 0:
-        runs = select(runs, limit)
+        runs, given = select(runs, limit), runs
+        for note in cut_notes(given, runs, limit):
+            print(f'pend-id: {note}', file=sys.stderr)
     if not runs:
         raise SystemExit('pend-id: no run left after the angle cut')
     return runs
@@ -278,7 +280,8 @@ def _run_diagnose(args):
     _print_timing(res.get('drive_timing') or {})
     from .consistency import CONVENTIONS_OFF
     conv = ((res.get('consistency') or {}).get('conventions') or {}).get('verdict')
-    doubt = (f' (doubtful: the data\'s signs differ from the model\'s, conventions {conv} above: fix the '
+    what = 'units' if conv == 'units' else 'signs'
+    doubt = (f' (doubtful: the data\'s {what} differ from the model\'s, conventions {conv} above: fix the '
              f'recording first)' if conv in CONVENTIONS_OFF else '')
     print(f'{res["model"]}: ' + (f'missing effect found: {res["best"]}' if res['needed']
                                  else 'no candidate effect is worth adding') + doubt)

@@ -56,6 +56,13 @@ Both wrong is the cart's position measured the other way (x mirrored); neither, 
 flipped (a mirror image of the same plant), is ``ok``. A run whose correlation is not significant
 has no vote (``undetermined`` when none has).
 
+The **units** are asked the same equation's sizes (:func:`units_check`): the coupling's magnitude is
+the pole's geometry, the angle's unit over the position's; the gravity term (``thetaddot`` per
+``sin(theta)``) is the time's unit squared. A recording whose column holds another unit than its
+name says (degrees in ``theta_rad``, millimetres in ``x_m``, milliseconds in ``t_s``) moves one of
+them by a factor of 30 to 10^6, which geometry and friction never do: ``units``, with the slip
+that would make it (:data:`UNIT_SLIPS`).
+
 Units: s, m, rad, % PWM; gains in m/s^2 per % PWM (and N per % with a model). Plain numpy/scipy, no
 ROS. ``python -m pend_id.diagnosis.consistency DATA`` prints the table (docs/diagnosis-consistency.md).
 """
@@ -65,6 +72,7 @@ import argparse
 import math
 
 import numpy as np
+from pend_plant.units import PCT_PER_RAD, RAIL_LENGTH_M
 from scipy.signal import savgol_filter
 
 SMOOTH_S = 0.09
@@ -85,9 +93,41 @@ BETTER_FACTOR = 2.0
 RHO_TYPICAL = 0.8
 """Partial correlation of a clearly driven run, used for the power check when no run of the set
 shows a significant drive (19 consistent real runs: median 0.88; synthetic closed loop ~0.9)."""
+COUPLING_FACTOR = 10.0
+"""The pole's coupling to the cart (``thetaddot`` per ``cos(theta) xddot``, :func:`pole_coupling`) may
+differ from the model's by this factor before the units are doubted: it is the pole's geometry
+(``m l / (J + m l^2)``), which the thesis' real runs read 1.45 times the model's; on 725
+realisations of three other engines it reads 0.46-4.7 times (the high end: free swings with the
+cart at rest and pivot dry friction, ``bench/conventions_scan.py``); a unit read wrongly is a
+factor 31.8 (the thesis' angle % read as radians) to 1000 (millimetres read as metres)."""
+GRAVITY_FACTOR = 10.0
+"""The pole's gravity term (``thetaddot`` per ``sin(theta)``, the same regression) may differ from the
+model's by this factor before the time's unit is doubted: 0.40-1.65 times on those 745 realisations
+(pivot dry friction that holds the pole reads as less gravity), 1.49 on the thesis' runs; a time
+column in another unit squares its factor (10^-6 for milliseconds read as seconds)."""
 VERDICTS = ('consistent', 'sign_flipped', 'shifted', 'not_driven', 'gain_off', 'undetermined')
-CONVENTIONS_OFF = ('command_sign', 'angle_sign', 'position_sign')
-"""The :func:`conventions` verdicts that say the data's signs differ from the model's."""
+CONVENTIONS_OFF = ('command_sign', 'angle_sign', 'position_sign', 'units')
+"""The :func:`conventions` verdicts that say the data's signs (or units) differ from the model's."""
+
+_DEG = 180.0 / math.pi
+_PCT_PER_RAD = PCT_PER_RAD             # the thesis' angle: % of 180 degrees
+_M_PER_PCT = RAIL_LENGTH_M / 100.0     # the thesis' cart: % of the rail
+UNIT_SLIPS = {
+    # the ratio data / model each slip makes, and what it is; the coupling is (angle's factor) /
+    # (position's factor), the gravity term 1 / (time's factor)^2
+    'coupling': ((_DEG, 'the angle holds degrees in a column read as radians (theta_rad: name it theta_deg)'),
+                 (1 / _DEG, 'the angle holds radians in a column read as degrees (theta_deg: name it theta_rad)'),
+                 (_PCT_PER_RAD, 'the angle holds % of 180 degrees in a column read as radians (theta_rad: '
+                                'name it theta_pct)'),
+                 (1 / _PCT_PER_RAD, 'the angle holds radians in a column read as % (theta_pct: name it theta_rad)'),
+                 (1e-3, 'the cart position holds millimetres in a column read as metres (x_m)'),
+                 (1e-2, 'the cart position holds centimetres in a column read as metres (x_m)'),
+                 (_M_PER_PCT, 'the cart position holds % of the rail in a column read as metres (x_m: name it x_pct)'),
+                 (1 / _M_PER_PCT, 'the cart position holds metres in a column read as % (x_pct: name it x_m)')),
+    'gravity': ((1e-6, 'the time holds milliseconds in a column read as seconds (t_s: name it t_ms)'),
+                (1e6, 'the time holds seconds in a column read as milliseconds (t_ms: name it t_s)')),
+}
+"""The unit slips :func:`units_check` names, by the term that shows them."""
 
 
 def _window(run, smooth_s):
@@ -163,25 +203,57 @@ def lag_scan(run, max_lag_s=MAX_LAG_S, smooth_s=SMOOTH_S):
     return {key: np.array(v) for key, v in out.items()}
 
 
+def _pole_regression(thdd, acc, rest, w):
+    """``thdd`` regressed on ``acc`` given the columns ``rest`` (the first of which is the gravity
+    regressor): {rho, sd, coef, gravity, rss}."""
+    Q, _ = np.linalg.qr(rest)
+    a = thdd - Q @ (Q.T @ thdd)
+    b = acc - Q @ (Q.T @ acc)
+    den = math.sqrt(float(a @ a) * float(b @ b))
+    coef = float(a @ b) / float(b @ b) if float(b @ b) > 0 else 0.0
+    # the rest of the same regression (Frisch-Waugh): the gravity term is its first column's coefficient
+    others, *_ = np.linalg.lstsq(rest, thdd - coef * acc, rcond=None)
+    res = a - coef * b
+    # the gravity term's standard error: least squares' with the residual's variance, inflated by
+    # the smoothing window (neighbouring samples of smoothed signals are not independent)
+    X = np.column_stack([acc, rest])
+    n, p = X.shape
+    cov = np.linalg.pinv(X.T @ X) * float(res @ res) / max(n - p, 1) * w
+    return {'rho': float(a @ b) / den if den > 0 else 0.0, 'sd': 1.0 / math.sqrt(_n_eff(a, b, 2 * w)),
+            'coef': coef, 'gravity': float(others[0]), 'gravity_sd': math.sqrt(max(float(cov[1, 1]), 0.0)),
+            'rss': float(res @ res)}
+
+
 def pole_coupling(run, smooth_s=SMOOTH_S):
     """The pole's answer to the cart's acceleration in one run: ``thetaddot`` regressed on
     ``cos(theta) xddot`` given ``sin(theta), thetadot, 1`` (Savitzky-Golay derivatives, as
     :func:`smoothed`), the pole's own equation at any angle (a free swing of the hanging pole too).
     Returns {``rho`` (partial correlation), ``sd`` (Bartlett), ``coef`` (rad/s^2 per m/s^2, i.e.
-    1/m)}; about the upright the model's is ``B[3] / B[1]`` of its linearisation, negative."""
+    1/m), ``gravity`` (the coefficient of ``sin(theta)``, 1/s^2) and ``gravity_sd`` (its standard
+    error), ``form``}; about the upright the
+    model's ``coef`` is ``B[3] / B[1]`` of its linearisation, negative, its ``gravity``
+    ``A[3, 2] - coef A[1, 2]``.
+
+    ``form``: ``full`` (that equation) or ``small_angle`` (``thetaddot`` on ``xddot`` given
+    ``theta, thetadot, 1``, the upright's: chosen only with its gravity term positive), whichever
+    fits the run better, is the one returned. An angle read in
+    a unit 30-57 times too small (degrees as radians) makes ``sin`` and ``cos`` of it meaningless,
+    and the votes and sizes from it noise, while the small-angle form scales with the unit exactly;
+    a swing of the hanging pole is fitted better by the full form; near the upright the two agree."""
     s = smoothed(run, smooth_s)
     w = _window(run, smooth_s)
     thdd = savgol_filter(np.asarray(run.theta, float), w, POLYORDER, deriv=2, delta=run.Ts, mode='interp')
     # the pole's equation at any angle: J thetaddot = m g l sin(theta) - m l cos(theta) xddot - ...,
     # so the coupling's regressor is cos(theta) xddot (a hanging pole answers the other way round)
-    S = np.column_stack([np.sin(s['theta']), s['thetadot'], np.ones(len(run.t))])
-    Q, _ = np.linalg.qr(S)
-    a = thdd - Q @ (Q.T @ thdd)
-    acc = np.cos(s['theta']) * s['acc']
-    b = acc - Q @ (Q.T @ acc)
-    den = math.sqrt(float(a @ a) * float(b @ b))
-    return {'rho': float(a @ b) / den if den > 0 else 0.0, 'sd': 1.0 / math.sqrt(_n_eff(a, b, 2 * w)),
-            'coef': float(a @ b) / float(b @ b) if float(b @ b) > 0 else 0.0}
+    one = np.ones(len(run.t))
+    full = _pole_regression(thdd, np.cos(s['theta']) * s['acc'],
+                            np.column_stack([np.sin(s['theta']), s['thetadot'], one]), w)
+    small = _pole_regression(thdd, s['acc'], np.column_stack([s['theta'], s['thetadot'], one]), w)
+    # the small-angle form is the upright's (its gravity term destabilising, > 0); about the hanging
+    # pole it fits as well with the coupling's sign the other way round, which only the cosine carries
+    sizes = small if small['rss'] < full['rss'] and small['gravity'] > 0 else full
+    return {'rho': sizes['rho'], 'sd': sizes['sd'], 'coef': sizes['coef'], 'gravity': sizes['gravity'],
+            'gravity_sd': sizes['gravity_sd'], 'form': 'small_angle' if sizes is small else 'full'}
 
 
 def _vote(rho, sd, sign=1.0):
@@ -198,26 +270,34 @@ def _at_lag(sc, Ts, lag_s):
 
 def conventions(runs, scans, prior_lag_s, terms=None, smooth_s=SMOOTH_S):
     """The data set's sign conventions against the model's (module docstring): {``verdict`` (one
-    of ``ok``, ``command_sign``, ``angle_sign``, ``position_sign``, ``undetermined``), ``reason``,
-    ``command`` and ``pole`` vote counts {``with``, ``against``, ``no_vote``} and the median
-    partial correlations, ``pole_coef`` (median, 1/m) and ``pole_coef_model`` (or None)}."""
+    of ``ok``, ``command_sign``, ``angle_sign``, ``position_sign``, ``units``, ``undetermined``),
+    ``reason``, ``command`` and ``pole`` vote counts {``with``, ``against``, ``no_vote``} and the
+    median partial correlations, ``pole_coef`` (median, 1/m), ``pole_coef_model`` (or None) and
+    ``units`` (:func:`units_check`)}. ``units`` is the verdict when the signs agree but a unit does
+    not; with a sign off too, the sign is the verdict and the unit is added to its reason."""
     Ts = float(runs[0].Ts)
     cmd = {'with': 0, 'against': 0, 'no_vote': 0}
     pole = {'with': 0, 'against': 0, 'no_vote': 0}
-    rho_u, rho_p, coefs = [], [], []
+    rho_u, rho_p, coefs, seen, gravity = [], [], [], [], []
     for r, sc in zip(runs, scans):
         i = _at_lag(sc, Ts, prior_lag_s)
         cmd[_vote(sc['rho'][i], sc['sd'][i])] += 1
         rho_u.append(float(sc['rho'][i]))
         pc = pole_coupling(r, smooth_s)
-        pole[_vote(pc['rho'], pc['sd'], sign=-1.0)] += 1       # the model's coupling is negative
+        vote = _vote(pc['rho'], pc['sd'], sign=-1.0)       # the model's coupling is negative
+        pole[vote] += 1
         rho_p.append(pc['rho'])
         coefs.append(pc['coef'])
+        if abs(pc['gravity']) > Z * pc['gravity_sd']:
+            gravity.append(pc['gravity'])
+        if vote != 'no_vote':
+            seen.append(abs(pc['coef']))
     cmd_off = cmd['against'] > cmd['with']
     pole_off = pole['against'] > pole['with']
     expected = terms.get('pole_coupling') if terms else None
     out = {'command': dict(cmd, rho_median=_median(rho_u)), 'pole': dict(pole, rho_median=_median(rho_p)),
-           'pole_coef': _median(coefs), 'pole_coef_model': expected}
+           'pole_coef': _median(coefs), 'pole_coef_model': expected,
+           'units': units_check(_median(seen) if seen else None, _median(gravity) if gravity else None, terms)}
     n = len(runs)
     said_u = (f'in {cmd["against"]} of {n} runs the cart accelerates against the command at lag '
               f'{prior_lag_s * 1e3:+.0f} ms (median partial correlation {_median(rho_u):+.2f})')
@@ -241,6 +321,56 @@ def conventions(runs, scans, prior_lag_s, terms=None, smooth_s=SMOOTH_S):
             f'toward +x); flip theta in the recording'))
     else:
         out.update(verdict='ok', reason='the command pushes the cart and the cart tips the pole with the model\'s signs')
+    slips = out['units']['notes']
+    if slips and out['verdict'] in ('ok', 'undetermined'):
+        out.update(verdict='units', reason='; '.join(slips))
+    elif slips:
+        out['reason'] += '; and ' + '; '.join(slips)
+    return out
+
+
+def _slip(ratio, kind, power=1):
+    """The unit slips of :data:`UNIT_SLIPS` within a factor 2 of ``ratio`` (data / model), the
+    factor taken on the unit itself (``power``: the ratio is the unit's factor to that power; the
+    slips are factors of 30 and more apart, the estimates scatter by tens of %)."""
+    off = sorted((abs(math.log(ratio / factor)), what) for factor, what in UNIT_SLIPS[kind])
+    near = [what for d, what in off if d < power * math.log(2.0)]       # the nearest first
+    return ' or '.join(near)
+
+
+def units_check(coupling, gravity, terms):
+    """Are the recording's units the ones its columns say? Two terms of the pole's own equation
+    (:func:`pole_coupling`) against the model's: the coupling's magnitude ``coupling`` (median
+    over the runs that show it significantly, 1/m, or None) is the angle's unit over the
+    position's, the gravity term ``gravity`` (median over the runs that show it significantly,
+    1/s^2, or None) the time's unit squared; geometry and
+    friction move them by less than :data:`COUPLING_FACTOR` and :data:`GRAVITY_FACTOR`.
+    Returns {``coupling_ratio``, ``gravity_ratio`` (data / model, or None), ``notes`` (what is
+    off and the slips that would make it, empty when nothing is)}."""
+    out = {'coupling_ratio': None, 'gravity_ratio': None, 'notes': []}
+    if not terms or not terms.get('pole_coupling') or not terms.get('pole_gravity'):
+        return out
+    if coupling is not None and coupling > 0:
+        rc = coupling / abs(terms['pole_coupling'])
+        out['coupling_ratio'] = rc
+        if not 1 / COUPLING_FACTOR <= rc <= COUPLING_FACTOR:
+            slip = _slip(rc, 'coupling')
+            out['notes'].append(
+                f'the pole answers the cart\'s acceleration {rc:.3g} times as strongly as the model\'s pole '
+                f'(|thetaddot per xddot| {coupling:.3g} 1/m, the model {abs(terms["pole_coupling"]):.3g}; '
+                f'its geometry alone moves it by less than {COUPLING_FACTOR:g} times): '
+                + (slip if slip else 'the angle or the cart position is not in the unit its column says'))
+    if gravity is not None and math.isfinite(gravity):
+        rg = gravity / terms['pole_gravity']
+        out['gravity_ratio'] = rg
+        # an angle in another unit makes sin(theta) meaningless: then the coupling has said it
+        if not out['notes'] and not 1 / GRAVITY_FACTOR <= rg <= GRAVITY_FACTOR:
+            slip = _slip(rg, 'gravity', power=2) if rg > 0 else ''
+            out['notes'].append(
+                f'the pole\'s gravity term reads {rg:.3g} times the model\'s on this time axis '
+                f'(thetaddot per sin(theta) {gravity:.3g} 1/s^2, the model {terms["pole_gravity"]:.3g}; '
+                f'geometry and friction move it by less than {GRAVITY_FACTOR:g} times): '
+                + (slip if slip else 'the time is not in the unit its column says'))
     return out
 
 
@@ -265,7 +395,17 @@ def _model_terms(model):
              'thetadot': float(A[1, 3]), 'newton_per_pct': float(model.actuator.gain),
              'acc_per_newton': float(B[1, 0] / model.actuator.gain) if model.actuator.gain > 0 else None,
              'pole_coupling': float(B[3, 0] / B[1, 0]) if B[1, 0] else None}
+    if terms['pole_coupling'] is not None:      # the pole's own equation's sin(theta) term
+        terms['pole_gravity'] = float(A[3, 2] - terms['pole_coupling'] * A[1, 2])
     return terms, float(delay['delay']) if delay else 0.0
+
+
+def check_conventions(runs, model=None, *, max_lag_s=MAX_LAG_S, smooth_s=SMOOTH_S):
+    """The data set's conventions alone (:func:`conventions`, with ``model``'s terms), for any
+    number of runs: one run too, which :func:`check_runs` cannot judge against the others."""
+    terms, prior_lag_s = _model_terms(model)
+    scans = [lag_scan(r, max_lag_s, smooth_s) for r in runs]
+    return conventions(runs, scans, prior_lag_s, terms, smooth_s)
 
 
 def check_runs(runs, model=None, *, max_lag_s=MAX_LAG_S, smooth_s=SMOOTH_S):

@@ -120,7 +120,7 @@ def _f(v, fmt='.2f'):
 
 def data_checks(result, runs=None):
     """HTML of what was checked of the data before any fit: what loading repaired or mapped
-    (``Run.loading``), the data set's sign conventions and the runs the command does not explain
+    (``Run.loading``), the data set's sign conventions and units and the runs the command does not explain
     (``result['consistency']``, :mod:`.consistency`). Empty when there is nothing to show."""
     from ..data import loading_notes
     from .consistency import CONVENTIONS_OFF
@@ -129,12 +129,13 @@ def data_checks(result, runs=None):
     if notes:
         parts.append('<h3>Loading</h3><ul>' + ''.join(f'<li>{html.escape(n)}</li>' for n in notes) + '</ul>')
     c = (result or {}).get('consistency') or {}
+    conv = c.get('conventions') or {}
+    if conv:
+        style = ' style="color:#b00;font-weight:bold"' if conv['verdict'] in CONVENTIONS_OFF else ''
+        label = 'Units' if conv['verdict'] == 'units' else 'Sign conventions'
+        parts.append(f'<p{style}>{label}: {html.escape(conv["verdict"])} - '
+                     f'{html.escape(conv["reason"])}</p>')
     if c.get('checked'):
-        conv = c.get('conventions') or {}
-        if conv:
-            style = ' style="color:#b00;font-weight:bold"' if conv['verdict'] in CONVENTIONS_OFF else ''
-            parts.append(f'<p{style}>Sign conventions: {html.escape(conv["verdict"])} - '
-                         f'{html.escape(conv["reason"])}</p>')
         bad = c.get('inconsistent') or []
         if bad:
             left = 'left out' if c.get('excluded') else 'kept (--exclude-inconsistent leaves them out)'
