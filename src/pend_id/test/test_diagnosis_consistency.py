@@ -342,3 +342,11 @@ def test_cli_prints_the_table_and_writes_json(tmp_path, capsys):
     assert 'consensus: lag' in out and '2 consistent, 1 not: exp18_Planilha18' in out
     saved = json.loads((tmp_path / 'c.json').read_text())
     assert consistency.inconsistent(saved) == ['exp18_Planilha18']
+
+
+def test_real_runs_read_a_shorter_effective_pole_not_a_scaled_angle(real_report):
+    """The thesis' runs: the pole's coupling and its gravity term both read about 1.47 times the
+    model's (an angle read too large would move the coupling alone): pinned, 10 %."""
+    u = real_report['conventions']['units']
+    assert u['coupling_ratio'] == pytest.approx(1.45, rel=0.1)
+    assert u['gravity_ratio'] == pytest.approx(1.49, rel=0.1)
