@@ -231,7 +231,7 @@ def _freed_explanation(name, fitted, model):
 def _free_nominal(s, current, name, predict=True):
     """``current`` with nominal value ``name`` freed and refitted (its prior stays on for the fits
     that follow: ``s.search_bounds``), and its held-out prediction (None unless ``predict``)."""
-    m, f = cand.fit_nominal(s, current, name)
+    m, f = cand.fit_nominal(s, current, name, scan=True)
     s.search_bounds.update(m.meta['bounds'])
     return f, (s.prediction(f.model) if predict else None)
 

@@ -497,17 +497,31 @@ def _order(cands, parsimony=True):
     return refined + rest
 
 
-def fit_nominal(session, base_fit, name, max_iter=20):
+NOMINAL_SCAN = (0.8, 0.9, 1.1, 1.2)
+"""Starts of an explicitly freed nominal value (``fit --free``, the ladder's), times the model's,
+beside the documents' alternatives. Why: from the model's value alone LM stopped at once on the
+thesis' runs ("no decrease along the damped Gauss-Newton direction": the origin correction makes
+the cost piecewise smooth), and ``--free pole_inertia`` reported the documented 1.80e-3 unmoved,
+where 1.5e-3 fits the estimation windows 0.4 % better (gain profiled)."""
+
+
+def fit_nominal(session, base_fit, name, max_iter=20, scan=False):
     """Free the parameter of nominal candidate ``name`` (:mod:`.nominal`) beside the model's free
     ones and fit it within its prior range, from the model's value and the documents'
-    alternatives (the others profiled out at each). Returns (the model with it free and its prior
-    in ``meta``, the Fit)."""
+    alternatives (the others profiled out at each); with ``scan`` also from :data:`NOMINAL_SCAN`
+    times the model's value (within the range). Returns (the model with it free and its prior in
+    ``meta``, the Fit)."""
     from . import nominal
     c = nominal.BY_NAME[name]
     free = [n for n in base_fit.model.free if n != c.param]
     m = nominal.nominal_candidate(base_fit.model, name)
     fv = [base_fit.model.get(n) for n in free]
-    st = [np.array(fv + [v]) for v in m.meta['starts'].get(c.param, [])]
+    values = list(m.meta['starts'].get(c.param, []))
+    if scan:
+        lo, hi = m.meta['bounds'][c.param]
+        here = float(base_fit.model.get(c.param))
+        values += [here * k for k in NOMINAL_SCAN if lo <= here * k <= hi]
+    st = [np.array(fv + [v]) for v in values]
     f = session.fit(m, names=tuple(free + [c.param]), starts=st, s0=base_fit.s0, bounds=m.meta['bounds'],
                     max_iter=max_iter, profile=tuple(free) if st else None)
     return m, f
