@@ -19,9 +19,13 @@ VARIANTS = {
     'command_negated': {'pwm_pct': lambda v: -v},
     'angle_negated': {'theta_pct': lambda v: -v},
     'x_mirrored': {'x_pct': lambda v: 100.0 - v, 'x_setpoint_pct': lambda v: 100.0 - v},
+    # the angle counted from the hanging position (0 % = down), the same way and the other way
+    'angle_from_hanging': {'theta_pct': lambda v: v + 100.0},
+    'angle_from_hanging_reversed': {'theta_pct': lambda v: 100.0 - v},
 }
 VERDICT = {'as_recorded': 'ok', 'command_negated': 'command_sign', 'angle_negated': 'angle_sign',
-           'x_mirrored': 'position_sign'}
+           'x_mirrored': 'position_sign', 'angle_from_hanging': 'angle_origin',
+           'angle_from_hanging_reversed': 'angle_origin'}
 
 
 @pytest.fixture(scope='module')

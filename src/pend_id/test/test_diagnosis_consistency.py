@@ -272,6 +272,21 @@ def test_a_sample_time_longer_than_the_poles_fall_is_refused_naming_the_slip():
         api.compare(runs, 'utfpr2022')
 
 
+@pytest.mark.parametrize('variant, fix', [('from_hanging', 'use theta - 180 deg'),
+                                          ('from_hanging_reversed', 'use 180 deg - theta')])
+def test_an_angle_counted_from_the_hanging_position_is_named(variant, fix):
+    """Many simulators count the pole's angle from the hanging position. Before this check the
+    gravity term's sign was read as a time unit ("the time is not in the unit its column says")
+    and theta + pi as angle_sign ("flip theta": wrong advice). Criterion, written before the run:
+    both variants ``angle_origin`` with their fix; the free swings of the hanging pole stay ``ok``
+    (bench/conventions_scan.py)."""
+    change = {'from_hanging': lambda th: th + np.pi, 'from_hanging_reversed': lambda th: np.pi - th}[variant]
+    runs = select([replace(r, theta=change(r.theta), setpoint=None) for r in good_runs()])
+    conv = consistency.check_conventions(runs, 'utfpr2022')
+    assert conv['verdict'] == 'angle_origin', conv['reason']
+    assert fix in conv['reason'] and 'measured from the hanging position' in conv['reason']
+
+
 def test_a_sign_and_a_unit_off_together_name_both():
     runs = [replace(r, theta=-r.theta, x=1000 * r.x, setpoint=None) for r in good_runs()]
     conv = consistency.check_runs(runs, 'utfpr2022')['conventions']

@@ -56,6 +56,11 @@ Both wrong is the cart's position measured the other way (x mirrored); neither, 
 flipped (a mirror image of the same plant), is ``ok``. A run whose correlation is not significant
 has no vote (``undetermined`` when none has).
 
+The **angle's origin**: a recording whose angle is 0 with the pole hanging (many simulators'
+convention; the model's 0 is upright) gives the gravity term the model's size with the opposite
+sign (the pole "falls" toward the angle called 0): ``angle_origin``, with the fix (``theta - pi``,
+or ``pi - theta`` when it also counts the other way, which the coupling's sign tells).
+
 The **units** are asked the same equation's sizes (:func:`units_check`): the coupling's magnitude is
 the pole's geometry, the angle's unit over the position's; the gravity term (``thetaddot`` per
 ``sin(theta)``) is the time's unit squared. A recording whose column holds another unit than its
@@ -106,7 +111,7 @@ model's by this factor before the time's unit is doubted: 0.40-1.65 times on tho
 (pivot dry friction that holds the pole reads as less gravity), 1.49 on the thesis' runs; a time
 column in another unit squares its factor (10^-6 for milliseconds read as seconds)."""
 VERDICTS = ('consistent', 'sign_flipped', 'shifted', 'not_driven', 'gain_off', 'undetermined')
-CONVENTIONS_OFF = ('command_sign', 'angle_sign', 'position_sign', 'units')
+CONVENTIONS_OFF = ('command_sign', 'angle_sign', 'position_sign', 'angle_origin', 'units')
 """The :func:`conventions` verdicts that say the data's signs (or units) differ from the model's."""
 
 _DEG = 180.0 / math.pi
@@ -235,8 +240,9 @@ def pole_coupling(run, smooth_s=SMOOTH_S):
     ``A[3, 2] - coef A[1, 2]``.
 
     ``form``: ``full`` (that equation) or ``small_angle`` (``thetaddot`` on ``xddot`` given
-    ``theta, thetadot, 1``, the upright's: chosen only with its gravity term positive), whichever
-    fits the run better, is the one returned. An angle read in
+    ``theta, thetadot, 1``, the upright's: chosen only for a run whose median angle reads within
+    90 deg of 0 and with its gravity term positive), whichever fits the run better, is the one
+    returned. An angle read in
     a unit 30-57 times too small (degrees as radians) makes ``sin`` and ``cos`` of it meaningless,
     and the votes and sizes from it noise, while the small-angle form scales with the unit exactly;
     a swing of the hanging pole is fitted better by the full form; near the upright the two agree."""
@@ -249,9 +255,12 @@ def pole_coupling(run, smooth_s=SMOOTH_S):
     full = _pole_regression(thdd, np.cos(s['theta']) * s['acc'],
                             np.column_stack([np.sin(s['theta']), s['thetadot'], one]), w)
     small = _pole_regression(thdd, s['acc'], np.column_stack([s['theta'], s['thetadot'], one]), w)
-    # the small-angle form is the upright's (its gravity term destabilising, > 0); about the hanging
-    # pole it fits as well with the coupling's sign the other way round, which only the cosine carries
-    sizes = small if small['rss'] < full['rss'] and small['gravity'] > 0 else full
+    # the small-angle form is the upright's: a run that reads near 0 (its median within 90 deg: the
+    # intercept would absorb an origin at the hanging pole, pi, which the full form shows) with a
+    # destabilising gravity term (> 0; about the hanging pole it fits as well with the coupling's
+    # sign the other way round, which only the cosine carries)
+    upright = abs(float(np.median(run.theta))) < np.pi / 2
+    sizes = small if upright and small['rss'] < full['rss'] and small['gravity'] > 0 else full
     return {'rho': sizes['rho'], 'sd': sizes['sd'], 'coef': sizes['coef'], 'gravity': sizes['gravity'],
             'gravity_sd': sizes['gravity_sd'], 'form': 'small_angle' if sizes is small else 'full'}
 
@@ -270,11 +279,14 @@ def _at_lag(sc, Ts, lag_s):
 
 def conventions(runs, scans, prior_lag_s, terms=None, smooth_s=SMOOTH_S):
     """The data set's sign conventions against the model's (module docstring): {``verdict`` (one
-    of ``ok``, ``command_sign``, ``angle_sign``, ``position_sign``, ``units``, ``undetermined``),
-    ``reason``, ``command`` and ``pole`` vote counts {``with``, ``against``, ``no_vote``} and the
-    median partial correlations, ``pole_coef`` (median, 1/m), ``pole_coef_model`` (or None) and
-    ``units`` (:func:`units_check`)}. ``units`` is the verdict when the signs agree but a unit does
-    not; with a sign off too, the sign is the verdict and the unit is added to its reason."""
+    of ``ok``, ``command_sign``, ``angle_sign``, ``position_sign``, ``angle_origin``, ``units``,
+    ``undetermined``), ``reason``, ``command`` and ``pole`` vote counts {``with``, ``against``,
+    ``no_vote``} and the median partial correlations, ``pole_coef`` (median, 1/m),
+    ``pole_coef_model`` (or None) and ``units`` (:func:`units_check`)}. ``angle_origin``: the
+    pole's gravity term has the model's size and the opposite sign, the angle counted from the
+    hanging position (it overrides the angle's sign, which the origin flips with it). ``units`` is
+    the verdict when the signs agree but a unit does not; with a sign off too, the sign is the
+    verdict and the unit is added to its reason."""
     Ts = float(runs[0].Ts)
     cmd = {'with': 0, 'against': 0, 'no_vote': 0}
     pole = {'with': 0, 'against': 0, 'no_vote': 0}
@@ -321,6 +333,18 @@ def conventions(runs, scans, prior_lag_s, terms=None, smooth_s=SMOOTH_S):
             f'toward +x); flip theta in the recording'))
     else:
         out.update(verdict='ok', reason='the command pushes the cart and the cart tips the pole with the model\'s signs')
+    rg = out['units']['gravity_ratio']
+    if rg is not None and rg < -1 / GRAVITY_FACTOR and not out['units']['notes']:
+        # theta + pi flips both sin and cos of the pole's equation (the coupling then votes against),
+        # pi - theta flips sin and thetaddot (the coupling keeps its sign)
+        fix = ('counting the same way: use theta - 180 deg' if pole_off else
+               'counting the other way: use 180 deg - theta')
+        said_g = (f'the pole\'s gravity term has the opposite sign of the model\'s (thetaddot per sin(theta) '
+                  f'{out["units"]["gravity_ratio"] * terms["pole_gravity"]:.3g} 1/s^2, the model '
+                  f'{terms["pole_gravity"]:.3g}): the pole falls toward the angle the recording calls 0')
+        out.update(verdict='angle_origin', reason=(
+            f'{said_g}: the angle is measured from the hanging position (0 = down; the model\'s 0 is '
+            f'upright), {fix}' + (f'; and {said_u}: flip pwm_pct too' if cmd_off else '')))
     slips = out['units']['notes']
     if slips and out['verdict'] in ('ok', 'undetermined'):
         out.update(verdict='units', reason='; '.join(slips))
@@ -363,9 +387,10 @@ def units_check(coupling, gravity, terms):
     if gravity is not None and math.isfinite(gravity):
         rg = gravity / terms['pole_gravity']
         out['gravity_ratio'] = rg
-        # an angle in another unit makes sin(theta) meaningless: then the coupling has said it
-        if not out['notes'] and not 1 / GRAVITY_FACTOR <= rg <= GRAVITY_FACTOR:
-            slip = _slip(rg, 'gravity', power=2) if rg > 0 else ''
+        # an angle in another unit makes sin(theta) meaningless: then the coupling has said it; a
+        # negative term is the angle's origin (conventions' angle_origin), not a unit
+        if not out['notes'] and 0 < rg and not 1 / GRAVITY_FACTOR <= rg <= GRAVITY_FACTOR:
+            slip = _slip(rg, 'gravity', power=2)
             out['notes'].append(
                 f'the pole\'s gravity term reads {rg:.3g} times the model\'s on this time axis '
                 f'(thetaddot per sin(theta) {gravity:.3g} 1/s^2, the model {terms["pole_gravity"]:.3g}; '
