@@ -83,6 +83,17 @@ def _inertia_runs():
     return tuple(synthetic.experiment(true, 6.0, nominal=NOMINAL, seed=90 + i, dt=1e-3) for i in range(3))
 
 
+def test_a_freed_value_the_data_do_not_see_is_reported_unmoved():
+    """The rail length only places the end stops, which these runs never reach: the optimiser
+    leaves it where it started, and ``fit`` says so instead of printing it as an estimate; the
+    inertia it moves is not flagged."""
+    from pend_id.diagnosis import api
+    runs = _inertia_runs()
+    res = api.fit(runs, NOMINAL, free=['rail_length', 'pole_inertia'])
+    assert res['unmoved'] == ['plant.rail_length']
+    assert res['params']['plant.rail_length'] == NOMINAL.get('plant.rail_length')
+
+
 def test_fit_frees_a_nominal_value_within_its_prior_and_records_it(tmp_path):
     """``fit --free pole_inertia`` on data with I = 1.35e-3 (neither documented reading): the
     estimate within 15 % of the truth, the held-out theta fit better than the nominal model's, the

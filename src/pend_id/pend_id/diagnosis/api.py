@@ -341,6 +341,9 @@ def fit(runs, model, add=(), *, free=(), horizon_s=HORIZON_S, dt=2.5e-3, progres
            'before': _summary(s, before, before_val), 'after': _summary(s, current, after_val),
            'params': current.params, 'std': current.std, 'converged': current.converged,
            'message': current.message, 'consistency': check,
+           # a freed value the optimiser left where it started says nothing about the data
+           'unmoved': [p for p in (nominal.BY_NAME[n].param for n in free)
+                       if p and np.isclose(current.model.get(p), model.get(p), rtol=1e-9, atol=0)],
            'split': {'estimation': [r.name for r in s.est_runs], 'heldout': [r.name for r in s.val_runs]},
            'n_simulations': s.n_sim, 'elapsed_s': time.perf_counter() - t0, '_model': current.model}
     if out:

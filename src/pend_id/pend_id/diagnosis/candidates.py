@@ -551,6 +551,7 @@ def rank_nominal(session, base_fit, scales, base_val=None):
                     'source': c.source, 'delta_bic': float(f.bic() - base_fit.bic()), 'heldout_gain': gain,
                     'free_params': {k: v for k, v in f.params.items() if k != c.param},
                     'at_bound': bool(np.isclose(value, lo, rtol=1e-3) or np.isclose(value, hi, rtol=1e-3)),
+                    'unmoved': bool(np.isclose(value, float(base_fit.model.get(c.param)), rtol=1e-9, atol=0)),
                     'story': c.story, 'alike': list(c.look_alikes), 'tell_apart': c.tell_apart,
                     'converged': bool(f.converged)})
     out.sort(key=lambda c: -(c['heldout_gain'] if c['heldout_gain'] is not None else -c['delta_bic'] * 1e-9))

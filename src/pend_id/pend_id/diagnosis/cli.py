@@ -249,7 +249,8 @@ def _print_nominal(noms, n=4):
     for c in noms[:n]:
         ho = '' if c['heldout_gain'] is None else f'{100 * c["heldout_gain"]:6.1f}%'
         flag = '  <- explains more than the best effect' if c.get('beats_best_effect') else ''
-        bound = ' (at the bound of its prior range)' if c['at_bound'] else ''
+        bound = (' (at the bound of its prior range)' if c['at_bound'] else
+                 ' (unmoved: the optimiser stopped where it started)' if c.get('unmoved') else '')
         print(f'  {c["candidate"]:18s} {ho:>7s}  {c["param"]} = {c["value"]:.4g} {c["unit"]} '
               f'(nominal {c["nominal"]:.4g}){bound}{flag}')
 
@@ -350,7 +351,8 @@ def _run_fit(args):
     print(f'{where} {res["horizon_s"]:g} s prediction fit: x {b["x"]:.2f} -> {a["x"]:.2f} %, '
           f'theta {b["theta"]:.2f} -> {a["theta"]:.2f} %')
     for k, v in res['params'].items():
-        print(f'  {k} = {v:.5g} ± {(res["std"].get(k) or 0):.2g}')
+        still = ' (unmoved from the model\'s value: the optimiser stopped where it started)' if k in res['unmoved'] else ''
+        print(f'  {k} = {v:.5g} ± {(res["std"].get(k) or 0):.2g}{still}')
     if not res['converged']:
         print(f'pend-id: warning: the estimator did not converge ({res["message"]})', file=sys.stderr)
     _closed_loop(args, runs, res, args.model, res['_model'])
