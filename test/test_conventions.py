@@ -22,10 +22,12 @@ VARIANTS = {
     # the angle counted from the hanging position (0 % = down), the same way and the other way
     'angle_from_hanging': {'theta_pct': lambda v: v + 100.0},
     'angle_from_hanging_reversed': {'theta_pct': lambda v: 100.0 - v},
+    # the cart's position from the rail's centre (as many simulators count it)
+    'x_from_centre': {'x_pct': lambda v: v - 50.0, 'x_setpoint_pct': lambda v: v - 50.0},
 }
 VERDICT = {'as_recorded': 'ok', 'command_negated': 'command_sign', 'angle_negated': 'angle_sign',
            'x_mirrored': 'position_sign', 'angle_from_hanging': 'angle_origin',
-           'angle_from_hanging_reversed': 'angle_origin'}
+           'angle_from_hanging_reversed': 'angle_origin', 'x_from_centre': 'position_origin'}
 
 
 @pytest.fixture(scope='module')

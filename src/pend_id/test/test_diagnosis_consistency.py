@@ -287,6 +287,20 @@ def test_an_angle_counted_from_the_hanging_position_is_named(variant, fix):
     assert fix in conv['reason'] and 'measured from the hanging position' in conv['reason']
 
 
+@pytest.mark.parametrize('shift, fix', [(-0.433, "x is measured from the rail's centre; add 0.433 m"),
+                                        (1.0, "another origin than the rail's left end")])
+def test_a_cart_counted_from_another_origin_is_named(shift, fix):
+    """x from the rail's centre (many simulators) put the cart beyond the model's end stops, and
+    the hybrid engine's recording compared at a held-out fit of 43 % for x and 20 % for theta
+    (99.9 and 92.7 % as recorded), with nothing said. Criterion, written before the run: verdict
+    ``position_origin`` and the fix; the runs as recorded ``ok``."""
+    runs = [replace(r, x=r.x + shift, setpoint=None) for r in good_runs()]
+    conv = consistency.check_conventions(runs, 'utfpr2022')
+    assert conv['verdict'] == 'position_origin', conv['reason']
+    assert fix in conv['reason']
+    assert consistency.check_conventions(list(good_runs()), 'utfpr2022')['verdict'] == 'ok'
+
+
 def test_a_sign_and_a_unit_off_together_name_both():
     runs = [replace(r, theta=-r.theta, x=1000 * r.x, setpoint=None) for r in good_runs()]
     conv = consistency.check_runs(runs, 'utfpr2022')['conventions']

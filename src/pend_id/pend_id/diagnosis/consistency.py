@@ -110,8 +110,12 @@ GRAVITY_FACTOR = 10.0
 model's by this factor before the time's unit is doubted: 0.40-1.65 times on those 745 realisations
 (pivot dry friction that holds the pole reads as less gravity), 1.49 on the thesis' runs; a time
 column in another unit squares its factor (10^-6 for milliseconds read as seconds)."""
+RAIL_MARGIN = (0.02, 0.15)
+"""How far (shares of the rail's length) the cart may read before the model's rail's left end (its
+origin: noise only) and beyond its right end (a rail 10 % longer than the model's, the nominal
+candidate's range, stays inside) before its origin is doubted."""
 VERDICTS = ('consistent', 'sign_flipped', 'shifted', 'not_driven', 'gain_off', 'undetermined')
-CONVENTIONS_OFF = ('command_sign', 'angle_sign', 'position_sign', 'angle_origin', 'units')
+CONVENTIONS_OFF = ('command_sign', 'angle_sign', 'position_sign', 'angle_origin', 'position_origin', 'units')
 """The :func:`conventions` verdicts that say the data's signs (or units) differ from the model's."""
 
 _DEG = 180.0 / math.pi
@@ -279,14 +283,15 @@ def _at_lag(sc, Ts, lag_s):
 
 def conventions(runs, scans, prior_lag_s, terms=None, smooth_s=SMOOTH_S):
     """The data set's sign conventions against the model's (module docstring): {``verdict`` (one
-    of ``ok``, ``command_sign``, ``angle_sign``, ``position_sign``, ``angle_origin``, ``units``,
-    ``undetermined``), ``reason``, ``command`` and ``pole`` vote counts {``with``, ``against``,
-    ``no_vote``} and the median partial correlations, ``pole_coef`` (median, 1/m),
-    ``pole_coef_model`` (or None) and ``units`` (:func:`units_check`)}. ``angle_origin``: the
-    pole's gravity term has the model's size and the opposite sign, the angle counted from the
-    hanging position (it overrides the angle's sign, which the origin flips with it). ``units`` is
-    the verdict when the signs agree but a unit does not; with a sign off too, the sign is the
-    verdict and the unit is added to its reason."""
+    of ``ok``, ``command_sign``, ``angle_sign``, ``position_sign``, ``angle_origin``,
+    ``position_origin``, ``units``, ``undetermined``), ``reason``, ``command`` and ``pole`` vote
+    counts {``with``, ``against``, ``no_vote``} and the median partial correlations, ``pole_coef``
+    (median, 1/m), ``pole_coef_model`` (or None) and ``units`` (:func:`units_check`)}.
+    ``angle_origin``: the pole's gravity term has the model's size and the opposite sign, the
+    angle counted from the hanging position (it overrides the angle's sign, which the origin flips
+    with it). ``position_origin``: the cart reads well off the model's rail
+    (:func:`position_origin`). ``units`` (and ``position_origin``) is the verdict when the signs
+    agree; with a sign off too, the sign is the verdict and the rest is added to its reason."""
     Ts = float(runs[0].Ts)
     cmd = {'with': 0, 'against': 0, 'no_vote': 0}
     pole = {'with': 0, 'against': 0, 'no_vote': 0}
@@ -350,7 +355,31 @@ def conventions(runs, scans, prior_lag_s, terms=None, smooth_s=SMOOTH_S):
         out.update(verdict='units', reason='; '.join(slips))
     elif slips:
         out['reason'] += '; and ' + '; '.join(slips)
+    off_rail = None if slips else position_origin(runs, terms)
+    if off_rail and out['verdict'] in ('ok', 'undetermined'):
+        out.update(verdict='position_origin', reason=off_rail)
+    elif off_rail:
+        out['reason'] += '; and ' + off_rail
     return out
+
+
+def position_origin(runs, terms):
+    """Does the cart stay on the model's rail (``x`` from 0 at its left end to ``rail_length``)?
+    A recording whose cart reads outside it (by more than :data:`RAIL_MARGIN` of the rail)
+    counts x from another origin, most often the rail's centre; the model's end stops would then
+    act in mid-rail. Returns what is off, or None (also without a rail: ``rail_length`` 0)."""
+    L = (terms or {}).get('rail_length') or 0.0
+    x = [np.asarray(r.x, float) for r in runs if r.x is not None and len(r.x)]
+    if L <= 0 or not x:
+        return None
+    lo, hi = min(float(v.min()) for v in x), max(float(v.max()) for v in x)
+    if lo >= -RAIL_MARGIN[0] * L and hi <= (1 + RAIL_MARGIN[1]) * L:
+        return None
+    centred = lo < 0 < hi and abs(lo + hi) / 2 < L / 4
+    return (f'the cart reads x from {lo:.3g} to {hi:.3g} m, off the model\'s rail (0 at its left end to '
+            f'{L:.3g} m), where its end stops would act in mid-motion: '
+            + (f'x is measured from the rail\'s centre; add {L / 2:.3g} m' if centred else
+               'x is measured from another origin than the rail\'s left end'))
 
 
 def _slip(ratio, kind, power=1):
@@ -420,6 +449,7 @@ def _model_terms(model):
              'thetadot': float(A[1, 3]), 'newton_per_pct': float(model.actuator.gain),
              'acc_per_newton': float(B[1, 0] / model.actuator.gain) if model.actuator.gain > 0 else None,
              'pole_coupling': float(B[3, 0] / B[1, 0]) if B[1, 0] else None}
+    terms['rail_length'] = float(model.plant.rail_length)
     if terms['pole_coupling'] is not None:      # the pole's own equation's sin(theta) term
         terms['pole_gravity'] = float(A[3, 2] - terms['pole_coupling'] * A[1, 2])
     return terms, float(delay['delay']) if delay else 0.0
