@@ -119,16 +119,15 @@ CONVENTIONS_OFF = ('command_sign', 'angle_sign', 'position_sign', 'angle_origin'
 """The :func:`conventions` verdicts that say the data's signs (or units) differ from the model's."""
 
 _DEG = 180.0 / math.pi
-_PCT_PER_RAD = PCT_PER_RAD             # the thesis' angle: % of 180 degrees
-_M_PER_PCT = RAIL_LENGTH_M / 100.0     # the thesis' cart: % of the rail
+_M_PER_PCT = RAIL_LENGTH_M / 100.0     # the thesis' cart: % of the rail (its angle: PCT_PER_RAD)
 UNIT_SLIPS = {
     # the ratio data / model each slip makes, and what it is; the coupling is (angle's factor) /
     # (position's factor), the gravity term 1 / (time's factor)^2
     'coupling': ((_DEG, 'the angle holds degrees in a column read as radians (theta_rad: name it theta_deg)'),
                  (1 / _DEG, 'the angle holds radians in a column read as degrees (theta_deg: name it theta_rad)'),
-                 (_PCT_PER_RAD, 'the angle holds % of 180 degrees in a column read as radians (theta_rad: '
+                 (PCT_PER_RAD, 'the angle holds % of 180 degrees in a column read as radians (theta_rad: '
                                 'name it theta_pct)'),
-                 (1 / _PCT_PER_RAD, 'the angle holds radians in a column read as % (theta_pct: name it theta_rad)'),
+                 (1 / PCT_PER_RAD, 'the angle holds radians in a column read as % (theta_pct: name it theta_rad)'),
                  (1e-3, 'the cart position holds millimetres in a column read as metres (x_m)'),
                  (1e-2, 'the cart position holds centimetres in a column read as metres (x_m)'),
                  (_M_PER_PCT, 'the cart position holds % of the rail in a column read as metres (x_m: name it x_pct)'),
