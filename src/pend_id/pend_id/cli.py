@@ -80,6 +80,9 @@ def add_data_arguments(p, orders=True, nc=False):
     """DATA, signal choice, units, cut, outputs; with ``orders``, the model orders."""
     p.add_argument('data', help='CSV file/folder, rosbag2 bag (dir, .mcap, .db3) or folder of bags')
     p.add_argument('--kind', choices=('csv', 'bag'), help='force the data format')
+    p.add_argument('--split-jumps', action='store_true',
+                   help='split a run at a jump of its sensor reading in one sample (a count reset, two '
+                        'recordings joined; named in the loading note either way)')
     p.add_argument('--input', nargs='+', default=['u'], choices=('u', 'x', 'theta'),
                    help='input signal(s) (default u)')
     p.add_argument('--output', default='theta', choices=('u', 'x', 'theta'), help='output (default theta)')
@@ -119,7 +122,7 @@ def parse_orders(args, with_nc):
 def load_data(args):
     """Runs of ``args.data``, cut, as (runs, experiments data for the estimators)."""
     from .data import THESIS_ANGLE_LIMIT_PCT, load_runs, loading_notes, select
-    runs = load_runs(args.data, kind=args.kind)
+    runs = load_runs(args.data, kind=args.kind, split_jumps=getattr(args, 'split_jumps', False))
     for note in loading_notes(runs):
         print(f'pend-id: loading {note}', file=sys.stderr)
     limit = THESIS_ANGLE_LIMIT_PCT if args.angle_limit is None else args.angle_limit

@@ -136,13 +136,34 @@ class Run:
                        theta=self.theta[a:b], setpoint=cut(self.setpoint), u_lost=cut(self.u_lost))
 
 
-def load_runs(path, *, kind=None) -> list[Run]:
+def load_runs(path, *, kind=None, split_jumps=False) -> list[Run]:
     """Load the runs in ``path``: a CSV file, a folder of CSV files, a bag directory or a bag file.
 
     ``kind`` forces the format (``'csv'`` or ``'bag'``); by default it is guessed: a ``.csv`` file or a
     folder of them is CSV, a folder with ``metadata.yaml`` or a ``.mcap``/``.db3`` file is a bag, a folder
     of bags (sub-folders with ``metadata.yaml``) gives one run per bag. Runs come sorted by name.
+
+    One- or two-sample glitches of the cart position or the angle are repaired; a jump of either (a
+    step in one sample that no motion makes) is named in the run's ``loading`` note, and with
+    ``split_jumps`` the run is split there into pieces ``name#1``, ``name#2``, ... (each with its own
+    initial state). See :mod:`pend_id.data.glitches`.
     """
+    return [piece for run in _load(path, kind) for piece in _sensor_checked(run, split_jumps)]
+
+
+def _sensor_checked(run, split_jumps):
+    """The run with its sensor glitches repaired and, with ``split_jumps``, split at its sensor
+    jumps (``Run.loading`` says what)."""
+    from .glitches import repair_run, split_at_jumps
+    run, repaired = repair_run(run)
+    pieces, split = split_at_jumps(run, MIN_SAMPLES, split=split_jumps)
+    words = '; '.join(w for w in (repaired, split) if w)
+    if not words:
+        return pieces
+    return [replace(p, loading='; '.join(w for w in (p.loading, words) if w)) for p in pieces]
+
+
+def _load(path, kind):
     path = Path(path)
     if not path.exists():
         raise DataError(f'{path}: no such file or directory')
@@ -193,9 +214,9 @@ def loading_notes(runs):
     tool to print."""
     seen = {}
     for run in runs:
-        if run.loading and run.source not in seen:
-            seen[run.source] = f'{run.source}: {run.loading}'
-    return list(seen.values())
+        parts = seen.setdefault(run.source, [])
+        parts += [w for w in run.loading.split('; ') if w and w not in parts]
+    return [f'{source}: {"; ".join(parts)}' for source, parts in seen.items() if parts]
 
 
 def select(runs, angle_limit_pct=THESIS_ANGLE_LIMIT_PCT, *, min_samples=MIN_SAMPLES):

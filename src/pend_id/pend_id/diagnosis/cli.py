@@ -35,6 +35,9 @@ def _common(p, model_required=True):
 
 def _options(p, horizon=True):
     p.add_argument('--kind', choices=('csv', 'bag'), help='force the data format')
+    p.add_argument('--split-jumps', action='store_true',
+                   help='split a run at a jump of its sensor reading in one sample (a count reset, two '
+                        'recordings joined; named in the loading note either way)')
     p.add_argument('--angle-limit', type=float, default=None, metavar='PCT',
                    help='cut runs before |theta| > PCT %% of 180 deg (default 18.64, 0 = no cut)')
     p.add_argument('--json', metavar='FILE', help='write the result as JSON')
@@ -93,7 +96,7 @@ def _print_blackbox(bb):
 
 def _runs(args):
     from ..data import THESIS_ANGLE_LIMIT_PCT, cut_notes, load_runs, loading_notes, select
-    runs = load_runs(args.data, kind=args.kind)
+    runs = load_runs(args.data, kind=args.kind, split_jumps=getattr(args, 'split_jumps', False))
     for note in loading_notes(runs):
         print(f'pend-id: loading {note}', file=sys.stderr)
     limit = THESIS_ANGLE_LIMIT_PCT if args.angle_limit is None else args.angle_limit

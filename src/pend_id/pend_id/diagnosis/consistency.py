@@ -75,6 +75,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 
 import numpy as np
 from pend_plant.units import PCT_PER_RAD, RAIL_LENGTH_M
@@ -606,17 +607,21 @@ def table(report):
 
 
 def main(argv=None):
-    """``python -m pend_id.diagnosis.consistency DATA [--model M] [--angle-limit PCT]``."""
-    from ..data import THESIS_ANGLE_LIMIT_PCT, load_runs, select
+    """``python -m pend_id.diagnosis.consistency DATA [--model M] [--angle-limit PCT] [--split-jumps]``."""
+    from ..data import THESIS_ANGLE_LIMIT_PCT, load_runs, loading_notes, select
     p = argparse.ArgumentParser(prog='python -m pend_id.diagnosis.consistency',
                                 description='Runs whose cart motion the recorded command does not explain.')
     p.add_argument('data', help='CSV file/folder or rosbag2 bag(s)')
     p.add_argument('--model', default=None, help='physical model for the expected terms (e.g. utfpr2022)')
     p.add_argument('--angle-limit', type=float, default=THESIS_ANGLE_LIMIT_PCT, metavar='PCT',
                    help='cut runs before |theta| > PCT %% of 180 deg (default 18.64, 0 = no cut)')
+    p.add_argument('--split-jumps', action='store_true',
+                   help='split a run at a jump of its sensor reading in one sample (named in the loading note either way)')
     p.add_argument('--json', metavar='FILE', help='write the report as JSON')
     args = p.parse_args(argv)
-    runs = load_runs(args.data)
+    runs = load_runs(args.data, split_jumps=args.split_jumps)
+    for note in loading_notes(runs):
+        print(f'loading {note}', file=sys.stderr)
     if args.angle_limit > 0:
         runs = select(runs, args.angle_limit)
     report = check_runs(runs, args.model)

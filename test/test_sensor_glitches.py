@@ -1,0 +1,78 @@
+"""A recording nobody here generated (``labsim``'s event-driven hybrid engine, the realisation the
+suite's slice diagnoses: "none", seed 8000), with a glitch or a jump put into its sensor readings as
+a real logger writes them now and then. Criteria, written before the first run: the loading note
+names the run, the time and the size; with the glitch repaired, ``compare``'s 0.05 s and 0.2 s
+prediction fits are within 0.5 points of the recording's as made (before the repair: x 88.6 %,
+theta 37.3 % at 0.05 s against 99.6 / 91 %); a jump is named and, with ``--split-jumps``, the run
+is split there."""
+import csv
+import json
+import os
+
+import pytest
+
+from labsim import campaign, realise
+from pend_id.cli import main
+
+from test_conventions import _rewrite
+
+
+@pytest.fixture(scope='module')
+def realisation():
+    cache = os.environ.get('LABSIM_CACHE', str(campaign.DEFAULT_CACHE))
+    folder = campaign.folder_of(cache, 'none', 8000, 'hybrid')
+    realise.realise('none', 8000, folder, 'hybrid')
+    return folder
+
+
+def _put(src, dst, run, column, first, value, last=None):
+    """The realisation's files with ``column`` of ``run`` changed by ``value`` (thesis %) from data row
+    ``first`` to ``last`` (that row alone by default; ``'end'``: to the run's end)."""
+    _rewrite(src, dst, {})
+    path = dst / f'{run}.csv'
+    rows = list(csv.reader(path.open()))
+    j = rows[0].index(column)
+    stop = len(rows) - 2 if last == 'end' else (first if last is None else last)
+    for i in range(first, stop + 1):
+        rows[1 + i][j] = repr(value(float(rows[1 + i][j])))
+    with open(path, 'w', newline='') as f:
+        csv.writer(f).writerows(rows)
+    return dst
+
+
+def _fits(folder, tmp_path, capsys, *extra):
+    out = tmp_path / f'{folder.name}.json'
+    assert main(['compare', str(folder), '--model', 'utfpr2022', '--json', str(out), *extra]) == 0
+    return json.loads(out.read_text())['fit_pct_by_horizon'], capsys.readouterr().err
+
+
+def test_a_glitch_of_the_cart_reading_is_repaired_and_named(realisation, tmp_path, capsys):
+    clean, err = _fits(realisation, tmp_path, capsys)
+    assert 'glitch' not in err and 'jump' not in err
+    bad = _put(realisation, tmp_path / 'x_glitch', 'run1', 'x_pct', 700, lambda v: 0.0)
+    fits, err = _fits(bad, tmp_path, capsys)
+    assert 'run1: 1 one-sample glitch(es) of x repaired' in err and 't = 7.000 s' in err
+    for h in ('0.05', '0.2'):
+        for s in ('x', 'theta'):
+            assert fits[h][s] == pytest.approx(clean[h][s], abs=0.5), (h, s)
+
+
+def test_a_two_sample_glitch_of_the_angle_is_repaired_and_named(realisation, tmp_path, capsys):
+    clean, _ = _fits(realisation, tmp_path, capsys)
+    bad = _put(realisation, tmp_path / 'theta_glitch', 'run2', 'theta_pct', 1500, lambda v: v + 8.0, 1501)
+    fits, err = _fits(bad, tmp_path, capsys)
+    assert 'run2: 1 one-sample glitch(es) of theta repaired' in err and '2 samples' in err
+    for h in ('0.05', '0.2'):
+        for s in ('x', 'theta'):
+            assert fits[h][s] == pytest.approx(clean[h][s], abs=0.5), (h, s)
+
+
+def test_a_jump_of_the_cart_reading_is_named_and_split_on_request(realisation, tmp_path, capsys):
+    bad = _put(realisation, tmp_path / 'x_jump', 'run3', 'x_pct', 1000, lambda v: v + 25.0, 'end')
+    _, err = _fits(bad, tmp_path, capsys)
+    assert 'run3: 1 jump(s) of its sensor reading in one sample at t = 10.000 s (x +216.5 mm)' in err
+    assert '--split-jumps' in err
+    out = tmp_path / 'split.json'
+    assert main(['compare', str(bad), '--model', 'utfpr2022', '--split-jumps', '--json', str(out)]) == 0
+    assert [r['name'] for r in json.loads(out.read_text())['consistency']['runs']] == ['run1', 'run2', 'run3#1', 'run3#2']
+    assert 'run3: split at 1 jump(s)' in capsys.readouterr().err
