@@ -34,7 +34,6 @@ for pkg in ('pend_plant', 'pend_id'):
     sys.path.insert(0, os.path.join(HERE, '..', 'src', pkg))
 
 from pend_id.data import glitches as G  # noqa: E402
-from pend_id.data import load_runs  # noqa: E402
 
 SCALE = {'x': (1e3, 'mm'), 'theta': (180 / math.pi, 'deg')}
 
