@@ -112,6 +112,32 @@ def test_another_engines_recording_with_milliseconds_read_as_seconds_is_refused(
     assert 'milliseconds in a column read as seconds (t_s: name it t_ms)' in err
 
 
+def test_another_engines_recording_with_seconds_read_as_milliseconds_is_refused(realisation, tmp_path, capsys):
+    # the other slip of the time (criterion written before the run: every command refuses it naming
+    # the slip, and not as another slip: the conventions check cannot smooth runs of 0.02 s, and
+    # first read this one as the cart in % of the rail)
+    folder = _rewrite(realisation, tmp_path / 's', {})
+    for f in folder.glob('*.csv'):
+        rows = [r.split(',') for r in f.read_text().splitlines()]
+        f.write_text('\n'.join([','.join(rows[0])] + [','.join([repr(float(r[0]) / 1000)] + r[1:]) for r in rows[1:]]) + '\n')
+    for command in ('compare', 'diagnose'):
+        assert main([command, str(folder), '--model', 'utfpr2022']) == 2
+        err = capsys.readouterr().err
+        assert 'the sample time 10 us is shorter than any log of this plant needs' in err
+        assert 'seconds in a column read as milliseconds (t_ms: name it t_s)' in err
+        assert 'cart position' not in err
+
+
+def test_two_recordings_in_one_file_are_refused_saying_so(realisation, tmp_path, capsys):
+    folder = _rewrite(realisation, tmp_path / 'two', {})
+    rows = (folder / 'run1.csv').read_text().splitlines()
+    (folder / 'run1.csv').write_text('\n'.join(rows + rows[1:]) + '\n')      # the time restarts at 0
+    assert main(['compare', str(folder), '--model', 'utfpr2022']) == 2
+    err = capsys.readouterr().err
+    assert 'non-uniform time: step -19.99 s between samples 1999 and 2000' in err
+    assert 'the time starts again near its first value, two recordings in one file?' in err
+
+
 @pytest.mark.parametrize('variant', VARIANTS)
 def test_another_engines_recording_logged_with_other_signs_is_named(realisation, tmp_path, variant, capsys):
     folder = _rewrite(realisation, tmp_path / variant, VARIANTS[variant])

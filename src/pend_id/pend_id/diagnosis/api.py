@@ -59,6 +59,7 @@ def _conventions_on_error(work):
     def wrapped(runs, model, *args, **kw):
         from ..data import DataError
         runs = list(runs)
+        _check_sample_time(runs, model)       # its own slip named; the conventions cannot be read then
         try:
             return work(runs, model, *args, **kw)
         except DataError as err:
@@ -72,20 +73,33 @@ def _conventions_on_error(work):
     return wrapped
 
 
+MIN_SAMPLE_TIME_S = 1e-4
+"""The shortest sample time a run is taken at (10 kHz): shorter is a time unit slip (seconds in a
+column read as milliseconds makes a 100 Hz log 10 us) or a log to be decimated."""
+
+
 def _check_sample_time(runs, model):
     """A sample time longer than the model's pole takes to fall (``1 / sqrt`` of its gravity term,
     0.18 s for utfpr2022) cannot be this plant's recording: no prediction window could follow the
-    pole. Said (DataError) before any fit, with the time's likely unit slip, instead of failing
-    inside one."""
+    pole; one under ``MIN_SAMPLE_TIME_S`` is a slip the other way. Said (DataError) before any
+    fit, with the time's likely unit slip, instead of failing inside one (or being read by the
+    conventions check, which cannot smooth a run that short, as another slip)."""
     terms, _ = consistency._model_terms(model)
     gravity = (terms or {}).get('pole_gravity') or 0.0
     if not runs or gravity <= 0:
         return
     fall_s = 1.0 / math.sqrt(gravity)
     Ts = float(runs[0].Ts)
+    if Ts < MIN_SAMPLE_TIME_S:
+        from ..data import DataError
+        raise DataError(f'the sample time {Ts * 1e6:.3g} us is shorter than any log of this plant needs '
+                        f'({MIN_SAMPLE_TIME_S * 1e3:g} ms, {1 / MIN_SAMPLE_TIME_S / 1e3:g} kHz; each run lasts '
+                        f'{max(len(r) for r in runs) * Ts:.3g} s at most). Is the time in the unit its column says? '
+                        f'If {consistency.UNIT_SLIPS["gravity"][1][1]}, a 100 Hz log\'s 0.01 s read as 10 us; '
+                        f'otherwise, decimate a log this fast first')
     if Ts > fall_s:
         from ..data import DataError
-        raise DataError(f'the sample time {Ts:g} s is longer than the {fall_s:.2f} s the pole of {model.name} '
+        raise DataError(f'the sample time {Ts:g} s is longer than the {fall_s:.2f} s the pole of {getattr(model, "name", model)} '
                         f'takes to fall: no prediction can follow it. Is the time in the unit its column '
                         f'says? If {consistency.UNIT_SLIPS["gravity"][0][1]}, a 100 Hz log\'s 10 ms read as 10 s')
 
