@@ -424,7 +424,7 @@ def _grid(path, t):
     steps = np.rint(dt / Ts).astype(np.int64)
     if (steps < 1).any():
         k = int(np.flatnonzero(steps < 1)[0])
-        again = (f': the time starts again near its first value, two recordings in one file? Give each its own file'
+        again = (': the time starts again near its first value, two recordings in one file? Give each its own file'
                  if dt[k] < 0 and abs(t[k + 1] - t[0]) <= 10 * Ts else '')
         raise DataError(f'{path}: non-uniform time: step {dt[k]:.6g} s between samples {k} and '
                         f'{k + 1} (t = {t[k]:.6g} s -> {t[k + 1]:.6g} s), expected Ts = {Ts:.6g} s{again}')
