@@ -76,3 +76,35 @@ def test_a_jump_of_the_cart_reading_is_named_and_split_on_request(realisation, t
     assert main(['compare', str(bad), '--model', 'utfpr2022', '--split-jumps', '--json', str(out)]) == 0
     assert [r['name'] for r in json.loads(out.read_text())['consistency']['runs']] == ['run1', 'run2', 'run3#1', 'run3#2']
     assert 'run3: split at 1 jump(s)' in capsys.readouterr().err
+
+
+@pytest.fixture(scope='module')
+def coulomb():
+    cache = os.environ.get('LABSIM_CACHE', str(campaign.DEFAULT_CACHE))
+    folder = campaign.folder_of(cache, 'cart_coulomb', 8000, 'hybrid')
+    return folder, realise.realise('cart_coulomb', 8000, folder, 'hybrid')
+
+
+def test_a_hidden_effect_is_found_through_glitches_and_a_jump(coulomb, tmp_path):
+    """The slice's rail Coulomb case (b_c 0.51 N, hybrid engine) with a glitch in each run's cart or
+    angle reading and a jump of the cart in run2 (criterion written before the run: with
+    --split-jumps, as the note advises, diagnose names cart_coulomb first with b_c within 25 % of
+    the truth and within 2 % of the clean recording's estimate)."""
+    folder, truth = coulomb
+    bad = _put(folder, tmp_path / 'a', 'run1', 'x_pct', 500, lambda v: v + 40.0)
+    bad = _put(bad, tmp_path / 'b', 'run2', 'theta_pct', 900, lambda v: -v - 30.0, 901)
+    bad = _put(bad, tmp_path / 'c', 'run2', 'x_pct', 1400, lambda v: v - 30.0, 'end')
+    bad = _put(bad, tmp_path / 'd', 'run3', 'x_pct', 1700, lambda v: 0.0)
+    include = ['cart_coulomb', 'cart_viscous', 'cart_stribeck', 'pwm_deadband']
+    results = {}
+    for name, data, extra in (('clean', folder, []), ('bad', bad, ['--split-jumps'])):
+        out = tmp_path / f'{name}.json'
+        assert main(['diagnose', str(data), '--model', 'utfpr2022', '--include', *include,
+                     '--json', str(out), *extra]) == 0
+        results[name] = json.loads(out.read_text())
+    d = results['bad']
+    assert d['best'] == 'cart_coulomb', [c['effect'] for c in d['candidates']]
+    est = {c['effect']: c for c in d['candidates']}['cart_coulomb']['params']['cart_coulomb.b_c']
+    clean = {c['effect']: c for c in results['clean']['candidates']}['cart_coulomb']['params']['cart_coulomb.b_c']
+    assert est == pytest.approx(truth['params']['cart_coulomb.b_c'], rel=0.25)
+    assert est == pytest.approx(clean, rel=0.02)

@@ -74,3 +74,20 @@ def test_the_thesis_runs_hold_four_jumps_and_no_glitch():
     assert len(split) == 32
     assert [r.name for r in split if r.name.startswith('exp14')] == ['exp14_Planilha14#1', 'exp14_Planilha14#2']
     assert sum(len(r) for r in split) == sum(len(r) for r in runs)      # nothing lost
+
+
+def test_the_thesis_runs_with_a_jump_are_the_inconsistent_ones_and_consistent_split():
+    # pins what the real runs showed when the jump detector was written (not a criterion set before)
+    from pend_id.data import select
+    from pend_id.diagnosis import consistency
+    rep = consistency.check_runs(select(load_runs(DATA)), 'utfpr2022')
+    by = {r['name'].split('_')[0]: r for r in rep['runs']}
+    for name in ('exp14', 'exp16', 'exp17', 'exp18'):
+        assert by[name]['verdict'] != 'consistent'
+        assert any('holds a jump of its sensor reading' in w and '--split-jumps' in w for w in by[name]['reasons'])
+    others = [r for r in rep['runs'] if r['name'].split('_')[0] not in ('exp14', 'exp16', 'exp17', 'exp18')]
+    assert not any('jump' in w for r in others for w in r['reasons'])
+    split = consistency.check_runs(select(load_runs(DATA, split_jumps=True)), 'utfpr2022')
+    first = {r['name']: r['verdict'] for r in split['runs'] if r['name'].endswith('#1')}
+    assert first == {f'{n}#1': 'consistent' for n in ('exp14_Planilha14', 'exp16_Planilha16', 'exp17_Planilha17',
+                                                        'exp18_Planilha18')}
