@@ -125,6 +125,16 @@ def delay_data(tmp_path_factory):
     return folder, generator.generate(folder, 'input_delay', 7, runs=3, duration=12.0)
 
 
+def test_runs_simulated_side_by_side_are_the_runs_simulated_alone(delay_data):
+    folder, _ = delay_data
+    runs = load_runs(folder)
+    m = armdiag.arm_model('cefetmg2024').with_effects(plant_arm.make_arm_effect('pole_coulomb'))
+    together = armdiag.simulate_runs(m, runs)
+    assert len(together) == len(runs) == 3
+    for r, sim in zip(runs, together):
+        assert np.array_equal(sim, armdiag.simulate(m, r))
+
+
 def test_compare_diagnose_fit_ladder_on_the_command_line(delay_data, tmp_path, capsys):
     folder, truth = delay_data
     delay = truth['params']['input_delay.delay']

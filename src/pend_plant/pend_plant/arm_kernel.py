@@ -141,7 +141,7 @@ def _drive_voltage(pl, cmd, width):
     return min(max(cmd, pl[14]), pl[15])
 
 
-@compiled()
+@compiled(nogil=True)      # without the GIL: the arm's diagnosis simulates its runs in threads
 def run(pl, codes, P, s0, va0, u, k0, Ts, h, X, Vout):
     """Simulate voltage commands u[k0:] (V, one per period Ts) from state s0.
 

@@ -36,7 +36,9 @@ Units: SI (rad, V, s, N*m); degrees only in printed text.
 """
 import itertools
 import math
+import os
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -178,27 +180,37 @@ def simulate(model, run, *, step_s=STEP_S):
     return np.clip(X[:, 0], -lim, lim)
 
 
+_POOL = []
+
+
+def simulate_runs(model, runs, *, step_s=STEP_S):
+    """:func:`simulate` of each run, side by side on the machine's cores (the kernel runs without
+    the GIL; each run's simulation is the same computation as alone, so the results are too)."""
+    runs = list(runs)
+    workers = min(len(runs), os.cpu_count() or 1)
+    if workers < 2:
+        return [simulate(model, r, step_s=step_s) for r in runs]
+    if not _POOL:
+        _POOL.append(ThreadPoolExecutor(max_workers=os.cpu_count(), thread_name_prefix='arm-sim'))
+    return list(_POOL[0].map(lambda r: simulate(model, r, step_s=step_s), runs))
+
+
 def scored(run):
     """Mask of the samples that count in the error (after :data:`SETTLE_S`)."""
     return run.t - run.t[0] >= SETTLE_S - 1e-9
 
 
 def _residuals(model, runs, step_s=STEP_S):
-    out = []
-    for r in runs:
-        m = scored(r)
-        out.append(simulate(model, r, step_s=step_s)[m] - r.theta[m])
-    return np.concatenate(out)
+    sims = simulate_runs(model, runs, step_s=step_s)
+    return np.concatenate([sim[scored(r)] - r.theta[scored(r)] for r, sim in zip(runs, sims)])
 
 
 def simulation_fit(model, runs, step_s=STEP_S):
     """{'fit_pct': pooled, 'rmse_deg', 'runs': [...per run...], '_sim': [arrays]} of the model run
     from the recorded voltages (scored after SETTLE_S)."""
-    rows, sims, ys, yh = [], [], [], []
-    for r in runs:
-        sim = simulate(model, r, step_s=step_s)
+    rows, sims, ys, yh = [], simulate_runs(model, runs, step_s=step_s), [], []
+    for r, sim in zip(runs, sims):
         m = scored(r)
-        sims.append(sim)
         ys.append(r.theta[m])
         yh.append(sim[m])
         rows.append({'run': r.name, 'fit_pct': fit_pct(r.theta[m], sim[m]),
@@ -329,9 +341,9 @@ def cross_validate(model, runs, names, starts=(), step_s=STEP_S):
     for est, val in folds(runs):
         f = fit_params(model, est, names, starts, step_s=step_s)
         e = 0.0
-        for r in val:
+        for r, sim in zip(val, simulate_runs(f['model'], val, step_s=step_s)):
             m = scored(r)
-            h = simulate(f['model'], r, step_s=step_s)[m]
+            h = sim[m]
             ys.append(r.theta[m])
             hs.append(h)
             e += float(((h - r.theta[m]) ** 2).sum())
@@ -357,7 +369,7 @@ def regimes(model, runs, step_s=STEP_S, sims=None):
     and where it moves, with their share of the scored samples: dry friction shows at rest, drag
     and timing where it moves."""
     rest, move = [], []
-    sims = sims or [simulate(model, r, step_s=step_s) for r in runs]
+    sims = sims or simulate_runs(model, runs, step_s=step_s)
     for r, sim in zip(runs, sims):
         m = scored(r)
         e = (sim - r.theta)[m]
