@@ -4,6 +4,7 @@ seed 8000; generated once and cached, ``LABSIM_CACHE``), rewritten as a lab with
 would log it. Criterion, written before the first run: each variant gets its verdict from
 ``pend_id.diagnosis.consistency.conventions``, and ``compare`` prints it."""
 import csv
+import json
 import os
 
 import pytest
@@ -181,3 +182,30 @@ def test_the_ladder_report_shows_a_unit_slip(realisation, tmp_path):
                  '--report', str(report)]) == 0
     text = report.read_text()
     assert 'style="color:#b00;font-weight:bold">Units: units - ' in text and slip in text
+
+
+def _retimed(src, dst, change):
+    """The realisation's files with each time t (ms) replaced by ``change(t)``."""
+    folder = _rewrite(src, dst, {})
+    for f in folder.glob('*.csv'):
+        rows = [r.split(',') for r in f.read_text().splitlines()]
+        f.write_text('\n'.join([','.join(rows[0])] + [','.join([repr(change(float(r[0])))] + r[1:]) for r in rows[1:]]) + '\n')
+    return folder
+
+
+@pytest.mark.parametrize('wrap_ms, offset_ms', [(65536, 60000), (65.536, 0)])
+def test_a_loggers_time_counter_that_wraps_is_unwrapped(realisation, tmp_path, capsys, wrap_ms, offset_ms):
+    """An Arduino logging millis() (or micros()) in 16 bits: the time steps back by the counter's
+    range every 65.5 s (65.5 ms). Criterion written before the run: the runs load as recorded (the
+    same fit to the last digit) and the note says so. The reference is the same log with the
+    counter's start ``offset_ms`` but no wrap (in the first run it was the log as recorded, whose
+    times from 0 differ in their last bits from times counted from 60 s whatever the wrap)."""
+    scale = 1000.0 if wrap_ms < 1000 else 1.0               # the microsecond counter wraps in us
+    folder = _retimed(realisation, tmp_path / 'wrapped', lambda t: (t * scale + offset_ms * scale) % (wrap_ms * scale) / scale)
+    plain = _retimed(realisation, tmp_path / 'plain', lambda t: (t * scale + offset_ms * scale) / scale)
+    out, ref = tmp_path / 'w.json', tmp_path / 'r.json'
+    assert main(['compare', str(folder), '--model', 'utfpr2022', '--json', str(out)]) == 0
+    err = capsys.readouterr().err
+    assert 'the time counter wrapped' in err and f'at {wrap_ms:g} ms' in err and 'unwrapped' in err
+    assert main(['compare', str(plain), '--model', 'utfpr2022', '--json', str(ref)]) == 0
+    assert json.loads(out.read_text())['fit_pct'] == json.loads(ref.read_text())['fit_pct']

@@ -339,10 +339,11 @@ def _csv_runs(path, t, *, u, x, theta, setpoint, plant='cartpole'):
     runs ``name#1``, ``name#2``, ... A row repeated verbatim (time and every value) is a logger's
     duplicate and is dropped. What was repaired is the runs' ``loading`` note."""
     _check_samples(path, t)
+    t, wrapped = _unwrap_counter(t)
     signals = {'u': u, 'x': x, 'theta': theta, 'setpoint': setpoint}
     given = {k: v for k, v in signals.items() if v is not None}
     dup = np.r_[False, (np.diff(t) == 0) & np.all([np.diff(v) == 0 for v in given.values()], axis=0)]
-    notes = [f'{int(dup.sum())} duplicated row(s) dropped'] if dup.any() else []
+    notes = ([wrapped] if wrapped else []) + ([f'{int(dup.sum())} duplicated row(s) dropped'] if dup.any() else [])
     t = t[~dup]
     given = {k: v[~dup] for k, v in given.items()}
     dt = np.diff(t)
@@ -362,6 +363,27 @@ def _csv_runs(path, t, *, u, x, theta, setpoint, plant='cartpole'):
     notes.insert(0, _timing_note(t, slots, grid_s, Ts, bounds))
     return _split(path, path.stem, bounds, Ts, {**signals, **full, 'u_lost': lost if lost.any() else None},
                   plant, '; '.join(notes))
+
+
+COUNTER_WRAPS_S = ((2 ** 16 * 1e-3, '16-bit millisecond'), (2 ** 16 * 1e-6, '16-bit microsecond'),
+                   (2 ** 32 * 1e-6, '32-bit microsecond'), (2 ** 32 * 1e-3, '32-bit millisecond'))
+"""Where a logger's time counter wraps (s): an Arduino's ``millis()`` or ``micros()`` stored in 16
+or 32 bits."""
+
+
+def _unwrap_counter(t):
+    """The time of a log whose counter wrapped (every backward step one period short of a wrap of
+    :data:`COUNTER_WRAPS_S`), unwrapped, and the words for its note ('' when it did not wrap)."""
+    dt = np.diff(t)
+    back = dt < 0
+    if not back.any() or not (dt > 0).any():
+        return t, ''
+    Ts = float(np.median(dt[dt > 0]))
+    for wrap, what in COUNTER_WRAPS_S:
+        if wrap > 2 * Ts and np.all(np.abs(dt[back] + wrap - Ts) <= 0.5 * Ts):
+            return (t + wrap * np.r_[0, np.cumsum(back)],
+                    f'the time counter wrapped {int(back.sum())} time(s) at {wrap * 1e3:g} ms (a {what} counter): unwrapped')
+    return t, ''
 
 
 def _columns(path, header, rows, names):
