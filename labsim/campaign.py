@@ -95,7 +95,8 @@ def visibility(runs, truth, horizon_s=None, states=None):
     :data:`pend_id.diagnosis.session.STATES`, default diagnose's own)."""
     from pend_plant.effects import make_effect
     from pend_plant.model import load_model
-    from pend_id.diagnosis.session import DEFAULT_STATES, HORIZON_S, Session
+    from pend_id.diagnosis.defaults import DEFAULT_STATES, HORIZON_S
+    from pend_id.diagnosis.session import Session
     states = states or DEFAULT_STATES
     eff = truth['effect']
     if eff in ('none', 'encoder_quantization'):
@@ -114,7 +115,7 @@ def evaluate(folder, truth, *, do_fit=True, progress=None, horizon_s=None, state
     windows start from (:data:`pend_id.diagnosis.session.STATES`, default diagnose's own)."""
     from pend_id.data import THESIS_ANGLE_LIMIT_PCT, load_runs, select
     from pend_id.diagnosis import api
-    from pend_id.diagnosis.session import DEFAULT_STATES, HORIZON_S
+    from pend_id.diagnosis.defaults import DEFAULT_STATES, HORIZON_S
 
     horizon_s = horizon_s or HORIZON_S
     states = states or DEFAULT_STATES

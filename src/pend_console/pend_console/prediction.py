@@ -13,7 +13,8 @@ import numpy as np
 
 from pend_id.data import Run
 from pend_id.diagnosis.api import compare
-from pend_id.diagnosis.session import HORIZON_S, Session
+from pend_id.diagnosis.defaults import HORIZON_S
+from pend_id.diagnosis.session import Session
 from pend_plant.model import load_model
 
 

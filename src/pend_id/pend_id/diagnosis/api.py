@@ -18,7 +18,8 @@ from pend_plant.model import load_model
 from . import candidates as cand
 from . import consistency, nominal, smoothing
 from .regimes import regime_table, worst_windows
-from .session import DEFAULT_STATES, HORIZON_S, HORIZONS_S, Session
+from .defaults import DEFAULT_STATES, HORIZON_S, HORIZONS_S
+from .session import Session
 
 
 def screen_runs(runs, model, exclude_inconsistent=False):

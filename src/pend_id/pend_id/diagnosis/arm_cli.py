@@ -23,7 +23,7 @@ CARTPOLE_ONLY = {'horizon_s': '--horizon-s', 'states': '--states', 'controller':
 
 def cartpole_options(args):
     """The reason the cart-pole-only options given for an arm model are refused, or None."""
-    from .session import DEFAULT_STATES
+    from .defaults import DEFAULT_STATES
     given = []
     for key, flag in CARTPOLE_ONLY.items():
         v = getattr(args, key, None)

@@ -51,7 +51,7 @@ def _options(p, horizon=True):
 
 
 def _states_option(p):
-    from .session import DEFAULT_STATES
+    from .defaults import DEFAULT_STATES
     p.add_argument('--states', choices=('smoothed', 'refitted'), default=DEFAULT_STATES,
                    help="where prediction windows start: 'refitted' the smoothed measured state "
                         "refitted on the window's lookback; 'smoothed' that state corrected within "
@@ -110,7 +110,7 @@ def _runs(args):
 
 
 def _kw(args):
-    from .session import HORIZON_S
+    from .defaults import HORIZON_S
     return {'horizon_s': args.horizon_s or HORIZON_S, 'dt': args.dt, 'states': args.states}
 
 
@@ -164,7 +164,7 @@ def _print_compare(res):
         for r in res['runs']:
             print(f'  {r["run"]}: x {r["fit_x_pct"]:.2f} %  theta {r["fit_theta_pct"]:.2f} %')
         return
-    from .session import LOOKBACK_S
+    from .defaults import LOOKBACK_S
     origin = {'smoothed': 'the smoothed measured state at each origin',
               'refitted': f'the state fitted on the {LOOKBACK_S:g} s before each origin'}.get(res.get('states'),
                                                                                              'each origin')

@@ -21,14 +21,9 @@ from pend_plant.model import load_model
 
 from ..identification.metrics import fit_pct
 from .estimate import Problem, corrected_states, initial_states, solve, solve_states
+from .defaults import DEFAULT_STATES, LOOKBACK_S, STATES
 from .prediction import SIDE_SAMPLES, Predictor, make_windows
 
-HORIZONS_S = (0.05, 0.2, 0.5)
-HORIZON_S = 0.25
-"""Estimation window (and main reported prediction horizon), s."""
-"""Prediction horizons reported by default, s."""
-LOOKBACK_S = 0.2
-"""State-estimation span before each prediction origin, s."""
 PREDICTION_ORIGIN_ITERS = 10
 """``states='refitted'``: Levenberg-Marquardt steps of each prediction window's origin, a free
 unknown fitted on the window's lookback and started from the smoothed state (:meth:`Session.prediction`).
@@ -45,16 +40,6 @@ within 1 % of where it was). Started from the smoothed state, ten steps suffice 
 100010's true law -31 %); the continuation of :func:`.estimate.initial_states` is not needed. The
 default since its campaign met the criterion written before it (docs/diagnosis.md, "Prediction
 origins refitted on the lookback"); it costs ``diagnose`` about a quarter more window simulations."""
-
-
-STATES = ('smoothed', 'refitted', 'estimated', 'measured')
-"""Where windows start: ``smoothed`` measured states corrected within their uncertainty (the
-previous release's method); ``refitted``: estimation windows as ``smoothed``, each prediction window's origin a free
-unknown fitted on its lookback from the smoothed state (:data:`PREDICTION_ORIGIN_ITERS`; the default);
-``estimated``: every window's state a free unknown (the first release's method, kept as an
-ablation); ``measured``: positions and forward-difference rates as logged (the naive ablation)."""
-DEFAULT_STATES = 'refitted'
-"""The :data:`STATES` rule every command and function uses unless told otherwise."""
 
 
 def split_runs(runs, holdout=True):
