@@ -5,11 +5,9 @@ would log it. Criterion, written before the first run: each variant gets its ver
 ``pend_id.diagnosis.consistency.conventions``, and ``compare`` prints it."""
 import csv
 import json
-import os
 
 import pytest
 
-from labsim import campaign, realise
 from pend_id.cli import main
 from pend_id.data import THESIS_ANGLE_LIMIT_PCT, load_runs, select
 from pend_id.diagnosis import consistency
@@ -29,14 +27,6 @@ VARIANTS = {
 VERDICT = {'as_recorded': 'ok', 'command_negated': 'command_sign', 'angle_negated': 'angle_sign',
            'x_mirrored': 'position_sign', 'angle_from_hanging': 'angle_origin',
            'angle_from_hanging_reversed': 'angle_origin', 'x_from_centre': 'position_origin'}
-
-
-@pytest.fixture(scope='module')
-def realisation():
-    cache = os.environ.get('LABSIM_CACHE', str(campaign.DEFAULT_CACHE))
-    folder = campaign.folder_of(cache, 'none', 8000, 'hybrid')
-    realise.realise('none', 8000, folder, 'hybrid')
-    return folder
 
 
 def _rewrite(src, dst, change, rename=None):

@@ -17,14 +17,6 @@ from pend_id.cli import main
 from test_conventions import _rewrite
 
 
-@pytest.fixture(scope='module')
-def realisation():
-    cache = os.environ.get('LABSIM_CACHE', str(campaign.DEFAULT_CACHE))
-    folder = campaign.folder_of(cache, 'none', 8000, 'hybrid')
-    realise.realise('none', 8000, folder, 'hybrid')
-    return folder
-
-
 def _put(src, dst, run, column, first, value, last=None):
     """The realisation's files with ``column`` of ``run`` changed by ``value`` (thesis %) from data row
     ``first`` to ``last`` (that row alone by default; ``'end'``: to the run's end)."""
