@@ -11,22 +11,22 @@ the set-point, whose steps are real): a stretch of at most ``MAX_GLITCH`` sample
 it lies off the straight line through the two samples on each side of it by more than
 ``MOTION_FACTOR`` times what those four samples move and scatter by themselves, and by more than the
 signal's own noise floor (``NOISE_FACTOR`` robust standard deviations of its residual from a
-five-sample median, where that residual is not zero, and ``QUANTUM_FACTOR`` encoder counts). So a fast motion, a reversal, a hit on
-an end stop or a fall (which the four neighbours show) are never glitches; a reading that jumps off
-and straight back while its neighbours agree is. Repaired by interpolating along that line, as a
+five-sample median, where that residual is not zero, and ``QUANTUM_FACTOR`` encoder counts). So a
+fast motion, a reversal, a hit on an end stop or a fall (which the four neighbours show) are never
+glitches; a reading that jumps off and straight back while its neighbours agree is. Repaired by interpolating along that line, as a
 lost sample is (:data:`pend_id.data.runs.MAX_FILL`); the loading note names each repair with its
 time and size.
 
 A *jump* (:func:`find_jumps`) is a step between two samples that the steps around it do not show:
 the reading moves by more than ``JUMP_FACTOR`` times the largest of the two steps on each side,
 and by more than the noise floor, and stays there. No motion does that (the cart at 1.4 m/s moves
-14 mm per 10 ms sample, not 412 mm); a sensor whose count was reset, or two recordings joined into
-one file, do. Four of the thesis' 28 real runs hold one (exp14, 16, 17, 18: the cart 318-412 mm,
-in two of them the angle 25-32 deg as well, all in one sample), all four among the runs the
+14 mm per 10 ms sample, not 423 mm); a sensor whose count was reset, or two recordings joined into
+one file, do. Four of the thesis' 28 real runs hold one (exp14, 16, 17, 18: the cart 321-423 mm,
+in two of them the angle 27-33 deg as well, all in one sample), all four among the runs the
 consistency check finds the command does not explain. A jump is named in the loading note; on
 request (``load_runs(..., split_jumps=True)``, the commands' ``--split-jumps``) the run is split
 there into pieces with their own initial states, as at a gap in the recording. It is not split by
-default: the thesis' own identification (which ``pend-id arx``/``armax`` reproduce) used the runs
+default: the thesis' own identification (which the ``arx`` and ``armax`` commands reproduce) used the runs
 as they are.
 
 Checked for false repairs and splits on every recording of the campaigns' three engines and on the
@@ -47,11 +47,12 @@ NOISE_FACTOR = 10.0
 """... and by more than this many robust standard deviations of the signal's residual from its
 five-sample running median."""
 
-JUMP_FACTOR = 6.0
-"""A jump moves the reading by more than this many times the largest step on either side of it."""
-
 QUANTUM_FACTOR = 10.0
 """... and by more than this many of the signal's smallest step (an encoder's count)."""
+
+JUMP_FACTOR = 6.0
+"""A jump moves the reading by more than this many times the largest step on either side of it (and
+by more than the noise floor)."""
 
 
 def _median5(v):
