@@ -165,7 +165,7 @@ TS = get_typestore(Stores.ROS2_JAZZY)
 
 
 def write_bag(path, storage, n=30, topics=('joint_states', '/pwm_cmd', 'setpoint'), with_messages=True,
-              skip=(), jitter_at=None, stamps=None, joints=('pole', 'cart')):
+              skip=(), jitter_at=None, stamps=None, joints=('pole', 'cart'), glitch_at=None):
     JointState = TS.types['sensor_msgs/msg/JointState']
     Header = TS.types['std_msgs/msg/Header']
     Time = TS.types['builtin_interfaces/msg/Time']
@@ -182,7 +182,8 @@ def write_bag(path, storage, n=30, topics=('joint_states', '/pwm_cmd', 'setpoint
             stamp = t0 + (stamps[k] if stamps else k * 10_000_000) + (3_000_000 if k == jitter_at else 0)
             if 'joint_states' in conns and k not in skip:
                 msg = JointState(Header(Time(stamp // 10**9, stamp % 10**9), 'base'), list(joints),
-                                 np.array([0.01 * k, 0.3 + 0.001 * k]), np.array([1.0, 0.1]), np.array([]))
+                                 np.array([0.01 * k, 0.3 + 0.001 * k + (0.2 if k == glitch_at else 0.0)]),
+                                 np.array([1.0, 0.1]), np.array([]))
                 w.write(conns['joint_states'], stamp + 100_000, TS.serialize_cdr(msg, JointState.__msgtype__))
             if 'pwm_cmd' in conns:     # the reply to state k, 2 ms after it
                 w.write(conns['pwm_cmd'], stamp + 2_000_000,
@@ -204,6 +205,14 @@ def test_bag_both_storages(tmp_path, storage, ext):
         assert run.u == pytest.approx(np.arange(30.0))      # command k answers state k
         assert run.setpoint == pytest.approx(0.1 * 10 * (np.arange(30) // 10))
         assert run.t[0] == 0.0
+
+
+def test_bag_with_a_glitch_of_the_cart_reading_is_repaired_and_says_so(tmp_path):
+    # the loader's glitch check (pend_id.data.glitches) on a bag: the cart reads 0.2 m off for one sample
+    write_bag(tmp_path / 'bag', StoragePlugin.MCAP, glitch_at=15)
+    (run,) = load_runs(tmp_path / 'bag')
+    assert run.x == pytest.approx(0.3 + 0.001 * np.arange(30))
+    assert 'bag: 1 one-sample glitch(es) of x repaired' in run.loading and 't = 0.150 s (+200 mm)' in run.loading
 
 
 def test_bag_of_another_simulator_under_a_namespace_with_its_own_joint_names(tmp_path):
