@@ -162,6 +162,9 @@ def test_select_keeps_a_run_that_starts_hanging_whole():
 # ------------------------------------------------------------------------- bags
 
 TS = get_typestore(Stores.ROS2_JAZZY)
+PWM_LABEL = 0.1
+"""write_bag's command answering state k is PWM_LABEL * k % (a label that stays within the drive's
++-100 % for up to 1000 states: the loader clips commands beyond it)."""
 
 
 def write_bag(path, storage, n=30, topics=('joint_states', '/pwm_cmd', 'setpoint'), with_messages=True,
@@ -187,7 +190,7 @@ def write_bag(path, storage, n=30, topics=('joint_states', '/pwm_cmd', 'setpoint
                 w.write(conns['joint_states'], stamp + 100_000, TS.serialize_cdr(msg, JointState.__msgtype__))
             if 'pwm_cmd' in conns:     # the reply to state k, 2 ms after it
                 w.write(conns['pwm_cmd'], stamp + 2_000_000,
-                        TS.serialize_cdr(Float64(float(k)), Float64.__msgtype__))
+                        TS.serialize_cdr(Float64(PWM_LABEL * k), Float64.__msgtype__))
             if 'setpoint' in conns and k % 10 == 0:
                 w.write(conns['setpoint'], stamp + 3_000_000,
                         TS.serialize_cdr(Float64(0.1 * k), Float64.__msgtype__))
@@ -202,7 +205,7 @@ def test_bag_both_storages(tmp_path, storage, ext):
         assert len(run) == 30 and run.Ts == pytest.approx(0.01)
         assert run.x == pytest.approx(0.3 + 0.001 * np.arange(30))
         assert run.theta == pytest.approx(0.01 * np.arange(30))
-        assert run.u == pytest.approx(np.arange(30.0))      # command k answers state k
+        assert run.u == pytest.approx(PWM_LABEL * np.arange(30.0))      # command k answers state k
         assert run.setpoint == pytest.approx(0.1 * 10 * (np.arange(30) // 10))
         assert run.t[0] == 0.0
 
@@ -271,7 +274,7 @@ def test_bag_with_lost_states_is_split_at_the_gaps(tmp_path):
     first, second = runs
     assert len(first) == 12 and len(second) == 25 and second.t[0] == 0.0
     assert second.x == pytest.approx(0.3 + 0.001 * np.arange(15, 40))
-    assert second.u == pytest.approx(np.arange(15.0, 40.0))   # commands stay with their states
+    assert second.u == pytest.approx(PWM_LABEL * np.arange(15.0, 40.0))   # commands stay with their states
     assert first.Ts == second.Ts == pytest.approx(0.01)
 
 
@@ -288,7 +291,7 @@ def test_bag_with_real_timing_jitter_drops_and_drift_is_accepted(tmp_path):
     assert len(run) == n and run.Ts == pytest.approx(0.01 * 1.0005, abs=4 * 1.3e-7)
     assert run.t == pytest.approx(np.arange(n) * run.Ts)
     assert run.x == pytest.approx(0.3 + 0.001 * np.arange(n))      # filled across the drops
-    assert run.u == pytest.approx(np.arange(float(n)))
+    assert run.u == pytest.approx(PWM_LABEL * np.arange(float(n)))
 
 
 def _slewed_stamps(n, slew_ms, over_s, rng):
@@ -308,7 +311,7 @@ def test_bag_whose_stamps_slew_as_the_bridge_clock_settles_is_accepted(tmp_path)
     (run,) = load_runs(tmp_path / 'bag')
     assert len(run) == 1000 and run.Ts == pytest.approx(0.01, rel=1e-3)
     assert run.x == pytest.approx(0.3 + 0.001 * np.arange(1000))
-    assert run.u == pytest.approx(np.arange(1000.0))
+    assert run.u == pytest.approx(PWM_LABEL * np.arange(1000.0))
 
 
 def test_bag_whose_stamps_wander_more_than_half_a_period_is_an_error(tmp_path):

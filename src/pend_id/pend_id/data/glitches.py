@@ -3,8 +3,8 @@
 A real logger now and then writes one or two samples that no motion can explain: a serial line's
 corrupted digit that still parses as a number, an encoder count read while its register updated, a
 row from another buffer. Such a sample pulls every prediction window around it: one cart reading
-of 0 % in a 20 s balancing run took the held-out fit of a recording with nothing hidden from
-99.6 % to 88.6 % (x, 0.05 s ahead) and had ``diagnose`` advise a different pole inertia.
+of 0 % in a 20 s balancing run with nothing hidden took the cart's prediction fit from 93.6 % to
+88.6 % (0.05 s ahead; 0.2 s: 82.8 % to 77.3 %) and had ``diagnose`` advise a different pole inertia.
 
 The test (:func:`find_glitches`), per signal (cart position, pole or arm angle; never the command or
 the set-point, whose steps are real): a stretch of at most ``MAX_GLITCH`` samples is a glitch when

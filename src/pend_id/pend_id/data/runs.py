@@ -152,15 +152,37 @@ def load_runs(path, *, kind=None, split_jumps=False) -> list[Run]:
 
 
 def _sensor_checked(run, split_jumps):
-    """The run with its sensor glitches repaired and, with ``split_jumps``, split at its sensor
-    jumps (``Run.loading`` says what)."""
+    """The run with its sensor glitches repaired, its impossible commands clipped and, with
+    ``split_jumps``, split at its sensor jumps (``Run.loading`` says what)."""
     from .glitches import repair_run, split_at_jumps
+    run, clipped = _clip_commands(run)
     run, repaired = repair_run(run)
     pieces, split = split_at_jumps(run, MIN_SAMPLES, split=split_jumps)
-    words = '; '.join(w for w in (repaired, split) if w)
+    words = '; '.join(w for w in (clipped, repaired, split) if w)
     if not words:
         return pieces
     return [replace(p, loading='; '.join(w for w in (p.loading, words) if w)) for p in pieces]
+
+
+PWM_LIMIT_PCT = 100.0
+"""No drive applies a duty cycle beyond 100 %."""
+
+
+def _clip_commands(run):
+    """A cart-pole run whose command leaves +-``PWM_LIMIT_PCT`` (a corrupted line, or a controller's
+    output logged before the drive limited it): clipped to the limit, and those samples marked
+    ``u_lost`` (what drove the plant is not known there: the prediction windows that need them are
+    left out). The run and the words for its note ('' when every command is within the limit)."""
+    if run.plant != 'cartpole':
+        return run, ''
+    over = np.abs(run.u) > PWM_LIMIT_PCT
+    if not over.any():
+        return run, ''
+    top = float(run.u[over][np.argmax(np.abs(run.u[over]))])
+    lost = over if run.u_lost is None else (run.u_lost | over)
+    return (replace(run, u=np.clip(run.u, -PWM_LIMIT_PCT, PWM_LIMIT_PCT), u_lost=lost),
+            f'{run.name}: {int(over.sum())} command(s) outside +-{PWM_LIMIT_PCT:g} % of PWM duty (largest {top:+.6g} %, '
+            f'first at t = {run.t[np.argmax(over)]:.3f} s): no drive applies that; clipped, the windows that need them left out')
 
 
 def _load(path, kind):
