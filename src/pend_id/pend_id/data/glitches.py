@@ -172,7 +172,7 @@ def split_at_jumps(run, min_samples, split=True):
     """``run`` cut at the jumps of its cart position or angle: (the pieces of at least
     ``min_samples`` samples, named ``name#1``, ``name#2``, ..., and the words for the loading note,
     '' when there was no jump). ``[run], ''`` when there was none. With ``split`` False the run
-    stays whole and the note names the jumps and how to split."""
+    stays whole, its ``sensor_jumps`` set, and the note names the jumps and how to split."""
     found = {}
     for field, name, factor, unit in SIGNALS:
         v = getattr(run, field)
@@ -181,9 +181,11 @@ def split_at_jumps(run, min_samples, split=True):
                 found.setdefault(k, []).append(f'{name} {factor * size:+.4g} {unit}')
     if not found:
         return [run], ''
-    jumps = ', '.join(f't = {run.t[k]:.3f} s ({" and ".join(found[k])})' for k in sorted(found))
+    each = [f't = {run.t[k]:.3f} s ({" and ".join(found[k])})' for k in sorted(found)]
+    jumps = ', '.join(each)
     if not split:
-        return [run], (f'{run.name}: {len(found)} jump(s) of its sensor reading in one sample at {jumps}: no motion '
+        from dataclasses import replace
+        return [replace(run, sensor_jumps=tuple(each))], (f'{run.name}: {len(found)} jump(s) of its sensor reading in one sample at {jumps}: no motion '
                        f'moves that far in one sample (a count reset, or two recordings joined): predictions across it '
                        f'fail; --split-jumps splits the run there')
     cuts = [0] + sorted(found) + [len(run)]

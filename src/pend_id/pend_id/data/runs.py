@@ -104,6 +104,9 @@ class Run:
     loading: str = ''
     """What loading repaired or mapped, in words ('' when nothing): stamps put onto a fitted grid,
     lost samples filled, gaps split at, duplicated rows dropped, topics or joints found by name."""
+    sensor_jumps: tuple = ()
+    """The jumps of its sensor reading in one sample that loading found and did not split at
+    (:mod:`pend_id.data.glitches`): one ``'t = 0.740 s (x +423.3 mm)'`` per jump."""
     u_lost: np.ndarray | None = None
     """Bool per sample, True where the command is not in the recording (a lost CSV line: held from
     the row before, so not what drove the plant); None when every command is recorded. Prediction

@@ -501,11 +501,11 @@ def check_runs(runs, model=None, *, max_lag_s=MAX_LAG_S, smooth_s=SMOOTH_S):
                                 f'{sc["rho"][i]:+.2f} at lag {sc["lags"][i] * Ts * 1e3:+.0f} ms); a positive PWM '
                                 f'pushes +x; the whole data set: {conv["reason"]}'] + o['reasons'][1:]
     for r, o in zip(runs, out_runs):
-        jump = next((w for w in r.loading.split('; ') if 'jump(s) of its sensor reading' in w and 'split at' not in w), '')
-        if jump and o['verdict'] != 'consistent':
+        jumps = getattr(r, 'sensor_jumps', ())
+        if jumps and o['verdict'] != 'consistent':
             # a reading that jumps in one sample has an acceleration no command explains
-            o['reasons'].insert(1, 'the run holds a jump of its sensor reading (' + jump.split(' in one sample at ')[-1]
-                                .split(': no motion')[0] + '): split it there with --split-jumps')
+            o['reasons'].insert(1, f'the run holds a jump of its sensor reading ({", ".join(jumps)}): split it '
+                                   'there with --split-jumps')
     return {'consensus': {'lag_s': lag_c, 'gain': gain_c, 'gain_mad': _mad(gains), 'n_runs': len(gains),
                           'rho': rho_c,
                           'lag_prior_s': prior_lag_s},
