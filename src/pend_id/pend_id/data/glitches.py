@@ -158,8 +158,8 @@ def repair_run(run):
         found = find_glitches(v)
         if found:
             changed[field] = repair(v, found)
-            where = ', '.join(f't = {run.t[a]:.3f} s ({factor * size:+.3g} {unit}' + (f', {b - a + 1} samples)' if b > a else ')')
-                              for a, b, size in found[:5])
+            where = ', '.join(f't = {run.t[a]:.3f} s ({factor * size:+.3g} {unit}'
+                              + (f', {b - a + 1} samples)' if b > a else ')') for a, b, size in found[:5])
             more = f' and {len(found) - 5} more' if len(found) > 5 else ''
             words.append(f'{run.name}: {len(found)} one-sample glitch(es) of {name} repaired (off the line through '
                          f'their neighbours at {where}{more}, interpolated)')
@@ -183,16 +183,16 @@ def split_at_jumps(run, min_samples, split=True):
         return [run], ''
     each = [f't = {run.t[k]:.3f} s ({" and ".join(found[k])})' for k in sorted(found)]
     jumps = ', '.join(each)
+    why = 'no motion moves that far in one sample (a count reset, or two recordings joined)'
     if not split:
         from dataclasses import replace
-        return [replace(run, sensor_jumps=tuple(each))], (f'{run.name}: {len(found)} jump(s) of its sensor reading in one sample at {jumps}: no motion '
-                       f'moves that far in one sample (a count reset, or two recordings joined): predictions across it '
-                       f'fail; --split-jumps splits the run there')
+        words = (f'{run.name}: {len(found)} jump(s) of its sensor reading in one sample at {jumps}: {why}: '
+                 'predictions across it fail; --split-jumps splits the run there')
+        return [replace(run, sensor_jumps=tuple(each))], words
     cuts = [0] + sorted(found) + [len(run)]
     pieces = [(a, b) for a, b in zip(cuts[:-1], cuts[1:])]
     kept = [run.segment(a, b, name=f'{run.name}#{i + 1}') for i, (a, b) in enumerate(pieces) if b - a >= min_samples]
     dropped = len(pieces) - len(kept)
-    words = (f'{run.name}: split at {len(found)} jump(s) of its sensor reading in one sample at {jumps}: no motion '
-             f'moves that far in one sample (a count reset, or two recordings joined), {len(kept)} piece(s) kept'
-             + (f', {dropped} under {min_samples} samples left out' if dropped else ''))
+    words = (f'{run.name}: split at {len(found)} jump(s) of its sensor reading in one sample at {jumps}: {why}, '
+             f'{len(kept)} piece(s) kept' + (f', {dropped} under {min_samples} samples left out' if dropped else ''))
     return kept, words
