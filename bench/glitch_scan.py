@@ -50,12 +50,11 @@ def margin(v):
 
 def jump_margin(v):
     """The largest ratio of a step to the jump test's threshold (1 would be a split)."""
-    d = np.diff(np.asarray(v, float))
-    if len(d) < 5:
+    v = np.asarray(v, float)
+    if len(v) < 7:
         return 0.0
-    k = np.arange(2, len(d) - 2)
-    around = np.max(np.abs(np.stack([d[k - 2], d[k - 1], d[k + 1], d[k + 2]])), axis=0)
-    return float(np.max(np.abs(d[k]) / np.maximum(G.JUMP_FACTOR * around, G.noise_floor(v))))
+    k, d, threshold = G.jump_test(v)
+    return float(np.max(np.abs(d[k]) / threshold))
 
 
 def raw_runs(folder):

@@ -34,6 +34,8 @@ thesis' 28 real runs (``bench/glitch_scan.py``).
 """
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 MAX_GLITCH = 2
@@ -127,17 +129,24 @@ def repair(v, glitches):
     return v
 
 
+def jump_test(v):
+    """The steps of ``v`` (1-D, at least 7 samples) the jump test judges: (k, the steps
+    ``diff(v)``, the threshold of step k -> k + 1 for each k = 2 .. n - 4). A step beyond its
+    threshold is a jump (:func:`find_jumps`)."""
+    d = np.diff(v)
+    k = np.arange(2, len(d) - 2)
+    around = np.max(np.abs(np.stack([d[k - 2], d[k - 1], d[k + 1], d[k + 2]])), axis=0)
+    return k, d, np.maximum(JUMP_FACTOR * around, noise_floor(v))
+
+
 def find_jumps(v):
     """Jumps of ``v``: a list of (index of the first sample after the jump, its size: the step less
     the mean of the steps on either side, signed). See the module docstring for the test."""
     v = np.asarray(v, float)
     if len(v) < 7:
         return []
-    d = np.diff(v)
-    floor = noise_floor(v)
-    k = np.arange(2, len(d) - 2)
-    around = np.max(np.abs(np.stack([d[k - 2], d[k - 1], d[k + 1], d[k + 2]])), axis=0)
-    hit = (np.abs(d[k]) > JUMP_FACTOR * around) & (np.abs(d[k]) > floor)
+    k, d, threshold = jump_test(v)
+    hit = np.abs(d[k]) > threshold
     # its size: the step less the motion the steps on either side show
     return [(int(j) + 1, float(d[j] - 0.5 * (d[j - 1] + d[j + 1]))) for j in k[hit]]
 
@@ -149,7 +158,6 @@ SIGNALS = (('x', 'x', 1e3, 'mm'), ('theta', 'theta', 180.0 / np.pi, 'deg'))
 def repair_run(run):
     """``run`` (a :class:`pend_id.data.runs.Run`) with the glitches of its cart position and angle
     repaired, and the words for its loading note ('' when there were none)."""
-    from dataclasses import replace
     changed, words = {}, []
     for field, name, factor, unit in SIGNALS:
         v = getattr(run, field)
@@ -185,9 +193,8 @@ def split_at_jumps(run, min_samples, split=True):
     jumps = ', '.join(each)
     why = 'no motion moves that far in one sample (a count reset, or two recordings joined)'
     if not split:
-        from dataclasses import replace
         words = (f'{run.name}: {len(found)} jump(s) of its sensor reading in one sample at {jumps}: {why}: '
-                 'predictions across it fail; --split-jumps splits the run there')
+                 'predictions across it fail, and --split-jumps splits the run there')
         return [replace(run, sensor_jumps=tuple(each))], words
     cuts = [0] + sorted(found) + [len(run)]
     pieces = [(a, b) for a, b in zip(cuts[:-1], cuts[1:])]

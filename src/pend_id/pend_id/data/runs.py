@@ -56,6 +56,8 @@ import numpy as np
 from pend_plant.units import (angle_pct_to_rad, cart_pct_to_m, deg_to_rad, ms_to_s, unchanged, unwrap_angle_pct,
                               unwrap_angle_rad, volts)
 
+from .glitches import repair_run, split_at_jumps
+
 CSV_QUANTITIES = (
     # (Run field, what it is, required, {column: its values -> the Run's unit})
     ('t', 'the time', True, {'t_ms': ms_to_s, 't_s': unchanged}),
@@ -157,7 +159,6 @@ def load_runs(path, *, kind=None, split_jumps=False) -> list[Run]:
 def _sensor_checked(run, split_jumps):
     """The run with its sensor glitches repaired, its impossible commands clipped and, with
     ``split_jumps``, split at its sensor jumps (``Run.loading`` says what)."""
-    from .glitches import repair_run, split_at_jumps
     run, clipped = _clip_commands(run)
     run, repaired = repair_run(run)
     pieces, split = split_at_jumps(run, MIN_SAMPLES, split=split_jumps)
@@ -185,7 +186,7 @@ def _clip_commands(run):
     lost = over if run.u_lost is None else (run.u_lost | over)
     return (replace(run, u=np.clip(run.u, -PWM_LIMIT_PCT, PWM_LIMIT_PCT), u_lost=lost),
             f'{run.name}: {int(over.sum())} command(s) outside +-{PWM_LIMIT_PCT:g} % of PWM duty (largest {top:+.6g} %, '
-            f'first at t = {run.t[np.argmax(over)]:.3f} s): no drive applies that; clipped, the windows that need them left out')
+            f'first at t = {run.t[np.argmax(over)]:.3f} s): no drive applies that: clipped, and the windows that need them left out')
 
 
 def _load(path, kind):

@@ -28,7 +28,6 @@ def screen_runs(runs, model, exclude_inconsistent=False):
     ``exclude_inconsistent`` those judged consistent. With fewer than 2 runs there is nothing to
     compare with: the report says so and every run is kept."""
     runs = list(runs)
-    _check_sample_time(runs, model)
     if len(runs) < 2:
         try:       # the signs and units need no second run
             conv = consistency.check_conventions(runs, model)
@@ -60,7 +59,7 @@ def _conventions_on_error(work):
     def wrapped(runs, model, *args, **kw):
         from ..data import DataError
         runs = list(runs)
-        _check_sample_time(runs, model)       # its own slip named; the conventions cannot be read then
+        _check_sample_time(runs, model)       # every command's, once; the conventions cannot be read then
         try:
             return work(runs, model, *args, **kw)
         except DataError as err:

@@ -34,6 +34,7 @@ predicted angle is clipped to the potentiometer's travel; the ADC's quantisation
 Everything is numpy in, dict out (JSON-ready; arrays for plots under keys starting with ``_``).
 Units: SI (rad, V, s, N*m); degrees only in printed text.
 """
+import functools
 import itertools
 import math
 import os
@@ -180,7 +181,9 @@ def simulate(model, run, *, step_s=STEP_S):
     return np.clip(X[:, 0], -lim, lim)
 
 
-_POOL = []
+@functools.lru_cache(maxsize=None)
+def _pool():
+    return ThreadPoolExecutor(max_workers=os.cpu_count(), thread_name_prefix='arm-sim')
 
 
 def simulate_runs(model, runs, *, step_s=STEP_S):
@@ -190,9 +193,7 @@ def simulate_runs(model, runs, *, step_s=STEP_S):
     workers = min(len(runs), os.cpu_count() or 1)
     if workers < 2:
         return [simulate(model, r, step_s=step_s) for r in runs]
-    if not _POOL:
-        _POOL.append(ThreadPoolExecutor(max_workers=os.cpu_count(), thread_name_prefix='arm-sim'))
-    return list(_POOL[0].map(lambda r: simulate(model, r, step_s=step_s), runs))
+    return list(_pool().map(lambda r: simulate(model, r, step_s=step_s), runs))
 
 
 def scored(run):
