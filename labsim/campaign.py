@@ -361,6 +361,9 @@ def parser():
     p.add_argument('--ts', type=float, metavar='S',
                    help='the lab samples, commands and logs at this period instead of 0.01 s (its own '
                         'cache folder); the diagnosis reads the rate off the recordings, as a user\'s would')
+    p.add_argument('--beyond', type=float, metavar='F',
+                   help='draw every hidden size past its range, from the upper end to F times it '
+                        '(labsim.realise.ranges; its own cache folder): sizes larger than the campaign\'s')
     p.add_argument('--generators', nargs='+', choices=realise.ENGINES, default=list(realise.GENERATORS),
                    metavar='ENGINE', help='the engines the realisations alternate over (default: hybrid bullet; '
                                           '"--generators mujoco": every realisation in MuJoCo)')
@@ -395,11 +398,16 @@ def main(argv=None):
         from . import lab
         lab.TS = a.ts
         a.cache = str(Path(a.cache) / f'ts{1000 * a.ts:g}ms')
+    if a.beyond:
+        if a.beyond <= 1:
+            p.error(f'--beyond {a.beyond}: F must exceed 1 (sizes from the range\'s upper end to F times it)')
+        realise.BEYOND = a.beyond
+        a.cache = str(Path(a.cache) / f'beyond{a.beyond:g}')
     tasks = [(e, s, g, a.cache, not a.no_fit, a.horizon_s, a.states)
              for e, s, g in plan(a.effects, a.n, a.seed, a.generators) if not a.only or e in a.only]
     config = {'n': a.n, 'effects': a.effects, 'only': a.only, 'seed': a.seed, 'jobs': a.jobs, 'model': MODEL,
               'fit': not a.no_fit, 'cache': a.cache, 'cache_version': CACHE_VERSION, 'horizon_s': a.horizon_s,
-              'states': a.states, 'ts': a.ts, 'generators': a.generators}
+              'states': a.states, 'ts': a.ts, 'generators': a.generators, 'beyond': a.beyond}
     done, elapsed = [], 0.0
     if a.resume:
         done, elapsed, earlier = _resumed(a.resume, config)
@@ -433,7 +441,7 @@ def run_time(res, out):
             f'realisation); results in {out}')
 
 
-RESUME_KEYS = ('n', 'effects', 'seed', 'fit', 'horizon_s', 'states', 'ts', 'generators')
+RESUME_KEYS = ('n', 'effects', 'seed', 'fit', 'horizon_s', 'states', 'ts', 'generators', 'beyond')
 """What a resumed run must share with the run it continues (the draws and the method). Not
 ``only``: a run of some cases' realisations (``--only``) is part of the same plan, so a whole
 campaign may resume from it."""

@@ -88,6 +88,37 @@ RANGES = {
 """
 
 
+BEYOND = None
+"""When set (the campaign's ``--beyond F``, before its workers fork, as ``lab.TS`` for ``--ts``):
+every hidden effect's size is drawn from past the upper end of its range in :data:`RANGES` up to
+F times it (see :func:`ranges`). For sizes nobody here chose: a lab's effect may be larger than
+the ranges above (the real plant's own rail viscous friction, about 5 N s/m, is)."""
+
+
+def ranges(beyond=None):
+    """The size ranges draws are made from: :data:`RANGES`, or with ``beyond`` (default
+    :data:`BEYOND`) F each effect's size parameter (its first) drawn by the same law from the
+    range's upper end to F times it, capped at the catalog's bound (an asymmetry's 0.6, an
+    offset's 0.35 rad); an encoder from F times coarser than the range's coarsest up to that
+    coarsest. The other parameters (a Stribeck speed, the cables' x0) keep their ranges."""
+    f = BEYOND if beyond is None else beyond
+    if not f:
+        return RANGES
+    from pend_plant.effects import make_effect
+    out = {}
+    for eff, ps in RANGES.items():
+        q = dict(ps)
+        if eff == 'encoder_quantization':
+            q = {name: (law, lo / f, lo) for name, (law, lo, hi) in ps.items()}
+        else:
+            name = next(iter(ps))
+            law, lo, hi = ps[name]
+            cap = math.inf if law == 'Fdrive' else make_effect(eff).param(name).upper
+            q[name] = (law, hi, min(f * hi, cap))
+        out[eff] = q
+    return out
+
+
 def _draw(rng, law, lo, hi, fdrive):
     if law == 'log':
         return float(math.exp(rng.uniform(math.log(lo), math.log(hi))))
@@ -126,8 +157,9 @@ def draw(effect, seed, generator=None):
     gain = float(rng.uniform(0.08, 0.3))
     exc_rms = float(rng.uniform(*EXC_RMS))
     sizes = {}
+    rg = ranges()
     for eff in hidden:
-        sizes[eff] = {name: _draw(rng, law, lo, hi, gain * exc_rms) for name, (law, lo, hi) in RANGES[eff].items()}
+        sizes[eff] = {name: _draw(rng, law, lo, hi, gain * exc_rms) for name, (law, lo, hi) in rg[eff].items()}
     d = {
         'generator': gen, 'effect': '+'.join(hidden) or 'none',
         'params': sizes[hidden[0]] if len(hidden) == 1 else {f'{e}.{k}': v for e in hidden for k, v in sizes[e].items()},
@@ -142,6 +174,8 @@ def draw(effect, seed, generator=None):
         'step_period_s': float(rng.uniform(3.0, 6.0)),
         'seed': int(seed),
     }
+    if BEYOND:
+        d['beyond'] = float(BEYOND)
     return d
 
 
