@@ -29,9 +29,11 @@ install/.built: $(STAMP) colcon.meta $(PKG_SOURCES)
 demo: build
 	$(ACTIVATE) && pend-demo --out demo_out
 
+# the suite's files spread over TEST_JOBS worker processes (pytest-xdist), one file's tests on one worker
+TEST_JOBS ?= 2
 test: build lint
 	.ci/install-browser
-	$(ACTIVATE) && python -m pytest
+	$(ACTIVATE) && python -m pytest -n $(TEST_JOBS) --dist loadfile
 
 test-campaign: build
 	$(ACTIVATE) && python -m pytest -m campaign test/test_diagnosis_campaign.py test/test_ladder_campaign.py

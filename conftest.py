@@ -1,4 +1,5 @@
 """Shared fixtures: run the project's executables the way `ros2 run` does, on an isolated DDS domain."""
+import itertools
 import os
 import random
 import signal
@@ -29,10 +30,27 @@ def ros_args(params):
     return args
 
 
+def _worker():
+    """This pytest-xdist worker's number (0 when the suite runs in one process)."""
+    name = os.environ.get('PYTEST_XDIST_WORKER', 'gw0')
+    return int(name[2:]) if name[2:].isdigit() else 0
+
+
+DOMAINS_PER_WORKER = 50
+"""DDS domains each worker cycles through (worker w: 1 + 50 w ... 50 + 50 w, under Linux's safe
+101 for two workers): tests on one worker run one after another, so a domain comes back only 50
+tests later, and the workers' ranges never meet."""
+_domains = itertools.count(random.Random().randrange(DOMAINS_PER_WORKER))
+
+# Nodes a test starts without the ros_domain fixture (an rclpy node in the test process, a command
+# line of the docs) share a domain of their worker's own, never the other worker's
+os.environ['ROS_DOMAIN_ID'] = str(1 + DOMAINS_PER_WORKER * _worker() + next(_domains) % DOMAINS_PER_WORKER)
+
+
 @pytest.fixture
 def ros_domain(monkeypatch):
     """A DDS domain of its own for this test, so parallel runs never hear each other."""
-    domain = str(random.Random().randint(1, 200))
+    domain = str(1 + DOMAINS_PER_WORKER * _worker() + next(_domains) % DOMAINS_PER_WORKER)
     monkeypatch.setenv('ROS_DOMAIN_ID', domain)
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     monkeypatch.setenv('RCUTILS_LOGGING_BUFFERED_STREAM', '0')

@@ -16,6 +16,7 @@ weights, amplitude, re-draws).
 import json
 import math
 import os
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -272,15 +273,27 @@ def realise(effect, seed, folder, generator=None, base=None, keep=()):
 
 
 def save(folder, runs, truth):
-    """Write the runs (``run1.csv``, ...) and then ``truth.json`` (atomically: its presence marks
-    a finished realisation) into ``folder``; returns ``truth``."""
+    """Write the runs (``run1.csv``, ...) and ``truth.json`` (its presence marks a finished
+    realisation) into ``folder``; returns ``truth``. Written into a folder of this process' own
+    and renamed into place, so two processes that make the same realisation at once (the test
+    suite's workers, two campaigns) never write into or read a half-written folder: the first
+    rename wins, the other's copy (the same draws) is dropped."""
     folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    tmp = folder.parent / f'.{folder.name}.{os.getpid()}.tmp'
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir()
     for i, r in enumerate(runs):
-        write_csv(folder / f'run{i + 1}.csv', r)
-    tmp = folder / 'truth.json.tmp'
-    tmp.write_text(json.dumps(truth, indent=1))
-    os.replace(tmp, folder / 'truth.json')
+        write_csv(tmp / f'run{i + 1}.csv', r)
+    (tmp / 'truth.json').write_text(json.dumps(truth, indent=1))
+    if folder.exists() and not (folder / 'truth.json').exists():
+        shutil.rmtree(folder, ignore_errors=True)      # left half-written by an interrupted run
+    try:
+        os.rename(tmp, folder)
+    except OSError:
+        shutil.rmtree(tmp, ignore_errors=True)
+        if not (folder / 'truth.json').exists():
+            raise
     return truth
 
 
