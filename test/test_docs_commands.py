@@ -31,7 +31,8 @@ repository's ``data`` linked into it) on the test's own DDS domain, its lines ch
   TYPE; DATA's fields must be the message's; ``ros2 action send_goal NAME TYPE GOAL`` likewise:
   the action offered with that TYPE, GOAL's fields the goal's;
 * ``ros2 launch PKG FILE``: the launch file is installed in ``share/PKG/launch``;
-* ``make TARGET``: the target is in the Makefile (running ``make test`` from a test would recurse);
+* ``make TARGET [VAR=value]``: the target is in the Makefile, and the variable set there (running
+  ``make test`` from a test would recurse);
   ``source FILE``: the file exists in the repository;
 * ``python bench/NAME.py ...``: a benchmark (minutes; they are not run by tests): the script exists
   and, when the line has options, they are ones its ``--help`` lists;
@@ -260,8 +261,11 @@ def test_command_lines_run(where, lines, launch, tmp_path, probe):
         if argv[-1] == '&':           # a node put in the background: every `ros2 run` keeps running here
             argv = argv[:-1]
         if argv[0] == 'make':
-            targets = re.findall(r'^([a-z][\w-]*):', (REPO / 'Makefile').read_text(), re.M)
-            assert all(t in targets for t in argv[1:]), f'{line}: no such make target'
+            text = (REPO / 'Makefile').read_text()
+            targets = re.findall(r'^([a-z][\w-]*):', text, re.M)
+            assert all(t in targets for t in argv[1:] if '=' not in t), f'{line}: no such make target'
+            assert all(re.search(rf'^{re.escape(v.split("=")[0])} \??=', text, re.M)
+                       for v in argv[1:] if '=' in v), f'{line}: no such make variable'
         elif argv[0] == 'source':
             assert (REPO / argv[1]).exists() or argv[1].startswith('install/'), line
         elif argv[0].startswith('pend-'):
