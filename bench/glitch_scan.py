@@ -19,6 +19,11 @@ and what is found when some are put in.
    the noise floor of the value before), by size bin. Criterion, written before the first run: no
    false alarm in part 1 outside the thesis runs' jumps; at least 95 % of the glitches over 50 mm
    or 5 deg and of every jump found.
+3. **At the ends** (since the ends are tested too, :func:`pend_id.data.glitches.neighbours`): a
+   quarter of the glitches put in sit in the first or last two samples of their run instead (the
+   ``end`` rows). Criterion, written before that run: no false alarm in part 1 (the ends
+   included) outside the thesis runs' jumps and the glitches of their ends it shows; at least 95 %
+   of the end glitches over 50 mm or 5 deg found.
 """
 import argparse
 import glob
@@ -44,8 +49,11 @@ def margin(v):
     if len(v) < 2 * G.MAX_GLITCH + 5:
         return 0.0
     floor = G.noise_floor(v)
-    return max(float(np.max(least / np.maximum(motion, floor)))
-               for _, least, _, motion in (G._off_line(v, w) for w in range(1, G.MAX_GLITCH + 1)))
+    inner = max(float(np.max(least / np.maximum(motion, floor)))
+                for _, least, _, motion in (G._off_line(v, w) for w in range(1, G.MAX_GLITCH + 1)))
+    ends = max(least / max(motion, floor)
+               for w in range(1, G.MAX_GLITCH + 1) for _, least, _, motion in G._edge_off_line(v, w))
+    return max(inner, ends)
 
 
 def jump_margin(v):
@@ -94,12 +102,17 @@ def inject(folders, n, rng):
                   ('jump', 'x'): (20, 400), ('jump', 'theta'): (5, 60)}[kind, f]
         size = math.exp(rng.uniform(math.log(lo), math.log(hi))) * rng.choice([-1, 1]) / factor
         w = v.copy()
+        end = False
         if kind == 'glitch':
             width = int(rng.integers(1, 3))
+            if rng.random() < 0.25:         # at an end: the first or last two samples
+                end = True
+                k = int(rng.integers(0, 3 - width)) if rng.random() < 0.5 else len(v) - width - int(rng.integers(0, 3 - width))
             w[k:k + width] += size
             got = G.find_glitches(w)
+            nb = G.neighbours(k, k + width - 1, len(v))
             ok = any(a == k and b == k + width - 1 for a, b, _ in got) and \
-                np.max(np.abs(G.repair(w, got)[k:k + width] - v[k:k + width])) <= max(G.noise_floor(v), 4 * np.max(np.abs(np.diff(v[k - 2:k + width + 2]))))
+                np.max(np.abs(G.repair(w, got)[k:k + width] - v[k:k + width])) <= max(G.noise_floor(v), 4 * np.max(np.abs(np.diff(v[min(k, nb[0]):max(k + width, nb[-1] + 1)]))))
             big = abs(size) * factor >= (50 if f == 'x' else 5)
         else:
             w[k:] += size
@@ -107,8 +120,8 @@ def inject(folders, n, rng):
             big = True
         if not ok and os.environ.get('GLITCH_SCAN_VERBOSE'):
             print('  missed:', kind, f, os.path.relpath(d), r.name, k, f'{size * factor:+.4g} {unit}',
-                  np.round(w[k - 3:k + 4] * factor, 2))
-        key = (kind, f, big)
+                  np.round(w[max(0, k - 3):k + 4] * factor, 2))
+        key = (kind + (' end' if end else ''), f, big)
         bins.setdefault(key, []).append(ok)
     return bins
 
@@ -154,7 +167,7 @@ def main():
         for (kind, f, big), oks in sorted(bins.items()):
             what = 'every size' if kind == 'jump' else ('over 50 mm' if f == 'x' else 'over 5 deg') if big else \
                 ('5-50 mm' if f == 'x' else '1-5 deg')
-            print(f'  {kind:6s} {f:5s} {what:11s} found {sum(oks):4d} of {len(oks):4d} ({100 * np.mean(oks):5.1f} %)')
+            print(f'  {kind:10s} {f:5s} {what:11s} found {sum(oks):4d} of {len(oks):4d} ({100 * np.mean(oks):5.1f} %)')
     print(f'{time.time() - t0:.0f} s')
 
 

@@ -2,7 +2,15 @@
 motion. Criteria, written before the first run: a one- or two-sample glitch and a jump are found
 at their sample with their size; a reversal in one sample (an end stop), a fall, a fast ramp and
 a quantised reading that flickers by a count are not; the thesis' 28 real runs hold no glitch and
-exactly the four jumps found while the module was written (exp14, 16, 17, 18)."""
+exactly the four jumps found while the module was written (exp14, 16, 17, 18).
+
+The first two samples of a run and its last two were not tested then (the test's line needs two
+neighbours on each side). Since they are (against the four samples on their inner side:
+``glitches.neighbours``; criterion, written before: a glitch in either end found at its samples
+and repaired like one inside, the motions above still none), the thesis' runs show one: exp10's
+last angle reading, -7.2 deg after 5.1 deg (the pole would have turned at 21 rad/s), which the
+conditioned PRMLS answered with -60 % PWM. The real-runs test below pins it (found, not a
+criterion set before); inside the runs there is still no glitch."""
 from pathlib import Path
 
 import numpy as np
@@ -40,6 +48,21 @@ def test_a_glitch_is_found_at_its_samples_and_repaired(width, size):
     assert G.find_jumps(G.repair(bad, found)) == []
 
 
+@pytest.mark.parametrize('where', ['first', 'second', 'last', 'next to last'])
+@pytest.mark.parametrize('width', [1, 2])
+@pytest.mark.parametrize('size', [0.5, -0.05])
+def test_a_glitch_at_either_end_is_found_and_repaired(where, width, size):
+    x = balancing()
+    n = len(x)
+    a = {'first': 0, 'second': 1, 'last': n - width, 'next to last': n - width - 1}[where]
+    bad = x.copy()
+    bad[a:a + width] += size
+    found = G.find_glitches(bad)
+    assert [(a_, b) for a_, b, _ in found] == [(a, a + width - 1)]
+    assert found[0][2] == pytest.approx(size, rel=0.1)
+    assert np.max(np.abs(G.repair(bad, found) - x)) < 1e-3
+
+
 def test_a_jump_is_found_and_the_run_split_there():
     x = balancing()
     x[1200:] += 0.3
@@ -63,9 +86,16 @@ def test_motions_are_neither_glitches_nor_jumps():
         assert G.find_glitches(v) == [] and G.find_jumps(v) == []
 
 
-def test_the_thesis_runs_hold_four_jumps_and_no_glitch():
+def test_the_thesis_runs_hold_four_jumps_and_one_glitch_at_an_end():
     runs = load_runs(DATA)
-    assert len(runs) == 28 and not any('glitch' in r.loading for r in runs)
+    assert len(runs) == 28
+    glitched = [r for r in runs if 'glitch' in r.loading]
+    assert [r.name for r in glitched] == ['exp10_Planilha10']
+    assert 'theta repaired (off the line through their neighbours at t = 1.670 s (-11.3 deg)' in glitched[0].loading
+    raw = next(r for r in load_runs(DATA, as_recorded=True) if r.name == 'exp10_Planilha10')
+    assert np.degrees(raw.theta[-2:]) == pytest.approx([5.094, -7.2], abs=1e-3)
+    assert np.degrees(glitched[0].theta[-1]) == pytest.approx(4.1, abs=0.2)    # along the last four
+    assert np.array_equal(glitched[0].theta[:-1], raw.theta[:-1])
     jumped = sorted(r.name.split('_')[0] for r in runs if 'jump(s) of its sensor reading' in r.loading)
     assert jumped == ['exp14', 'exp16', 'exp17', 'exp18']
     note = next(n for n in loading_notes(runs) if 'exp18' in n)

@@ -8,14 +8,17 @@ of 0 % in a 20 s balancing run with nothing hidden took the cart's prediction fi
 
 The test (:func:`find_glitches`), per signal (cart position, pole or arm angle; never the command or
 the set-point, whose steps are real): a stretch of at most ``MAX_GLITCH`` samples is a glitch when
-it lies off the straight line through the two samples on each side of it by more than
+it lies off the straight line through the two samples on each side of it (within two samples of
+either end of the run, through the four on its inner side: a logger's first or last row is often
+the one written wrong) by more than
 ``MOTION_FACTOR`` times what those four samples move and scatter by themselves, and by more than the
 signal's own noise floor (``NOISE_FACTOR`` robust standard deviations of its residual from a
 five-sample median, where that residual is not zero, and ``QUANTUM_FACTOR`` encoder counts). So a
 fast motion, a reversal, a hit on an end stop or a fall (which the four neighbours show) are never
 glitches; a reading that jumps off and straight back while its neighbours agree is. Repaired by interpolating along that line, as a
 lost sample is (:data:`pend_id.data.runs.MAX_FILL`); the loading note names each repair with its
-time and size.
+time and size. The thesis' runs hold one, at an end: exp10's last angle reading (-7.2 deg after
+5.1 deg), which ``pend-id thesis`` keeps as recorded (the document's script saw it).
 
 A *jump* (:func:`find_jumps`) is a step between two samples that the steps around it do not show:
 the reading moves by more than ``JUMP_FACTOR`` times the largest of the two steps on each side,
@@ -101,30 +104,67 @@ def _off_line(v, width):
     return k, least, signed, MOTION_FACTOR * (step + scatter)
 
 
+def neighbours(a, b, n):
+    """The four samples a stretch ``a..b`` of ``n`` samples is judged against and repaired from: two
+    on each side, or, within two samples of either end of the recording, the four beyond it on
+    its inner side (a logger's first or last row is the one most often wrong: written before the
+    encoders were read, or as the run was stopped)."""
+    if a < 2:
+        return np.arange(b + 1, b + 5)
+    if b > n - 3:
+        return np.arange(a - 4, a)
+    return np.array([a - 2, a - 1, b + 1, b + 2])
+
+
+def _edge_off_line(v, width):
+    """:func:`_off_line` for the stretches of ``width`` samples within two samples of either end,
+    judged against the line through the four samples beyond them (:func:`neighbours`)."""
+    n = len(v)
+    starts = sorted({a for a in range(0, 2)} | {a for a in range(n - 1 - width, n - width + 1)})
+    out = []
+    for a in starts:
+        b = a + width - 1
+        idx = neighbours(a, b, n)
+        nb = v[idx]
+        slope, icpt = np.polyfit(idx, nb, 1)
+        scatter = float(np.max(np.abs(nb - (icpt + slope * idx))))
+        step = float(np.max(np.abs(np.diff(nb))))
+        off = v[a:b + 1] - (icpt + slope * np.arange(a, b + 1))
+        out.append((a, float(np.min(np.abs(off))), float(off[np.argmax(np.abs(off))]),
+                    MOTION_FACTOR * (step + scatter)))
+    return out
+
+
 def find_glitches(v):
     """Glitches of the samples ``v`` (1-D): a list of (first index, last index, size), size being
-    the largest distance off the line through the two neighbours on each side (signed, the
+    the largest distance off the line through its neighbours (:func:`neighbours`; signed, the
     signal's unit). See the module docstring for the test."""
     v = np.asarray(v, float)
     if len(v) < 2 * MAX_GLITCH + 5:
         return []
     floor = noise_floor(v)
     out, taken = [], np.zeros(len(v), bool)
-    for width in range(1, MAX_GLITCH + 1):
-        k, least, signed, motion = _off_line(v, width)
-        for j in np.flatnonzero(least > np.maximum(motion, floor)):
-            a, b = int(k[j]), int(k[j]) + width - 1
+    # inside, the narrowest stretch first (a two-sample glitch pulls a one-sample stretch's line
+    # off, so that one is not taken for it); at the ends the widest first (the one-sided line of
+    # the second sample does not see the first)
+    tests = [(w, [(int(k[j]), float(sg[j])) for j in np.flatnonzero(least > np.maximum(motion, floor))])
+             for w, (k, least, sg, motion) in ((w, _off_line(v, w)) for w in range(1, MAX_GLITCH + 1))]
+    tests += [(w, [(a, sg) for a, least, sg, motion in _edge_off_line(v, w) if least > max(motion, floor)])
+              for w in range(MAX_GLITCH, 0, -1)]
+    for width, hits in tests:
+        for a, size in hits:
+            b = a + width - 1
             if not taken[max(0, a - 2):b + 3].any():       # not beside a glitch found already
                 taken[a:b + 1] = True
-                out.append((a, b, float(signed[j])))
+                out.append((a, b, size))
     return sorted(out)
 
 
 def repair(v, glitches):
-    """``v`` with each glitch replaced by the line through its two neighbours on each side."""
+    """``v`` with each glitch replaced by the line through its neighbours (:func:`neighbours`)."""
     v = np.array(v, float)
     for a, b, _ in glitches:
-        idx = np.array([a - 2, a - 1, b + 1, b + 2])
+        idx = neighbours(a, b, len(v))
         v[a:b + 1] = np.polyval(np.polyfit(idx, v[idx], 1), np.arange(a, b + 1))
     return v
 

@@ -141,7 +141,7 @@ class Run:
                        theta=self.theta[a:b], setpoint=cut(self.setpoint), u_lost=cut(self.u_lost))
 
 
-def load_runs(path, *, kind=None, split_jumps=False) -> list[Run]:
+def load_runs(path, *, kind=None, split_jumps=False, as_recorded=False) -> list[Run]:
     """Load the runs in ``path``: a CSV file, a folder of CSV files, a bag directory or a bag file.
 
     ``kind`` forces the format (``'csv'`` or ``'bag'``); by default it is guessed: a ``.csv`` file or a
@@ -151,8 +151,12 @@ def load_runs(path, *, kind=None, split_jumps=False) -> list[Run]:
     One- or two-sample glitches of the cart position or the angle are repaired; a jump of either (a
     step in one sample that no motion makes) is named in the run's ``loading`` note, and with
     ``split_jumps`` the run is split there into pieces ``name#1``, ``name#2``, ... (each with its own
-    initial state). See :mod:`pend_id.data.glitches`.
+    initial state). See :mod:`pend_id.data.glitches`. ``as_recorded``: none of that (the samples as
+    the logger wrote them, put on the uniform grid): for reproducing what another tool did with the
+    same files (``pend-id thesis``: the document's Matlab script saw every sample as written).
     """
+    if as_recorded:
+        return _load(path, kind)
     return [piece for run in _load(path, kind) for piece in _sensor_checked(run, split_jumps)]
 
 

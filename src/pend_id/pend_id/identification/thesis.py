@@ -156,8 +156,10 @@ def identify(segs, key, structure, orders, inp, out, progress=None):
 
 
 def reproduce(path, *, matlab_quirks=True, progress=None):
-    """Run the whole protocol on the CSV runs in ``path``; returns ``{key: ModelResult}``."""
-    segs = segments(load_runs(Path(path), kind='csv'), matlab_quirks=matlab_quirks)
+    """Run the whole protocol on the CSV runs in ``path``; returns ``{key: ModelResult}``. The runs
+    are read as recorded (``load_runs(..., as_recorded=True)``): the document's script saw every
+    sample as written, exp10's last angle reading too (a glitch the other commands repair)."""
+    segs = segments(load_runs(Path(path), kind='csv', as_recorded=True), matlab_quirks=matlab_quirks)
     return {key: identify(segs, key, st, orders, i, o, progress) for key, st, orders, i, o in MODELS}
 
 
