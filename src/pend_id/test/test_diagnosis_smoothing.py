@@ -73,6 +73,17 @@ def test_a_command_acting_at_once_reads_as_no_timing():
     assert input_shape(run) == {'delay': 0.0, 'tau': 0.0, 'ratio': 1.0}
 
 
+def test_a_command_chattering_between_the_limits_is_smoothed():
+    # a bang-bang loop on a coarse encoder (a campaign draw beyond the ranges, 745 counts/m:
+    # +-100 % every sample) made the drive column one with the polynomial's, and the local fit
+    # raised "Singular matrix" out of diagnose
+    run, _ = _cart(seed=7)
+    run.u[600:700] = 100.0 * (-1.0) ** np.arange(100)
+    states = smoothed_states(run)
+    assert np.all(np.isfinite(states))
+    assert input_shape(run)['ratio'] > 0
+
+
 def test_a_run_without_a_cart_has_no_drive_timing():
     run = SimpleNamespace(name='arm', t=np.arange(100) * 0.1, Ts=0.1, u=np.full(100, 6.0), x=None,
                           theta=np.zeros(100))

@@ -90,13 +90,10 @@ def grid(effect_id, s, dt):
         'cart_viscous': {'b_v': [M * k for k in (0.5, 2.0, 8.0)]},
         'motor_back_emf': {'k_e': [M * k for k in (0.5, 2.0, 8.0)]},
         'cart_coulomb': {'b_c': [F * k for k in (0.03, 0.07, 0.15, 0.3, 0.6, 1.0)]},
-        # the excess up to the drive itself, as the Coulomb level (a 3.8 N excess, twice the drive
-        # scale, was fitted at 1.3 N from starts up to 0.3 of it: bench/diagnosis_campaign.py --beyond 3)
-        'cart_stribeck': {'b_s': [F * k for k in (0.05, 0.3, 1.0)], 'eta_s': [v * k for k in (0.2, 1.0)]},
+        'cart_stribeck': {'b_s': [F * k for k in (0.05, 0.3)], 'eta_s': [v * k for k in (0.2, 1.0)]},
         'pole_viscous': {'b_v': [J * k for k in (0.1, 0.5, 2.0)]},
         'pole_coulomb': {'b_c': [mgl * k for k in (0.005, 0.012, 0.025, 0.05, 0.1, 0.2)]},
-        # up to 0.3 m g l (a 23 mN m excess, 0.3 m g l, was fitted at nothing from starts up to 0.1)
-        'pole_stribeck': {'b_s': [mgl * k for k in (0.01, 0.03, 0.1, 0.3)], 'eta_s': [w * k for k in (0.2, 1.0)]},
+        'pole_stribeck': {'b_s': [mgl * k for k in (0.01, 0.03, 0.1)], 'eta_s': [w * k for k in (0.2, 1.0)]},
         'pole_air_drag': {'c_d': [J * k / max(w, 1e-3) for k in (0.1, 0.5, 2.0)]},
         'cart_bias_force': {'f_b': [F * k for k in (-0.05, 0.05)]},
         # a pull that swings the free cart at 1 or 3 rad/s, nil where the cart stays on average

@@ -93,7 +93,19 @@ def _local_design(K, Ts, w, D, V):
 
 
 def _gram(A):
-    return np.einsum('kwi,kwj->kij', A, A) + 1e-18 * np.eye(A.shape[-1])
+    """The windows' normal matrices. A command that chatters between +-100 % every sample (a
+    bang-bang loop on a coarse encoder) makes the drive column a straight line within a window,
+    one with the polynomial's, and that window's matrix singular: those windows (only when some
+    is: the others' figures stay as they were) get a ridge of 1e-10 of their own diagonal, so the
+    collinear column's share goes to the polynomial (the fit, and so the residual, is the same)."""
+    G = np.einsum('kwi,kwj->kij', A, A) + 1e-18 * np.eye(A.shape[-1])
+    try:
+        np.linalg.inv(G)
+    except np.linalg.LinAlgError:
+        ev = np.linalg.eigvalsh(G)
+        bad = ev[:, 0] <= 1e-12 * ev[:, -1]
+        G[bad] += 1e-10 * np.einsum('kii->ki', G[bad])[..., None] * np.eye(A.shape[-1])
+    return G
 
 
 def _local_fit(A, AtA, Y):
@@ -193,8 +205,10 @@ def smoothed_states(run, span_s=None, with_std=False, shape='auto'):
         d = np.abs(np.diff(sig))
         q = float(np.min(d[d > 0])) if np.any(d > 0) else 1e-9
         var = np.maximum(np.sum(res ** 2, axis=1) / dof, q * q / 12.0)
-        std[:, c] = np.sqrt(var * inv[:, 0, 0])
-        std[:, c + 1] = np.sqrt(var * inv[:, 1, 1])
+        # a window left ill-conditioned by a chattering command (see _gram) may give a diagonal
+        # of its inverse below nought: its uncertainty is not known
+        for j in (0, 1):
+            std[:, c + j] = np.sqrt(np.where(inv[:, j, j] > 0, var * inv[:, j, j], np.inf))
         rate = coef[:, 1].copy()
         # a body standing still over the whole span has exactly zero rate (no round-off creep)
         rate[np.ptp(Y, axis=1) == 0.0] = 0.0
