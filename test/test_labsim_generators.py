@@ -278,3 +278,27 @@ def test_mujocos_default_friction_pushes_a_hard_braked_cart_on_and_its_hard_one_
     for eng in (mujoco_engine.MujocoEngine(mech, moving.copy()), mujoco_engine.HardFrictionMujocoEngine(mech, moving.copy())):
         eng.advance([(1e-3, -1.0)])
         assert eng.data.qfrc_constraint[0] == pytest.approx(-0.5, rel=1e-6)
+
+
+def test_sizes_beyond_the_ranges_start_where_the_ranges_end():
+    wide = realise.ranges(3.0)
+    assert realise.ranges() is realise.RANGES          # not set: the campaign's own ranges
+    for eff, ps in realise.RANGES.items():
+        name = next(iter(ps))
+        law, lo, hi = ps[name]
+        blaw, blo, bhi = wide[eff][name]
+        assert blaw == law
+        if eff == 'encoder_quantization':               # coarser: fewer counts
+            assert all(wide[eff][n] == (l_, a / 3.0, a) for n, (l_, a, b) in ps.items())
+        else:
+            assert blo == hi and hi < bhi <= 3.0 * hi + 1e-12
+            assert all(wide[eff][n] == ps[n] for n in list(ps)[1:])    # a Stribeck speed, x0 kept
+    assert wide['actuator_asymmetry']['asym'][2] == 0.6                 # the catalog's bound
+    old = realise.BEYOND
+    try:
+        realise.BEYOND = 3.0
+        d = realise.draw('cart_viscous', 5)
+    finally:
+        realise.BEYOND = old
+    assert d['beyond'] == 3.0 and 4.0 <= d['params']['b_v'] <= 12.0
+    assert 'beyond' not in realise.draw('cart_viscous', 5)
