@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pend_plant.effects import make_effect
 from pend_plant.units import angle_rad_to_pct, cart_m_to_pct
 
 from . import lab
@@ -105,7 +106,6 @@ def ranges(beyond=None):
     f = BEYOND if beyond is None else beyond
     if not f:
         return RANGES
-    from pend_plant.effects import make_effect
     out = {}
     for eff, ps in RANGES.items():
         q = dict(ps)

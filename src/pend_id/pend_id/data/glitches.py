@@ -120,7 +120,7 @@ def _edge_off_line(v, width):
     """:func:`_off_line` for the stretches of ``width`` samples within two samples of either end,
     judged against the line through the four samples beyond them (:func:`neighbours`)."""
     n = len(v)
-    starts = sorted({a for a in range(0, 2)} | {a for a in range(n - 1 - width, n - width + 1)})
+    starts = sorted({0, 1, n - 1 - width, n - width})
     out = []
     for a in starts:
         b = a + width - 1
@@ -147,16 +147,17 @@ def find_glitches(v):
     # inside, the narrowest stretch first (a two-sample glitch pulls a one-sample stretch's line
     # off, so that one is not taken for it); at the ends the widest first (the one-sided line of
     # the second sample does not see the first)
-    tests = [(w, [(int(k[j]), float(sg[j])) for j in np.flatnonzero(least > np.maximum(motion, floor))])
-             for w, (k, least, sg, motion) in ((w, _off_line(v, w)) for w in range(1, MAX_GLITCH + 1))]
-    tests += [(w, [(a, sg) for a, least, sg, motion in _edge_off_line(v, w) if least > max(motion, floor)])
-              for w in range(MAX_GLITCH, 0, -1)]
-    for width, hits in tests:
-        for a, size in hits:
-            b = a + width - 1
-            if not taken[max(0, a - 2):b + 3].any():       # not beside a glitch found already
-                taken[a:b + 1] = True
-                out.append((a, b, size))
+    hits = []           # (width, first index, size), in the order they are taken
+    for width in range(1, MAX_GLITCH + 1):
+        k, least, signed, motion = _off_line(v, width)
+        hits += [(width, int(k[j]), float(signed[j])) for j in np.flatnonzero(least > np.maximum(motion, floor))]
+    for width in range(MAX_GLITCH, 0, -1):
+        hits += [(width, a, size) for a, least, size, motion in _edge_off_line(v, width) if least > max(motion, floor)]
+    for width, a, size in hits:
+        b = a + width - 1
+        if not taken[max(0, a - 2):b + 3].any():       # not beside a glitch found already
+            taken[a:b + 1] = True
+            out.append((a, b, size))
     return sorted(out)
 
 

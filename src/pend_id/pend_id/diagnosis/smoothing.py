@@ -93,24 +93,30 @@ def _local_design(K, Ts, w, D, V):
 
 
 def _gram(A):
-    """The windows' normal matrices. A command that chatters between +-100 % every sample (a
-    bang-bang loop on a coarse encoder) makes the drive column a straight line within a window,
-    one with the polynomial's, and that window's matrix singular: those windows (only when some
-    is: the others' figures stay as they were) get a ridge of 1e-10 of their own diagonal, so the
-    collinear column's share goes to the polynomial (the fit, and so the residual, is the same)."""
-    G = np.einsum('kwi,kwj->kij', A, A) + 1e-18 * np.eye(A.shape[-1])
-    try:
-        np.linalg.inv(G)
-    except np.linalg.LinAlgError:
-        ev = np.linalg.eigvalsh(G)
-        bad = ev[:, 0] <= 1e-12 * ev[:, -1]
-        G[bad] += 1e-10 * np.einsum('kii->ki', G[bad])[..., None] * np.eye(A.shape[-1])
+    return np.einsum('kwi,kwj->kij', A, A) + 1e-18 * np.eye(A.shape[-1])
+
+
+def _ridged(G):
+    """The normal matrices ``G`` (K, p, p) with a ridge of 1e-10 of their own diagonal on those
+    that are singular. A command that chatters between +-100 % every sample (a bang-bang loop on a
+    coarse encoder) makes the drive column a straight line within a window, one with the
+    polynomial's: the collinear column's share goes to the polynomial (the fit, and so the
+    residual, is the same). Called only when solving ``G`` failed, so every other data set's
+    figures stay as they were."""
+    G = G.copy()
+    ev = np.linalg.eigvalsh(G)
+    bad = ev[:, 0] <= 1e-12 * ev[:, -1]
+    G[bad] += 1e-10 * np.einsum('kii->ki', G[bad])[..., None] * np.eye(G.shape[-1])
     return G
 
 
 def _local_fit(A, AtA, Y):
     """Every sample's local least squares of Y (K, w) on the design A (K, w, p): (coef, residuals)."""
-    coef = np.linalg.solve(AtA, np.einsum('kwi,kw->ki', A, Y)[..., None])[..., 0]
+    b = np.einsum('kwi,kw->ki', A, Y)[..., None]
+    try:
+        coef = np.linalg.solve(AtA, b)[..., 0]
+    except np.linalg.LinAlgError:
+        coef = np.linalg.solve(_ridged(AtA), b)[..., 0]
     return coef, Y - np.einsum('kwi,ki->kw', A, coef)
 
 
@@ -196,7 +202,11 @@ def smoothed_states(run, span_s=None, with_std=False, shape='auto'):
     AtA = _gram(A)
     out = np.empty((K, 4))
     std = np.empty((K, 4))
-    inv = np.linalg.inv(AtA)
+    try:
+        inv = np.linalg.inv(AtA)
+    except np.linalg.LinAlgError:
+        AtA = _ridged(AtA)
+        inv = np.linalg.inv(AtA)
     dof = max(w - A.shape[-1], 1)
     for c, sig in ((0, x), (2, th)):
         Y = sig[idx]
@@ -205,7 +215,7 @@ def smoothed_states(run, span_s=None, with_std=False, shape='auto'):
         d = np.abs(np.diff(sig))
         q = float(np.min(d[d > 0])) if np.any(d > 0) else 1e-9
         var = np.maximum(np.sum(res ** 2, axis=1) / dof, q * q / 12.0)
-        # a window left ill-conditioned by a chattering command (see _gram) may give a diagonal
+        # a window left ill-conditioned by a chattering command (see _ridged) may give a diagonal
         # of its inverse below nought: its uncertainty is not known
         for j in (0, 1):
             std[:, c + j] = np.sqrt(np.where(inv[:, j, j] > 0, var * inv[:, j, j], np.inf))
