@@ -26,6 +26,7 @@ An input delay that is not a multiple of the step is applied exactly in impulse:
 the delayed command switches gets the time-weighted mean force. An actuator lag is integrated
 exactly (exponential) over each step and applied as its mean over the step.
 """
+import math
 import os
 import tempfile
 
@@ -74,7 +75,9 @@ class BulletEngine:
         self.lag = lab.Lag(tau)
         self.cid = pb.connect(pb.DIRECT)
         pb.resetSimulation(physicsClientId=self.cid)
-        pb.setGravity(0, 0, -p['g'], physicsClientId=self.cid)
+        # the rail along the world's x axis; tilted (lab.plant_values), gravity turns instead
+        pb.setGravity(-p['g'] * math.sin(p['tilt']) if p['tilt'] else 0.0, 0, -p['g'] * math.cos(p['tilt']),
+                      physicsClientId=self.cid)
         pb.setTimeStep(DT, physicsClientId=self.cid)
         pb.setPhysicsEngineParameter(numSolverIterations=200, numSubSteps=0, physicsClientId=self.cid)
         fd, path = tempfile.mkstemp(suffix='.urdf', prefix='labsim_cartpole_')

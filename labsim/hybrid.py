@@ -48,6 +48,10 @@ class HybridEngine:
     def __init__(self, mech, state, tau=0.0, params=None):
         p = lab.plant_values(params)
         self.M, self.m, self.l, self.I, self.g = p['M'], p['m'], p['l'], p['I'], p['g']
+        # a tilted rail (lab.plant_values): gravity's pull along it on cart and pole, and the
+        # pole's gravity torque about the true vertical, theta - tilt from the rail's normal
+        self.tilt = p['tilt']
+        self.slope_force = (self.M + self.m) * self.g * math.sin(self.tilt)
         self.mech = mech
         self.tau = tau
         self.t = 0.0
@@ -68,8 +72,8 @@ class HybridEngine:
         if pole is not None and pole != STUCK:
             qt -= pole * mech.pole_kinetic(om)
         s, c = math.sin(th), math.cos(th)
-        Fx = F + qx + m * l * s * om * om
-        Tq = m * g * l * s + qt
+        Fx = F + qx + m * l * s * om * om - self.slope_force
+        Tq = m * g * l * (math.sin(th - self.tilt) if self.tilt else s) + qt
         cs = cart == STUCK
         ps = pole == STUCK
         if cs and ps:
@@ -189,7 +193,7 @@ class HybridEngine:
 
     def energy(self):
         """Mechanical energy, J (:func:`labsim.lab.energy`)."""
-        return lab.energy(self.y[:4], self.M, self.m, self.l, self.I, self.g)
+        return lab.energy(self.y[:4], self.M, self.m, self.l, self.I, self.g, self.tilt)
 
 
 def factory(mech, state, tau):

@@ -131,18 +131,22 @@ def delayed_pieces(u_hist, k, delay, Ts=None):
 
 def plant_values(params=None):
     """The mechanical values an engine builds the plant from: the nominal ones (M, m, l, I, g)
-    with ``params`` over them (:mod:`labsim.offnominal`)."""
-    p = dict(M=M, m=m, l=l, I=I, g=g)
+    with ``params`` over them (:mod:`labsim.offnominal`), and ``tilt``, rad: how far the rail
+    rises toward +x from level (0; a rig on a table that is not level, :mod:`labsim.tilt`). The
+    angle is read, as on the rig, from the rail's normal: a tilted rail's pole balances at
+    theta = tilt, and the cart needs (M + m) g sin(tilt) toward +x to stay put."""
+    p = dict(M=M, m=m, l=l, I=I, g=g, tilt=0.0)
     p.update(params or {})
     return p
 
 
-def energy(state, M, m, l, I, g):
-    """Mechanical energy of the cart-pole, J: kinetic plus the pole's gravity potential (pivot at
-    height 0; I about the pole's centre of mass), at state (x, xdot, theta, thetadot)."""
+def energy(state, M, m, l, I, g, tilt=0.0):
+    """Mechanical energy of the cart-pole, J: kinetic plus gravity's potential (pivot at height 0
+    at x = 0; I about the pole's centre of mass), at state (x, xdot, theta, thetadot), on a rail
+    rising by ``tilt`` rad toward +x."""
     x, v, th, om = state
     kin = 0.5 * (M + m) * v * v + m * l * math.cos(th) * v * om + 0.5 * (I + m * l * l) * om * om
-    return kin + m * g * l * math.cos(th)
+    return kin + m * g * l * math.cos(th - tilt) + (M + m) * g * math.sin(tilt) * x
 
 
 class Lag:
@@ -215,6 +219,9 @@ MECHANICAL = ('cart_viscous', 'cart_coulomb', 'cart_stribeck', 'pole_viscous', '
               'pole_stribeck', 'pole_air_drag', 'cart_bias_force', 'motor_back_emf', 'cart_spring')
 ACTUATOR = ('pwm_deadband', 'actuator_lag', 'input_delay', 'actuator_asymmetry')
 SENSOR = ('belt_backlash', 'pole_angle_offset', 'encoder_quantization')
+STAND = ('rail_tilt',)
+"""Effects of the stand: the engines build them into their plant (``tilt`` of :func:`plant_values`,
+set by :func:`labsim.realise.experiment`), not into the mechanics."""
 
 
 class Mechanics:
@@ -226,7 +233,7 @@ class Mechanics:
 
     def __init__(self, hidden):
         h = {k: dict(v) for k, v in (hidden or {}).items()}
-        unknown = set(h) - set(MECHANICAL + ACTUATOR + SENSOR)
+        unknown = set(h) - set(MECHANICAL + ACTUATOR + SENSOR + STAND)
         if unknown:
             raise ValueError(f'unknown hidden effect(s) {sorted(unknown)}')
         self.cart_b = h.get('cart_viscous', {}).get('b_v', 0.0)

@@ -32,6 +32,8 @@ An input delay that is not a multiple of the step and an actuator lag are applie
 PyBullet engine (:func:`labsim.lab.step_forces`: exact impulse of the switch, the lag's exact mean).
 """
 
+import math
+
 import numpy as np
 
 from . import lab
@@ -43,7 +45,7 @@ HARD_FRICTION = 2 * DT
 """The smallest MuJoCo advises (two steps): its friction then opposes the motion but for the
 hardest braking (engine ``mujoco_hard``)."""
 MJCF = """<mujoco model="utfpr_cartpole">
-  <option timestep="{dt}" gravity="0 0 {mg}"/>
+  <option timestep="{dt}" gravity="{gx} 0 {mg}"/>
   <worldbody>
     <body name="cart">
       <joint name="slider" type="slide" axis="1 0 0" damping="{cart_b}" frictionloss="{cart_f}"
@@ -77,7 +79,9 @@ class MujocoEngine:
         p = self.p = lab.plant_values(params)
         self.mech = mech
         self.lag = lab.Lag(tau)
-        xml = MJCF.format(dt=DT, mg=-p['g'], M=p['M'], m=p['m'], l=p['l'], I=p['I'],
+        # a tilted rail (lab.plant_values): gravity turns about the y axis instead
+        xml = MJCF.format(dt=DT, mg=-p['g'] * math.cos(p['tilt']),
+                          gx=-p['g'] * math.sin(p['tilt']) if p['tilt'] else 0, M=p['M'], m=p['m'], l=p['l'], I=p['I'],
                           cart_b=mech.cart_b + mech.back_emf, pole_b=mech.pole_b,
                           cart_f=mech.cart_kinetic(0.0), pole_f=mech.pole_kinetic(0.0),
                           k=mech.spring_k, x0=mech.spring_x0, tc=self.friction_tc)

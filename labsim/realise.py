@@ -38,8 +38,8 @@ MAX_REDRAWS = 25
 EFFECTS = ('cart_viscous', 'cart_coulomb', 'cart_stribeck', 'pole_viscous', 'pole_coulomb',
            'pole_stribeck', 'pole_air_drag', 'cart_bias_force', 'motor_back_emf', 'pwm_deadband',
            'actuator_lag', 'input_delay', 'belt_backlash', 'encoder_quantization', 'pole_angle_offset',
-           'actuator_asymmetry', 'cart_spring')
-"""The 17 effects of the catalog (``pend-plant effects``), each implemented here on its own (those
+           'actuator_asymmetry', 'cart_spring', 'rail_tilt')
+"""The 18 effects of the catalog (``pend-plant effects``), each implemented here on its own (those
 added later last: every other effect keeps its stream of random draws)."""
 
 EXC_RMS = (4.0, 12.0)
@@ -65,6 +65,7 @@ RANGES = {
     'pole_angle_offset': {'offset': ('signed_log', 1.7e-3, 0.05)},
     'actuator_asymmetry': {'asym': ('signed_log', 0.03, 0.4)},
     'cart_spring': {'k': ('log', 0.5, 10.0), 'x0': ('uniform', 0.3 * lab.RAIL, 0.7 * lab.RAIL)},
+    'rail_tilt': {'alpha': ('signed_log', math.radians(0.3), math.radians(3.0))},
 }
 """Physical size ranges of the hidden effects (SI, the catalog's parameter names). Why these:
 
@@ -86,7 +87,9 @@ RANGES = {
   (1 - asym) times the nominal; the two halves of an H-bridge, brush timing and belt tension
   differ by a few to tens of percent on hobby-grade drives);
 * cables pulling the cart toward a point 30-70 % along the rail with 0.5-10 N/m (the free cart
-  would swing at 0.8-3.7 rad/s; the balancing loop's own position feedback is some 10-30 N/m).
+  would swing at 0.8-3.7 rad/s; the balancing loop's own position feedback is some 10-30 N/m);
+* the rail 0.3-3 deg off level either way (a table off by 0.5-5 mm over the rig's 10 cm feet; the
+  engines turn their gravity: :mod:`labsim.tilt`).
 """
 
 
@@ -204,6 +207,9 @@ def experiment(d, run_index, sub_seed=0, engine=None):
     ``engine``: the engine class, default the generator's (a subclass that also logs, say)."""
     engine = engine or engine_class(d['generator'])
     plant = d.get('plant') or None      # mechanical values other than the nominal ones (labsim.offnominal)
+    tilt = hidden_of(d).get('rail_tilt')
+    if tilt:                            # the stand, not a force law: the engines turn their gravity
+        plant = dict(plant or {}, tilt=tilt['alpha'])
 
     def fac(mech, state, tau):
         return engine(mech, state, tau, plant)

@@ -302,3 +302,47 @@ def test_sizes_beyond_the_ranges_start_where_the_ranges_end():
         realise.BEYOND = old
     assert d['beyond'] == 3.0 and 4.0 <= d['params']['b_v'] <= 12.0
     assert 'beyond' not in realise.draw('cart_viscous', 5)
+
+
+@pytest.mark.parametrize('engine', [hybrid.HybridEngine, bullet.BulletEngine, mujoco_engine.MujocoEngine],
+                         ids=['hybrid', 'bullet', 'mujoco'])
+def test_a_tilted_rail_balances_the_pole_vertical_and_pulls_the_cart_downhill(engine):
+    """labsim.tilt's stand: at theta = tilt (vertical) with (M + m) g sin(tilt) uphill everything
+    stays put; without that force cart and pole run downhill as the hybrid's equations say."""
+    tilt = math.radians(1.5)
+    p = {'tilt': tilt}
+    hold = (lab.M + lab.m) * lab.g * math.sin(tilt)
+    start = np.array([0.4, 0.0, tilt, 0.0])
+    held = _run(engine(lab.Mechanics({}), start.copy(), 0.0, p), 30, hold)
+    assert np.max(np.abs(held - start)) < 1e-9
+    free = _run(engine(lab.Mechanics({}), start.copy(), 0.0, p), 30)
+    exact = _run(hybrid.HybridEngine(lab.Mechanics({}), start.copy(), 0.0, p), 30)
+    assert free[-1, 0] < 0.4 - 0.01                      # m: downhill, toward -x
+    assert np.max(np.abs(free - exact)) < 1e-4
+    level = _run(engine(lab.Mechanics({}), start.copy(), 0.0, None), 30, hold)
+    assert level[-1, 0] > 0.4 + 0.01                     # the same push on a level rail moves it
+    assert lab.plant_values()['tilt'] == 0.0
+
+
+def test_a_tilted_stand_is_the_campaigns_none_draw_with_the_tilt_and_its_two_laws():
+    from labsim import tilt
+    for seed in range(20):
+        d = tilt.draw(seed, 'hybrid')
+        base = realise.draw('none', seed, 'hybrid')
+        assert {k: v for k, v in d.items() if k not in ('case', 'plant', 'tilt')} == base
+        assert tilt.TILT_DEG[0] <= abs(math.degrees(d['tilt'])) <= tilt.TILT_DEG[1]
+        assert d['plant'] == {'tilt': d['tilt']}
+    eq = tilt.equivalents(math.radians(1.0))
+    assert eq['pole_angle_offset.offset'] == pytest.approx(0.017453, rel=1e-4)
+    assert eq['cart_bias_force.f_b'] == pytest.approx(-(lab.M + lab.m) * lab.g * 0.017452, rel=1e-4)
+
+
+def test_a_rail_tilt_draw_stands_the_lab_on_a_slope_and_it_balances_vertical():
+    """The campaign's ``rail_tilt`` (realise.experiment turns the engine's gravity): the pole
+    balances where it reads the tilt and the loop pushes uphill with (M + m) g sin(alpha), on
+    average over a run (within 10 %)."""
+    d = dict(realise.draw('rail_tilt', 3, 'hybrid'), params={'alpha': 0.03})
+    res = realise.experiment(d, 0)
+    push = (lab.M + lab.m) * lab.g * math.sin(0.03)
+    assert np.mean(res['theta']) == pytest.approx(0.03, rel=0.1)
+    assert np.mean(res['u']) * d['gain'] == pytest.approx(push, rel=0.1)

@@ -243,3 +243,28 @@ def test_data_too_short_for_one_window_is_an_error_not_a_traceback(data_dir, tmp
     short.joinpath('a.csv').write_text('\n'.join(f.read_text().splitlines()[:16]) + '\n')
     assert main(['diagnose', str(short), '--model', 'utfpr2022', '--angle-limit', '0']) == 2
     assert 'pend-id: error: runs are too short for 0.25 s windows (longest: ' in capsys.readouterr().err
+
+
+def test_a_tilted_rail_is_fitted_as_one_law_and_its_two_look_alikes_read_as_it(tmp_path, capsys):
+    """A 1 deg tilt (the kernel's rail_tilt; the engines' own tilted stands are bench/tilt_probe.py's):
+    the ladder adds rail_tilt and sizes it; a fit with its two look-alikes by hand (a bias in the
+    ratio a tilt makes with the offset) is named as that one cause, with its check, in the
+    printout and the JSON."""
+    import math
+    tilt = math.radians(1.0)
+    true = NOMINAL.with_effects(make_effect('rail_tilt', alpha=tilt))
+    folder = write_csv_folder(tmp_path / 'tilted', synthetic.experiments(true, 2, 10.0, seed=31))
+    js = tmp_path / 'l.json'
+    assert main(['ladder', str(folder), '--model', 'utfpr2022', '--angle-limit', '0', '--include',
+                 'cart_bias_force', 'pole_angle_offset', 'rail_tilt', '--json', str(js)]) == 0
+    lad = json.loads(js.read_text())
+    assert lad['added'] == ['rail_tilt'] and lad['readings'] == []
+    assert lad['final_params']['rail_tilt.alpha'] == pytest.approx(tilt, rel=0.1)
+    capsys.readouterr()
+    js = tmp_path / 'f.json'
+    assert main(['fit', str(folder), '--model', 'utfpr2022', '--angle-limit', '0', '--add', 'cart_bias_force',
+                 '--add', 'pole_angle_offset', '--json', str(js)]) == 0
+    (r,) = json.loads(js.read_text())['readings']
+    assert r['cause'] == 'rail_tilt' and r['consistent'] and r['tilt_deg'] == pytest.approx(1.0, rel=0.1)
+    out = capsys.readouterr().out
+    assert 'reads as rail_tilt: ' in out and 'spirit level' in out and '--add rail_tilt' in out

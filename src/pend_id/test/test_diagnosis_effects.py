@@ -47,6 +47,7 @@ HIDDEN = {
     'pole_angle_offset': ({'offset': -0.02}, {'offset': 0.1}),
     'actuator_asymmetry': ({'asym': 0.2}, {'asym': 0.15}),
     'cart_spring': ({'k': 3.0, 'x0': 0.35}, {'k': 0.15, 'x0': 0.15}),
+    'rail_tilt': ({'alpha': 0.03}, {'alpha': 0.1}),
 }
 COMPETITORS = ('cart_viscous', 'pole_viscous', 'cart_coulomb')
 

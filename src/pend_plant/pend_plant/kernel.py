@@ -8,7 +8,9 @@ eqs. 43-47, with the pole's centre of mass at distance l from the pivot and iner
     (M + m) xdd + m l cos(theta) thdd = F + Qx + m l sin(theta) thd^2
     m l cos(theta) xdd + (I + m l^2) thdd = m g l sin(theta) + Qth
 
-F is the actuator force on the cart, Qx and Qth the effects' force and torque.
+F is the actuator force on the cart, Qx and Qth the effects' force and torque. A tilted rail
+(``rail_tilt``, alpha) turns gravity in the rail's frame, the frame theta is read in: Qx gains
+-(M + m) g sin(alpha) and the gravity torque is m g l sin(theta - alpha).
 
 Integration: classical Runge-Kutta 4 with a fixed step h (1 ms by default) inside each command
 period Ts, the command held (zero-order hold). Dry friction (Coulomb and Stribeck effects) is run as
@@ -45,6 +47,7 @@ NPAR = 4
 CART_VISCOUS, CART_COULOMB, CART_STRIBECK = 1, 2, 3
 POLE_VISCOUS, POLE_COULOMB, POLE_STRIBECK, POLE_AIR_DRAG = 4, 5, 6, 7
 CART_BIAS, MOTOR_BACK_EMF, CART_SPRING = 8, 9, 10
+RAIL_TILT = 11
 PWM_DEADBAND, ACTUATOR_LAG, INPUT_DELAY, ACTUATOR_ASYMMETRY = 20, 21, 22, 23
 
 
@@ -87,6 +90,16 @@ def _dry(codes, P, v, om):
 
 
 @compiled(inline='always')
+def _tilt(codes, P):
+    """The rail's rise toward +x, rad (``rail_tilt``; 0 on a level rail)."""
+    a = 0.0
+    for j in range(codes.shape[0]):
+        if codes[j] == RAIL_TILT:
+            a += P[j, 0]
+    return a
+
+
+@compiled(inline='always')
 def _accel(pl, codes, P, x, v, th, om, F, cart_stuck, pole_stuck, sx, st):
     """Accelerations and the drives on stuck bodies: (xdd, thdd, cart drive N, pole drive N*m)."""
     M = pl[0]
@@ -101,6 +114,12 @@ def _accel(pl, codes, P, x, v, th, om, F, cart_stuck, pole_stuck, sx, st):
     ml = m * l
     r1 = F + qx + ml * sn * om * om
     r2 = ml * g * sn + qt
+    tilt = _tilt(codes, P)
+    if tilt != 0.0:
+        # gravity turned by the tilt in the rail's frame (th is read from the rail's normal):
+        # its pull along the rail on both bodies, and its torque about the true vertical
+        r1 -= (M + m) * g * math.sin(tilt)
+        r2 = ml * g * math.sin(th - tilt) + qt
     if not cart_stuck:
         r1 -= sx * kx
     if not pole_stuck:

@@ -4,7 +4,8 @@
 about rest upright. Smooth effects (viscous friction, back-EMF) enter as damping, a cable's pull
 (``cart_spring``) as stiffness; dry friction,
 dead band, bias and quadratic drag have no derivative (or a zero one) at rest and are left out, as
-seed 003 does for its LQR design. ``input='force'`` (default) takes u in N, as the documents'
+seed 003 does for its LQR design; a rail tilt (``rail_tilt``) moves the rest itself (the pole
+balances at its tilt, the cart held by the slope's pull) and is left out too, like the bias. ``input='force'`` (default) takes u in N, as the documents'
 A, B; ``input='pwm'`` takes u in % PWM through the actuator gain.
 """
 import numpy as np

@@ -28,7 +28,7 @@ def test_catalog_has_the_issue_ids_and_documents_every_parameter():
                 'input_delay', 'belt_backlash', 'encoder_quantization'}
     assert required <= set(CATALOG)
     for cls in CATALOG.values():
-        assert cls.story and cls.kind in ('cart_force', 'pole_torque', 'input', 'output')
+        assert cls.story and cls.kind in ('cart_force', 'pole_torque', 'gravity', 'input', 'output')
         for p in cls.params:
             assert p.unit and p.doc and p.lower <= p.default <= p.upper
 
@@ -234,3 +234,27 @@ def test_a_cables_pull_draws_the_cart_back_to_where_it_is_nil():
     np.testing.assert_array_equal(run([make_effect('cart_spring', k=0.0, x0=0.4)], u,
                                       np.array([0.50, 0.0, math.pi, 0.0])).states, plain.states)
     np.testing.assert_array_equal(linearize(BASE.with_effects(make_effect('cart_spring', k=0.0)))[0], linearize(BASE)[0])
+
+
+def test_a_tilted_rail_holds_the_pole_vertical_and_pulls_the_cart_downhill():
+    """rail_tilt alpha = 1.5 deg: at theta = alpha (vertical) with (M + m) g sin(alpha) of drive
+    uphill nothing moves (to float rounding, over 1 s); without the drive the cart starts downhill
+    and the pole swings toward the rail's normal, with the accelerations of the equations of motion
+    under the slope's pull (within 0.1 % over the first 10 ms: the pole's own fall
+    from vertical adds 0.2 % by 20 ms); alpha = 0 is the plant without it,
+    bit for bit."""
+    alpha = math.radians(1.5)
+    tilt = make_effect('rail_tilt', alpha=alpha)
+    hold = MASS * BASE.plant.gravity * math.sin(alpha) / GAIN
+    start = np.array([0.0, 0.0, alpha, 0.0])
+    held = run([tilt], np.full(100, hold), start)
+    assert np.max(np.abs(held.states - start)) < 1e-12
+    free = run([tilt], np.zeros(2), start)
+    p = BASE.plant
+    J, ml = p.pole_inertia + p.pole_mass * p.pole_com_distance ** 2, p.pole_mass * p.pole_com_distance
+    xdd = -MASS * p.gravity * math.sin(alpha) * J / (MASS * J - (ml * math.cos(alpha)) ** 2)
+    assert free.states[1, 1] / 0.01 == pytest.approx(xdd, rel=1e-3)
+    assert free.states[1, 3] / 0.01 == pytest.approx(-ml * math.cos(alpha) * xdd / J, rel=1e-3)
+    plain = run([], np.full(50, 1.0), hanging(0.1))
+    np.testing.assert_array_equal(run([make_effect('rail_tilt', alpha=0.0)], np.full(50, 1.0),
+                                      hanging(0.1)).states, plain.states)

@@ -16,7 +16,7 @@ from pend_plant.effects import CATALOG, make_effect
 from pend_plant.model import load_model
 
 from . import candidates as cand
-from . import consistency, nominal, smoothing
+from . import consistency, nominal, readings, smoothing
 from .regimes import regime_table, worst_windows
 from .defaults import DEFAULT_STATES, HORIZON_S, HORIZONS_S
 from .session import Session
@@ -355,6 +355,7 @@ def fit(runs, model, add=(), *, free=(), horizon_s=HORIZON_S, dt=2.5e-3, progres
            'before': _summary(s, before, before_val), 'after': _summary(s, current, after_val),
            'params': current.params, 'std': current.std, 'converged': current.converged,
            'message': current.message, 'consistency': check,
+           'readings': readings.readings(current.model, current.std),
            # a freed value the optimiser left where it started says nothing about the data
            'unmoved': [p for p in (nominal.BY_NAME[n].param for n in free)
                        if p and np.isclose(current.model.get(p), model.get(p), rtol=1e-9, atol=0)],
@@ -463,6 +464,7 @@ def ladder(runs, model, *, free=(), horizon_s=HORIZON_S, dt=2.5e-3, max_steps=4,
             'added': added, 'freed': list(free), 'removed': [st['effect'] for st in steps if st.get('removed')],
             'final_params': current.params,
             'final_std': current.std, 'diagnoses': diagnoses, 'consistency': check,
+            'readings': readings.readings(current.model, current.std),
             'blackbox': blackbox_beside(s, current.model, horizon_s),
             'split': {'estimation': [r.name for r in s.est_runs], 'heldout': [r.name for r in s.val_runs]},
             'n_simulations': s.n_sim, 'elapsed_s': time.perf_counter() - t0, '_model': current.model,

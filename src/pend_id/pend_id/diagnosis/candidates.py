@@ -111,6 +111,9 @@ def grid(effect_id, s, dt):
         # rest); the other starts either side of nought, one degree apart from it
         'pole_angle_offset': {'offset': [_within(_away_from_nought(s.get('theta_mean', 0.0)), 'pole_angle_offset',
                                                  'offset'), -0.0175, 0.0175]},
+        # a tilted rail's pole balances vertical, where it reads the tilt: the mean reading again
+        'rail_tilt': {'alpha': [_within(_away_from_nought(s.get('theta_mean', 0.0)), 'rail_tilt', 'alpha'),
+                                -0.0175, 0.0175]},
     }
     if s.get('seen_lag', 0.0) > 0.0:
         g['actuator_lag']['tau'].append(s['seen_lag'])
@@ -220,6 +223,9 @@ def explanation(effect_id, params, model):
         'pole_angle_offset': lambda: (f'the pole balances where its angle reads {math.degrees(q["offset"]):+.2g} deg: '
                                       'the encoder\'s zero is off the true upright (or the pole\'s centre '
                                       'of mass off its line)'),
+        'rail_tilt': lambda: (f'the rail rises {math.degrees(abs(q["alpha"])):.2g} deg toward '
+                              f'{"+x" if q["alpha"] > 0 else "-x"}: gravity pulls the cart toward the lower '
+                              'end and the pole balances vertical, off the rail\'s normal (level the stand)'),
     }
     try:
         return t[effect_id]()
@@ -640,6 +646,8 @@ PAIRS = {
         ('both keep a balanced cart off its set-point; with the motor off let the pole hang at rest '
          'and read its angle: it reads pi (180 deg) plus an offset of the encoder zero, and exactly pi '
          'under a bias force (which instead pulls a free cart one way along the rail)'),
+    frozenset(('rail_tilt', 'pole_angle_offset')): CATALOG['rail_tilt'].tell_apart,
+    frozenset(('rail_tilt', 'cart_bias_force')): CATALOG['rail_tilt'].tell_apart,
     frozenset(('actuator_lag', 'input_delay')):
         ('the drive timing diagnose reads off the positions (drive_timing: a delay or a lag, whichever '
          'bends the motion where it bends) tells them apart where each command step moves the cart by '

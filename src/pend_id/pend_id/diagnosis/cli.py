@@ -84,6 +84,12 @@ def _print_consistency(res):
             print(f'  {r["name"]}: {r["verdict"]} - {"; ".join(r["reasons"])}')
 
 
+def _print_readings(res):
+    # two fitted laws that one cause makes together (readings.py): say the cause and its check
+    for r in res.get('readings') or ():
+        print(f'reads as {r["cause"]}: {r["text"]}')
+
+
 def _print_blackbox(bb):
     if not bb or 'error' in bb:
         if bb:
@@ -356,6 +362,7 @@ def _run_fit(args):
     for k, v in res['params'].items():
         still = ' (unmoved from the model\'s value: the optimiser stopped where it started)' if k in res['unmoved'] else ''
         print(f'  {k} = {v:.5g} ± {(res["std"].get(k) or 0):.2g}{still}')
+    _print_readings(res)
     if not res['converged']:
         print(f'pend-id: warning: the estimator did not converge ({res["message"]})', file=sys.stderr)
     _closed_loop(args, runs, res, args.model, res['_model'])
@@ -389,6 +396,7 @@ def _run_ladder(args):
     for s in res['steps']:
         print(f'{api.step_label(s, res["model"]):22s} '
               f'{s["fit_pct"]["x"]:8.2f} {s["fit_pct"]["theta"]:11.2f}   {s.get("explanation", "")}')
+    _print_readings(res)
     _print_blackbox(res.get('blackbox'))
     _closed_loop(args, runs, res, args.model, res['_model'])
     if args.report:

@@ -9,6 +9,7 @@ from .friction import (CartBiasForce, CartCoulombFriction, CartSpring, CartStrib
                        CartViscousFriction, MotorBackEMF, PoleAirDrag, PoleCoulombFriction,
                        PoleStribeckFriction, PoleViscousFriction)
 from .sensor import BeltBacklash, EncoderQuantization, PoleAngleOffset
+from .stand import RailTilt
 
 CATALOG = {cls.id: cls for cls in (
     CartViscousFriction, CartCoulombFriction, CartStribeckFriction,
@@ -16,6 +17,7 @@ CATALOG = {cls.id: cls for cls in (
     CartBiasForce, MotorBackEMF, CartSpring,
     PWMDeadband, ActuatorLag, InputDelay, ActuatorAsymmetry,
     BeltBacklash, PoleAngleOffset, EncoderQuantization,
+    RailTilt,
 )}
 
 
@@ -33,4 +35,4 @@ __all__ = ['CATALOG', 'Effect', 'EffectError', 'Param', 'make_effect',
            'CartCoulombFriction', 'CartSpring',
            'CartStribeckFriction', 'CartViscousFriction', 'MotorBackEMF', 'PoleAirDrag',
            'PoleCoulombFriction', 'PoleStribeckFriction', 'PoleViscousFriction', 'BeltBacklash',
-           'PoleAngleOffset', 'EncoderQuantization']
+           'PoleAngleOffset', 'EncoderQuantization', 'RailTilt']

@@ -6,7 +6,8 @@ An effect never edits the plant. It declares
 * ``story``: the physical story in one line, shown by ``pend-plant effects``;
 * ``params``: its named parameters (:class:`Param`: SI unit, default, bounds, meaning);
 * ``kind``: where it acts - ``cart_force`` (a force on the cart along the rail), ``pole_torque``
-  (a torque about the pivot), ``input`` (it transforms the PWM command or the actuator force on
+  (a torque about the pivot), ``gravity`` (it turns gravity in the rail's frame: forces on cart
+  and pole together), ``input`` (it transforms the PWM command or the actuator force on
   its way to the cart) or ``output`` (it transforms what the encoders report).
 
 Force, torque and input laws run inside the compiled integrator (:mod:`pend_plant.kernel`), which
@@ -38,7 +39,7 @@ class Effect:
 
     id = ''
     story = ''
-    kind = ''          # 'cart_force' | 'pole_torque' | 'input' | 'output'
+    kind = ''          # 'cart_force' | 'pole_torque' | 'gravity' | 'input' | 'output'
     code = 0           # law number in pend_plant.kernel (0 for output effects)
     params = ()        # tuple of Param
     aliases = ()       # ids of effects the data can hardly tell apart from this one
