@@ -24,13 +24,16 @@ effect a candidate: ``without_law``) and with the whole catalog (``whole_catalog
 * Without the law, ``passed``: the ladder added ``pole_angle_offset`` and ``cart_bias_force`` and
   nothing else, each sized within 25 % of the equivalent above (nominal masses: the engines are
   built from them). **Criterion, written before the first run:** passed in >= 90 % of the
-  realisations. Result of that run (9 of 10 evaluated, one lost to a code change under the running
-  workers): 5 of 9: where the ladder failed it added nothing or a belt play, because each law
-  alone makes the prediction worse or hardly better (the tilt's pull on the cart and its lean of
-  the pole cancel in the pole's equation), so the pair is never reached one law at a time. Hence
-  the catalog's ``rail_tilt`` (:class:`pend_plant.effects.stand.RailTilt`).
+  realisations. **Missed**: 5 of 10 (the first run 5 of the 9 it evaluated, one lost to a code
+  change under its running workers; re-run with the catalog minus ``rail_tilt``, the nine came out
+  the same and the tenth added nothing). Where the ladder failed it added nothing or a belt play:
+  each law alone can make the prediction worse or hardly better (the tilt's pull on the cart and
+  its lean of the pole cancel in the pole's equation), so the pair is not reached one law at a
+  time. Hence the catalog's ``rail_tilt`` (:class:`pend_plant.effects.stand.RailTilt`). Where
+  the pair was added, the fit's reading (:mod:`pend_id.diagnosis.readings`) named it a tilt, 5 of 5.
 * With the whole catalog, ``passed``: the ladder added ``rail_tilt`` and nothing else, sized
   within 25 % of the true tilt. **Criterion, written before its first run:** passed in >= 90 %.
+  **Met**: 10 of 10, size errors 0.0-0.6 % (median 0.17 %), ``bench/results/tilt_probe.json``.
 
 The tilt is drawn log-uniform in 0.3-3 deg, either way.
 """
