@@ -33,8 +33,8 @@ before any of its slice cases was run)."""
 CASES = [(eff, gen, s) for eff in campaign.CASES for gen in ENGINES for s in SEEDS]
 QUICK = [(eff, 'hybrid', 8000) for eff in ('none', 'cart_coulomb', 'pole_coulomb', 'cart_viscous')]
 """The cases ``make test`` runs (fixed before their first run): the dry-friction effects of issue 8,
-their viscous look-alike and "none", first seed, hybrid engine. The whole slice (CASES: 108
-realisations, 18 cases x 3 engines x 2 seeds, one to several minutes each on two cores) is marked ``campaign`` and run by
+their viscous look-alike and "none", first seed, hybrid engine. The whole slice (CASES: 114
+realisations, 19 cases x 3 engines x 2 seeds, one to several minutes each on two cores) is marked ``campaign`` and run by
 ``make test-campaign``: it does not fit the suite's ten minutes."""
 
 
