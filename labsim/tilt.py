@@ -45,7 +45,8 @@ import numpy as np
 from . import lab, realise
 
 TILT_DEG = (0.3, 3.0)
-"""Range of |tilt|, deg (log-uniform, either sign)."""
+"""Range of |tilt|, deg (log-uniform, either sign): the campaign's ``rail_tilt`` range
+(:data:`labsim.realise.RANGES`), drawn here on a stream of its own (the probe's draws came first)."""
 LAWS = ('cart_bias_force', 'pole_angle_offset')
 SIZE_TOL = 0.25
 

@@ -332,6 +332,8 @@ def test_a_tilted_stand_is_the_campaigns_none_draw_with_the_tilt_and_its_two_law
         assert {k: v for k, v in d.items() if k not in ('case', 'plant', 'tilt')} == base
         assert tilt.TILT_DEG[0] <= abs(math.degrees(d['tilt'])) <= tilt.TILT_DEG[1]
         assert d['plant'] == {'tilt': d['tilt']}
+    _, lo, hi = realise.RANGES['rail_tilt']['alpha']
+    assert (math.radians(tilt.TILT_DEG[0]), math.radians(tilt.TILT_DEG[1])) == pytest.approx((lo, hi))
     eq = tilt.equivalents(math.radians(1.0))
     assert eq['pole_angle_offset.offset'] == pytest.approx(0.017453, rel=1e-4)
     assert eq['cart_bias_force.f_b'] == pytest.approx(-(lab.M + lab.m) * lab.g * 0.017452, rel=1e-4)
