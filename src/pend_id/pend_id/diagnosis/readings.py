@@ -1,8 +1,8 @@
-"""What fitted effects read as together: a cause the catalog has no law for, because two laws fit it.
+"""What fitted effects read as together: one cause that two catalog laws fit at once.
 
-Some faults of a rig are two catalog laws at once, in a ratio the rig's own values fix. The model
-needs no law of its own for them (the two fit the data), but a user who sees the two added should
-be told which single cause they point at and how to check it, before fixing two things.
+Some faults of a rig are, to the data, two catalog laws at once, in a ratio the rig's own values
+fix. A user who sees the two fitted should be told which single cause they point at and how to
+check it, before fixing two things.
 
 * **A rail that is not level.** Along a rail rising by ``tilt`` toward +x gravity pulls cart and
   pole toward -x with (M + m) g sin(tilt), and the pole, whose angle is read from the rail's normal,
