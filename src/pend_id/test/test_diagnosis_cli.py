@@ -268,3 +268,20 @@ def test_a_tilted_rail_is_fitted_as_one_law_and_its_two_look_alikes_read_as_it(t
     assert r['cause'] == 'rail_tilt' and r['consistent'] and r['tilt_deg'] == pytest.approx(1.0, rel=0.1)
     out = capsys.readouterr().out
     assert 'reads as rail_tilt: ' in out and 'spirit level' in out and '--add rail_tilt' in out
+
+
+def test_a_ladder_that_adds_a_tilts_bias_beside_a_known_offset_reports_the_tilt(tmp_path):
+    """A model that already holds the angle offset (an encoder zero measured, say) and a ladder
+    that adds the bias beside it: the final model holds a tilt's pair, and the report says so."""
+    import math
+    from pend_id.diagnosis import api, report
+    tilt = math.radians(1.0)
+    runs = list(synthetic.experiments(NOMINAL.with_effects(make_effect('rail_tilt', alpha=tilt)), 2, 10.0,
+                                      seed=31))
+    start = NOMINAL.with_effects(make_effect('pole_angle_offset', offset=tilt))
+    lad = api.ladder(runs, start, include=['cart_bias_force'])
+    assert lad['added'] == ['cart_bias_force']
+    (r,) = lad['readings']
+    assert r['consistent'] and r['tilt_deg'] == pytest.approx(1.0, rel=1e-6)
+    path = report.html_report(str(tmp_path / 'r.html'), ladder=lad, runs=runs)
+    assert '<b>Reads as rail_tilt:</b>' in open(path).read()

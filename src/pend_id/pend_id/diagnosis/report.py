@@ -187,6 +187,8 @@ def html_report(path, *, ladder=None, compare=None, runs=None, title='Model agai
                          ', '.join(f'{k} = {v:.4g}' for k, v in s['params'].items()),
                          s.get('explanation', '')])
         parts.append(_table(rows, ['step', 'fit x (%)', 'fit theta (%)', 'parameters', 'why']))
+        for r in ladder.get('readings') or ():      # two laws one cause makes (readings.py)
+            parts.append(f'<p><b>Reads as {html.escape(r["cause"])}:</b> {html.escape(r["text"])}</p>')
         p = os.path.join(out_dir, '.diag_ladder.png')
         tmp.append(plot_ladder(ladder, p))
         parts.append(_img(p))
