@@ -9,7 +9,8 @@ candidates (criterion, labsim/tilt.py, written before the first run: it adds exa
 sized within 25 %, in >= 90 % of the realisations) and with the whole catalog (criterion written
 before its first run: it adds ``rail_tilt`` alone, sized within 25 %, in >= 90 %). Prints one line per realisation, the summary,
 its run time, and the time per realisation as a ratio to one ``compare`` of the nominal model on
-the first realisation, measured in the same process.
+the first realisation's draw on a level rail, measured in the same process after the run
+(:func:`labsim.campaign.bench`).
 
     python bench/tilt_probe.py --n 10 --jobs 2 --out bench/results/tilt_probe.json
 """
@@ -17,7 +18,6 @@ import argparse
 import json
 import os
 import sys
-import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(HERE, '..'))
@@ -42,6 +42,7 @@ def main(argv=None):
     config = {'n': a.n, 'seed': a.seed, 'jobs': a.jobs, 'model': campaign.MODEL, 'cache': a.cache,
               'generators': a.generators, 'tilt_deg': tilt.TILT_DEG}
     print(f'tilt probe: {len(tasks)} realisations, {a.jobs} jobs, cache {a.cache}', flush=True)
+
     def line(rec):
         w, c = rec['without_law'], rec['whole_catalog']
         se = {k: '-' if v is None else f'{100 * v:.0f}%' for k, v in w['size_err'].items()}
@@ -49,19 +50,16 @@ def main(argv=None):
         return (f'tilt {rec["tilt_deg"]:+.2f} deg: without the law passed={w["passed"]} added={w["added"]} '
                 f'size err {se}; whole catalog passed={c["passed"]} added={c["added"]} size err {ce}')
     res = campaign.run_pool(tilt.task, tasks, a.jobs, a.out, config, tilt.summarise, line)
-    # the baseline after the pool: numba's OpenMP threads in this process would make its fork unsafe
-    from pend_id.data import THESIS_ANGLE_LIMIT_PCT, load_runs, select
-    from pend_id.diagnosis import api
-    rseed, gen, cache = tasks[0]
-    runs = select(load_runs(os.path.join(cache, 'tilt', f'rail_tilt_{gen}_{rseed}')), THESIS_ANGLE_LIMIT_PCT)
-    t0 = time.perf_counter()
-    api.compare(runs, campaign.MODEL)
-    base_s = time.perf_counter() - t0
     print(json.dumps(res['summary'], indent=1))
-    print(campaign.run_time(res, a.out) + f'; {res["elapsed_s"] / max(res["done"], 1) / base_s:.0f} x '
-          f'one compare ({base_s:.2f} s) per realisation')
+    print(campaign.run_time(res, a.out))
     return 0
 
 
+def first_case(a, res):
+    """The baseline's realisation: the campaign's "none" draw of the first seed, on a level rail."""
+    rseed, gen = tilt.plan(1, a.seed, tuple(a.generators))[0]
+    return 'none', rseed, gen
+
+
 if __name__ == '__main__':
-    sys.exit(main())
+    sys.exit(campaign.bench(main, parser, first_case, sys.argv[1:]))

@@ -207,7 +207,8 @@ def experiment(d, run_index, sub_seed=0, engine=None):
     ``engine``: the engine class, default the generator's (a subclass that also logs, say)."""
     engine = engine or engine_class(d['generator'])
     plant = d.get('plant') or None      # mechanical values other than the nominal ones (labsim.offnominal)
-    tilt = hidden_of(d).get('rail_tilt')
+    hidden = hidden_of(d)
+    tilt = hidden.get('rail_tilt')
     if tilt:                            # the stand, not a force law: the engines turn their gravity
         plant = dict(plant or {}, tilt=tilt['alpha'])
 
@@ -219,7 +220,7 @@ def experiment(d, run_index, sub_seed=0, engine=None):
     K = lab.lqr_gain(d['q'], d['r_force'] * gb ** 2, gain=gb)
     exc = (lab.multisine if d['excitation'] == 'multisine' else lab.prmls)(n, d['excitation_rms_pct'], rng)
     sp = _setpoints(rng, n, d['step_period_s'])
-    return lab.run_experiment(fac, hidden_of(d), gain=d['gain'], K=K, excitation=exc, setpoints=sp,
+    return lab.run_experiment(fac, hidden, gain=d['gain'], K=K, excitation=exc, setpoints=sp,
                               x0=float(sp[0]), duration=DURATION, lowpass=d['lowpass'],
                               noise=tuple(d['noise']), rng=rng,
                               encoder_phase=(float(rng.random()), float(rng.random())))

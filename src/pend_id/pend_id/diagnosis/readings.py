@@ -17,6 +17,8 @@ the figures it rests on, and ``text`` (what to conclude and the experiment that 
 """
 import math
 
+from pend_plant.effects import CATALOG
+
 RATIO_TOL = 0.25
 """Relative mismatch of the bias against the one the fitted offset's tilt makes, accepted as that
 tilt (the size tolerance of issue 8's goal); a mismatch within 2 standard deviations of the fits
@@ -41,10 +43,9 @@ def rail_tilt(model, std=None):
     tilt_deg = math.degrees(offset)
     rise_mm = 1e3 * p.rail_length * math.sin(offset)
     lower = '-x (the left end)' if offset > 0 else '+x (the right end)'
-    check = (f'lay a spirit level on the rail (a {abs(tilt_deg):.2g} deg tilt is {abs(rise_mm):.2g} mm '
-             f'over its {p.rail_length:g} m), level the stand and record again: a tilt takes both with it; '
-             'an encoder zero set off upright stays as an offset without the bias, a bias of its own '
-             '(cables, a drive stronger one way) stays without the offset')
+    # the catalog's experiment for the tilt, with this tilt's size at this rig's rail
+    check = (f'a {abs(tilt_deg):.2g} deg tilt is {abs(rise_mm):.2g} mm over the rail\'s {p.rail_length:g} m; '
+             + CATALOG['rail_tilt'].tell_apart)
     if consistent:
         text = (f'cart_bias_force ({f_b:+.3g} N) with pole_angle_offset ({tilt_deg:+.2g} deg) is what a '
                 f'rail tilted by {tilt_deg:+.2g} deg makes (lower toward {lower}; that tilt pulls '
